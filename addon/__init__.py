@@ -1,0 +1,9 @@
+"""The Blender side: the only package that imports bpy (operators, panels, scene I/O)."""
+
+
+def register():
+    pass
+
+
+def unregister():
+    pass

@@ -1,0 +1,11 @@
+"""Radiosity core: NumPy arrays in, NumPy arrays out. Never imports bpy."""
+from .lights import AreaLight, PointLight, SpotLight, SunLight
+from .scene import BakeWarning, Scene
+from .settings import QUALITY_PRESETS, BakeSettings
+from .progress import Cancelled
+from .bake import BakeResult, MemoryEstimateError, bake, estimate_bytes
+
+__all__ = [
+    "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "BakeWarning", "QUALITY_PRESETS",
+    "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate_bytes",
+]

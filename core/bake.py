@@ -1,0 +1,185 @@
+"""core.bake: the lecture's pipeline end to end, patches -> form factors -> solve -> reconstruct."""
+import os
+import time
+import tracemalloc
+
+import numpy as np
+
+from . import reconstruct, transport
+from .patches import Patches, patch_size_for, split_counts
+from .progress import Tracker
+from .rays import RayCaster
+from .scene import Scene
+from .settings import BakeSettings
+from .solve import solve
+
+
+class MemoryEstimateError(MemoryError):
+    """The bake would need more memory than the machine has; nothing was computed."""
+
+
+def available_memory():
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return 8 << 30
+
+
+def estimate_bytes(n_patches, n_triangles, n_lights, settings):
+    """Upper estimate of the bake's peak memory, from counts alone."""
+    S = 2 * n_patches
+    gather = S * settings.rays_per_patch * 20       # form-factor triples, before merging
+    per_side = S * (n_lights + 12) * 8 * 3          # side arrays, direct light, solve vectors
+    chunk = transport.CHUNK_RAYS * 400 * max(1, settings.threads)
+    corners = 3 * n_triangles * (n_lights + 40) * 8
+    bvh = n_triangles * 200
+    return int(gather + per_side + chunk + corners + bvh + n_patches * 300)
+
+
+class BakeResult:
+    """Radiance (W m^-2 sr^-1) and incident light E/pi of a baked scene.
+
+    triangle_radiance, triangle_radiance_back      (T, 3) outgoing, per triangle side
+    triangle_irradiance, triangle_irradiance_back  (T, 3) E/pi, per triangle side
+    corner_radiance, corner_irradiance             (T, 3, 3) front side, at each corner
+    vertex_radiance, vertex_irradiance             (V, 3) front side, corners averaged
+    patch_radiance                                 (P, 2, 3) front and back per patch
+    stats                                          dict
+    """
+
+    def __init__(self, scene, patches, tr, settings, albedo, emission, light_scale, stats, tracker=None):
+        self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
+        self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
+        t0 = time.perf_counter()
+        R, H, D, it, residual = solve(tr, patches, scene, albedo, emission, light_scale,
+                                      settings.tolerance, settings.max_iterations, tracker)
+        tri_side = np.repeat(patches.tri, 2)
+        L = emission[tri_side] + R
+        T = len(scene.triangles)
+        self.patch_radiance = L.reshape(-1, 2, 3)
+        self.patch_irradiance = H.reshape(-1, 2, 3)
+        self.triangle_radiance, self.triangle_radiance_back = reconstruct.per_triangle(patches, L, T)
+        self.triangle_irradiance, self.triangle_irradiance_back = reconstruct.per_triangle(patches, H, T)
+        if tracker is not None:
+            tracker.update("reconstruct", 0.0, force=True)
+        self.corner_irradiance, self.corner_radiance = reconstruct.corners(
+            tr, scene, H, D, emission, albedo, light_scale)
+        self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
+        self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
+        area_side = np.repeat(patches.area, 2)
+        stats = dict(stats)
+        stats.update(
+            iterations=it,
+            residual=residual,
+            solve_seconds=time.perf_counter() - t0,
+            # energy balance: light reflected off all surfaces, and what was emitted
+            reflected_power=(np.pi * area_side[:, None] * R).sum(0).tolist(),
+            absorbed_power=(np.pi * area_side[:, None] * (H - R)).sum(0).tolist(),
+            emitted_power=(2 * np.pi * (scene.area[:, None] * emission).sum(0)
+                           + sum((l.scale * s for l, s in zip(scene.lights, light_scale)
+                                  if not hasattr(l, "strength")), np.zeros(3))).tolist(),
+        )
+        self.stats = stats
+
+    def relight(self, albedo=None, emission=None, light_scale=None):
+        """Re-solve with new colours or light intensities; reuses every ray of the bake."""
+        t0 = time.perf_counter()
+        scene = self._scene
+        T = len(scene.triangles)
+        albedo = self.albedo if albedo is None else _checked_albedo(albedo, T, scene)
+        emission = self.emission if emission is None else _checked_emission(emission, T)
+        light_scale = self.light_scale if light_scale is None else _light_scale(light_scale, len(scene.lights))
+        stats = dict(self.stats, rays=0, relit=True)
+        r = BakeResult(scene, self._patches, self._transport, self._settings, albedo, emission, light_scale, stats)
+        r.stats["seconds"] = time.perf_counter() - t0
+        return r
+
+
+def _checked_albedo(a, T, scene):
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 1 and a.shape == (3,):
+        a = np.broadcast_to(a, (T, 3))
+    if a.shape != (T, 3) or not np.all(np.isfinite(a)):
+        raise ValueError(f"albedo must be finite with shape ({T}, 3)")
+    return np.clip(a, 0.0, 0.999)
+
+
+def _checked_emission(e, T):
+    e = np.asarray(e, dtype=np.float64)
+    if e.ndim == 1 and e.shape == (3,):
+        e = np.broadcast_to(e, (T, 3))
+    if e.shape != (T, 3) or not np.all(np.isfinite(e)) or np.any(e < 0):
+        raise ValueError(f"emission must be finite, non-negative, with shape ({T}, 3)")
+    return np.array(e)
+
+
+def _light_scale(s, L):
+    s = np.asarray(s, dtype=np.float64).reshape(-1)
+    if s.size == 1:
+        s = np.repeat(s, L)
+    if s.shape != (L,) or not np.all(np.isfinite(s)) or np.any(s < 0):
+        raise ValueError(f"light_scale must be one factor or {L} factors, all >= 0")
+    return s
+
+
+STAGES = (("patches", 1), ("form factors", 60), ("direct light", 15), ("corners", 10),
+          ("solve", 10), ("reconstruct", 4))
+
+
+def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings):
+    """Bake a core.Scene. Settings override the preset: patch_size, target_patches,
+    rays_per_patch, light_samples, corner_light_samples, tolerance, threads, memory_limit."""
+    if not isinstance(scene, Scene):
+        raise TypeError("bake() takes a core.Scene")
+    cfg = BakeSettings.from_quality(quality, **settings)
+    tracker = Tracker(progress, cancel, STAGES)
+    t0 = time.perf_counter()
+    tracing = tracemalloc.is_tracing()
+    if not tracing:
+        tracemalloc.start()
+    tracemalloc.reset_peak()
+    try:
+        tracker.update("patches", 0.0, force=True)
+        size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
+        n = split_counts(scene, size)
+        n_patches = int(np.sum(n * n))
+        need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg)
+        limit = cfg.memory_limit if cfg.memory_limit is not None else available_memory()
+        if need > limit:
+            raise MemoryEstimateError(
+                f"this bake needs about {need / 2**30:.2f} GiB ({n_patches} patches x "
+                f"{cfg.rays_per_patch} rays) but only {limit / 2**30:.2f} GiB is available: "
+                "use a lower quality, a larger patch size or fewer rays per patch")
+        tracker.check("patches")
+        patches = Patches(scene, size)
+        caster = RayCaster(scene)
+        rng = np.random.default_rng(seed)
+        tr = transport.build(scene, patches, caster, cfg, rng, tracker)
+        stats = dict(
+            patches=patches.count,
+            patch_size=size,
+            rays=tr.ray_count,
+            degenerate_triangles=scene.degenerate_count,
+            active_sides=int(tr.active.sum()),
+            warnings=list(scene.warnings),
+            quality=quality,
+            seed=seed,
+        )
+        stats["transport_seconds"] = time.perf_counter() - t0
+        result = BakeResult(scene, patches, tr, cfg, scene.albedo, scene.emission,
+                            np.ones(len(scene.lights)), stats, tracker)
+        result.stats["seconds"] = time.perf_counter() - t0
+        result.stats["rays_per_second"] = tr.ray_count / max(result.stats["transport_seconds"], 1e-9)
+        result.stats["peak_bytes"] = tracemalloc.get_traced_memory()[1]
+        tracker.update("reconstruct", 1.0, force=True)
+        return result
+    finally:
+        if not tracing:
+            tracemalloc.stop()

@@ -1,0 +1,259 @@
+"""Light objects in Cycles' units, and how each is sampled from a shading point.
+
+Every sampler returns, for points x with normals n, one sample per point:
+  g    - incident light E/pi this sample contributes, per unit of the light's power
+         (or strength) and for a white colour; the caller multiplies by power x colour
+  tgt  - the point a shadow ray must reach (None: a direction to infinity)
+  dir  - the unit direction from x towards the sample
+  dist - the distance to the sample (inf for the sun)
+Light objects are not geometry: they cast no shadow and are never hit by a ray.
+"""
+from dataclasses import dataclass
+import numpy as np
+
+INV_PI = 1.0 / np.pi
+
+
+def _vec(v, name):
+    a = np.asarray(v, dtype=np.float64).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be three finite numbers, got {v!r}")
+    return a
+
+
+def _colour(c):
+    a = _vec(c, "color")
+    if np.any(a < 0):
+        raise ValueError(f"light color must not be negative, got {c!r}")
+    return a
+
+
+def _nonneg(x, name):
+    x = float(x)
+    if not np.isfinite(x) or x < 0:
+        raise ValueError(f"{name} must be a finite number >= 0, got {x!r}")
+    return x
+
+
+def _unit(v, name):
+    a = _vec(v, name)
+    n = np.linalg.norm(a)
+    if n == 0:
+        raise ValueError(f"{name} must not be the zero vector")
+    return a / n
+
+
+def _frame(w):
+    """Two unit vectors perpendicular to each unit vector in w (N,3)."""
+    a = np.where(np.abs(w[:, :1]) > 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    t = np.cross(w, a)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return t, np.cross(w, t)
+
+
+def _towards(x, n, p, r, u):
+    """Direction, distance and cosine at x towards p, jittered over a disc of radius r facing x."""
+    d = p[None, :] - x
+    dist0 = np.linalg.norm(d, axis=1)
+    w = d / np.maximum(dist0, 1e-30)[:, None]
+    tgt = np.broadcast_to(p, x.shape).copy()
+    if r > 0:
+        t, b = _frame(w)
+        rad = r * np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        tgt += (rad * np.cos(phi))[:, None] * t + (rad * np.sin(phi))[:, None] * b
+    d = tgt - x
+    dist = np.linalg.norm(d, axis=1)
+    dirs = d / np.maximum(dist, 1e-30)[:, None]
+    cos = np.einsum("ij,ij->i", n, dirs)
+    return w, dist0, dirs, dist, tgt, cos
+
+
+@dataclass(frozen=True, init=False)
+class PointLight:
+    """Blender point light: intensity P/(4 pi) W/sr; radius softens shadows (and, with
+    soft_falloff, the falloff: E = P cos / (4 pi (d^2 + r^2)))."""
+    position: np.ndarray
+    power: float
+    color: np.ndarray
+    radius: float
+    soft_falloff: bool
+
+    def __init__(self, position, power, color=(1, 1, 1), radius=0.0, soft_falloff=True):
+        object.__setattr__(self, "position", _vec(position, "position"))
+        object.__setattr__(self, "power", _nonneg(power, "power"))
+        object.__setattr__(self, "color", _colour(color))
+        object.__setattr__(self, "radius", _nonneg(radius, "radius"))
+        object.__setattr__(self, "soft_falloff", bool(soft_falloff))
+
+    @property
+    def scale(self):
+        return self.power * self.color
+
+    def sample(self, x, n, u):
+        w, d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
+        r2 = self.radius ** 2 if self.soft_falloff else 0.0
+        g = np.maximum(cos, 0) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
+        return g, tgt, dirs, dist
+
+
+@dataclass(frozen=True, init=False)
+class SpotLight:
+    """Blender spot: a point light masked by a cone of full angle spot_size; the cone does not
+    concentrate power. The mask is Cycles' smoothstep((t - cos h) / ((1 - cos h) blend))."""
+    position: np.ndarray
+    direction: np.ndarray
+    power: float
+    spot_size: float
+    spot_blend: float
+    color: np.ndarray
+    radius: float
+    soft_falloff: bool
+
+    def __init__(self, position, direction, power, spot_size, spot_blend=0.0, color=(1, 1, 1),
+                 radius=0.0, soft_falloff=True):
+        object.__setattr__(self, "position", _vec(position, "position"))
+        object.__setattr__(self, "direction", _unit(direction, "direction"))
+        object.__setattr__(self, "power", _nonneg(power, "power"))
+        size = float(spot_size)
+        if not (0 < size <= np.pi):
+            raise ValueError(f"spot_size is the cone's full angle in radians, in (0, pi]; got {spot_size!r}")
+        object.__setattr__(self, "spot_size", size)
+        blend = float(spot_blend)
+        if not (0 <= blend <= 1):
+            raise ValueError(f"spot_blend must lie in [0, 1], got {spot_blend!r}")
+        object.__setattr__(self, "spot_blend", blend)
+        object.__setattr__(self, "color", _colour(color))
+        object.__setattr__(self, "radius", _nonneg(radius, "radius"))
+        object.__setattr__(self, "soft_falloff", bool(soft_falloff))
+
+    @property
+    def scale(self):
+        return self.power * self.color
+
+    def mask(self, w_from_light):
+        t = w_from_light @ self.direction
+        cos_h = np.cos(self.spot_size / 2)
+        if self.spot_blend <= 0:
+            return (t > cos_h).astype(np.float64)
+        f = np.clip((t - cos_h) / ((1 - cos_h) * self.spot_blend), 0, 1)
+        return f * f * (3 - 2 * f)
+
+    def sample(self, x, n, u):
+        w, d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
+        r2 = self.radius ** 2 if self.soft_falloff else 0.0
+        g = np.maximum(cos, 0) * self.mask(-w) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
+        return g, tgt, dirs, dist
+
+
+@dataclass(frozen=True, init=False)
+class AreaLight:
+    """One-sided Lambertian emitter spanned by the full edge vectors u_axis, v_axis (for a
+    disk or ellipse: its diameters). Shines towards u x v. Radiance P / (pi A) when
+    normalize is on, else P / pi."""
+    center: np.ndarray
+    u_axis: np.ndarray
+    v_axis: np.ndarray
+    power: float
+    shape: str
+    normalize: bool
+    color: np.ndarray
+
+    def __init__(self, center, u_axis, v_axis, power, shape="RECTANGLE", normalize=True, color=(1, 1, 1)):
+        object.__setattr__(self, "center", _vec(center, "center"))
+        u, v = _vec(u_axis, "u_axis"), _vec(v_axis, "v_axis")
+        if np.linalg.norm(np.cross(u, v)) == 0:
+            raise ValueError("an area light's u_axis and v_axis must span a surface")
+        object.__setattr__(self, "u_axis", u)
+        object.__setattr__(self, "v_axis", v)
+        object.__setattr__(self, "power", _nonneg(power, "power"))
+        shape = str(shape).upper()
+        if shape in ("SQUARE",):
+            shape = "RECTANGLE"
+        if shape == "ELLIPSE":
+            shape = "DISK"
+        if shape not in ("RECTANGLE", "DISK"):
+            raise ValueError(f"area light shape must be RECTANGLE or DISK, got {shape!r}")
+        object.__setattr__(self, "shape", shape)
+        object.__setattr__(self, "normalize", bool(normalize))
+        object.__setattr__(self, "color", _colour(color))
+
+    @property
+    def normal(self):
+        c = np.cross(self.u_axis, self.v_axis)
+        return c / np.linalg.norm(c)
+
+    @property
+    def area(self):
+        a = np.linalg.norm(np.cross(self.u_axis, self.v_axis))
+        return a * np.pi / 4 if self.shape == "DISK" else a
+
+    @property
+    def radiance_per_power(self):
+        return 1.0 / (np.pi * self.area) if self.normalize else 1.0 / np.pi
+
+    @property
+    def scale(self):
+        return self.power * self.color
+
+    def sample(self, x, n, u):
+        if self.shape == "DISK":
+            rad = 0.5 * np.sqrt(u[:, 0])
+            phi = 2 * np.pi * u[:, 1]
+            a, b = rad * np.cos(phi), rad * np.sin(phi)
+        else:
+            a, b = u[:, 0] - 0.5, u[:, 1] - 0.5
+        y = self.center + a[:, None] * self.u_axis + b[:, None] * self.v_axis
+        d = y - x
+        dist = np.linalg.norm(d, axis=1)
+        dirs = d / np.maximum(dist, 1e-30)[:, None]
+        cos_x = np.maximum(np.einsum("ij,ij->i", n, dirs), 0)
+        cos_l = np.maximum(-(dirs @ self.normal), 0)
+        # E = L cos_x cos_l A / d^2 for one uniform sample on the light; g is E/pi per watt.
+        g = self.radiance_per_power * cos_x * cos_l * self.area / np.maximum(dist ** 2, 1e-30) * INV_PI
+        return g, y, dirs, dist
+
+
+@dataclass(frozen=True, init=False)
+class SunLight:
+    """Distant light: irradiance `strength` at normal incidence, travelling along `direction`;
+    angle is the sun's angular diameter (soft shadows only, the irradiance stays the same)."""
+    direction: np.ndarray
+    strength: float
+    color: np.ndarray
+    angle: float
+
+    def __init__(self, direction, strength, color=(1, 1, 1), angle=0.0):
+        object.__setattr__(self, "direction", _unit(direction, "direction"))
+        object.__setattr__(self, "strength", _nonneg(strength, "strength"))
+        object.__setattr__(self, "color", _colour(color))
+        a = float(angle)
+        if not (0 <= a < np.pi):
+            raise ValueError(f"sun angle is an angular diameter in radians in [0, pi), got {angle!r}")
+        object.__setattr__(self, "angle", a)
+
+    @property
+    def power(self):
+        return self.strength
+
+    @property
+    def scale(self):
+        return self.strength * self.color
+
+    def sample(self, x, n, u):
+        w = np.broadcast_to(-self.direction, x.shape).copy()
+        if self.angle > 0:
+            t, b = _frame(w[:1])
+            cos_max = np.cos(self.angle / 2)
+            c = 1 - u[:, 0] * (1 - cos_max)
+            s = np.sqrt(np.maximum(0, 1 - c * c))
+            phi = 2 * np.pi * u[:, 1]
+            w = c[:, None] * w + (s * np.cos(phi))[:, None] * t + (s * np.sin(phi))[:, None] * b
+        cos_x = np.einsum("ij,ij->i", n, w)
+        # Cycles keeps E = S cos(theta) of the central direction whatever the angle
+        cos_c = np.maximum(n @ -self.direction, 0)
+        g = np.where(cos_x > 0, cos_c, 0) * INV_PI
+        return g, None, w, np.full(len(x), np.inf)
+
+
+LIGHT_TYPES = (PointLight, SpotLight, AreaLight, SunLight)

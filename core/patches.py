@@ -1,0 +1,115 @@
+"""Patches: each triangle split into n x n congruent sub-triangles.
+
+The regular split lets a ray hit (triangle, barycentric u, v) be mapped to its patch by
+arithmetic alone, so rays are traced against the input triangles, not the patches.
+Within a triangle with split n, cell (i, j) has a lower patch with corners
+(i, j), (i+1, j), (i, j+1) and, when i + j < n - 1, an upper patch with corners
+(i+1, j), (i+1, j+1), (i, j+1), all in units of 1/n of the barycentric (u, v) axes.
+"""
+import numpy as np
+
+
+def split_counts(scene, patch_size):
+    """Sub-division n per triangle: edges no longer than patch_size, but slivers are not
+    cut into more patches than their area needs."""
+    p = scene.vertices[scene.triangles]
+    longest = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2), axis=1)
+    by_edge = np.ceil(longest / patch_size)
+    by_area = np.ceil(2 * np.sqrt(2 * scene.area) / patch_size)
+    n = np.maximum(1, np.minimum(by_edge, by_area)).astype(np.int64)
+    n[~scene.valid] = 0
+    return n
+
+
+def patch_size_for(scene, target_patches):
+    """Edge length that gives about target_patches patches of equilateral shape."""
+    per_patch = scene.total_area / max(int(target_patches), 1)
+    return float(np.sqrt(4 * per_patch / np.sqrt(3)))
+
+
+def _local_cells(n):
+    """(i, j, upper) for the n^2 patches of one triangle, in local patch order."""
+    jj, ii = np.divmod(np.arange(n * n), n)
+    low = ii + jj <= n - 1
+    up = ii + jj <= n - 2
+    i = np.concatenate([ii[low], ii[up]])
+    j = np.concatenate([jj[low], jj[up]])
+    upper = np.concatenate([np.zeros(low.sum(), bool), np.ones(up.sum(), bool)])
+    # order lower (row-major by j) then upper, matching local_index below
+    return i, j, upper
+
+
+def local_index(i, j, upper, n):
+    """Local patch number within a triangle of split n (vectorised over arrays)."""
+    low_idx = j * n - (j * (j - 1)) // 2 + i
+    up_idx = (n * (n + 1)) // 2 + j * (n - 1) - (j * (j - 1)) // 2 + i
+    return np.where(upper, up_idx, low_idx)
+
+
+class Patches:
+    """All patches of a scene. Arrays (P, ...):
+    tri      - the input triangle each patch belongs to
+    uv       - (P, 3, 2) barycentric (u, v) corners within that triangle
+    corners  - (P, 3, 3) world positions
+    area, normal (front-side normal, the triangle's)
+    and per triangle: n (split), offset (first patch), corner_patch (T, 3) the patch at each
+    triangle corner."""
+
+    def __init__(self, scene, patch_size):
+        self.scene = scene
+        self.patch_size = float(patch_size)
+        n = split_counts(scene, patch_size)
+        self.n = n
+        counts = n * n
+        self.offset = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+        P = int(counts.sum())
+        self.count = P
+        tri = np.empty(P, np.int64)
+        uv = np.empty((P, 3, 2), np.float64)
+        for nv in np.unique(n[n > 0]):
+            ts = np.flatnonzero(n == nv)
+            i, j, upper = _local_cells(int(nv))
+            loc = local_index(i, j, upper, nv)
+            order = np.argsort(loc)
+            i, j, upper = i[order], j[order], upper[order]
+            c = np.stack([np.stack([i, j], 1), np.stack([i + 1, j], 1), np.stack([i, j + 1], 1)], 1)
+            cu = np.stack([np.stack([i + 1, j], 1), np.stack([i + 1, j + 1], 1), np.stack([i, j + 1], 1)], 1)
+            local_uv = np.where(upper[:, None, None], cu, c) / nv
+            idx = (self.offset[ts][:, None] + np.arange(nv * nv)[None, :]).reshape(-1)
+            tri[idx] = np.repeat(ts, nv * nv)
+            uv[idx] = np.tile(local_uv, (len(ts), 1, 1))
+        self.tri, self.uv = tri, uv
+        p = scene.vertices[scene.triangles[tri]]  # (P, 3 tri corners, 3)
+        w = np.stack([1 - uv[..., 0] - uv[..., 1], uv[..., 0], uv[..., 1]], -1)  # (P, 3, 3)
+        self.corners = np.einsum("pck,pkx->pcx", w, p)
+        self.area = scene.area[tri] / (n[tri] ** 2)
+        self.normal = scene.normal[tri]
+        # the patch touching each corner of each triangle: (0,0) lower, (n-1,0) lower, (0,n-1) lower
+        T = len(n)
+        cp = np.full((T, 3), -1, np.int64)
+        ok = n > 0
+        zero = np.zeros(ok.sum(), np.int64)
+        nn = n[ok]
+        cp[ok, 0] = self.offset[ok] + local_index(zero, zero, zero.astype(bool), nn)
+        cp[ok, 1] = self.offset[ok] + local_index(nn - 1, zero, zero.astype(bool), nn)
+        cp[ok, 2] = self.offset[ok] + local_index(zero, nn - 1, zero.astype(bool), nn)
+        self.corner_patch = cp
+
+    def locate(self, tri, u, v):
+        """Patch index of hits at barycentric (u, v) of triangles tri (vectorised)."""
+        n = self.n[tri]
+        a, b = u * n, v * n
+        i = np.clip(np.floor(a), 0, n - 1).astype(np.int64)
+        j = np.clip(np.floor(b), 0, n - 1).astype(np.int64)
+        over = i + j > n - 1  # rounding at the hypotenuse
+        i = np.where(over, n - 1 - j, i)
+        upper = ((a - i) + (b - j) > 1) & (i + j < n - 1)
+        return self.offset[tri] + local_index(i, j, upper, n)
+
+    def points(self, patch, r1, r2):
+        """Uniform points in the given patches from two uniform numbers each."""
+        fold = r1 + r2 > 1
+        r1 = np.where(fold, 1 - r1, r1)
+        r2 = np.where(fold, 1 - r2, r2)
+        c = self.corners[patch]
+        return c[:, 0] + r1[:, None] * (c[:, 1] - c[:, 0]) + r2[:, None] * (c[:, 2] - c[:, 0])

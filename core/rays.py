@@ -1,0 +1,77 @@
+"""Embree through embreex: one BVH over the input triangles, batched float32 queries, and a
+two-thread pool (embreex releases the GIL while it traces)."""
+import concurrent.futures as cf
+import threading
+import time
+
+import numpy as np
+from embreex import rtcore_scene, mesh_construction
+
+from .progress import Cancelled
+
+
+class RayCaster:
+    def __init__(self, scene):
+        self._embree = rtcore_scene.EmbreeScene()
+        keep = np.flatnonzero(scene.valid)
+        self._tri_of_prim = keep
+        verts = scene.vertices.astype(np.float32)
+        mesh_construction.TriangleMesh(self._embree, verts, scene.triangles[keep].astype(np.int32))
+        # offset that lifts ray origins off their surface: relative to the scene's size
+        self.eps = 2e-5 * max(scene.extent, 1e-12)
+
+    def intersect(self, origins, dirs):
+        """Nearest hits: (triangle or -1, u, v, distance)."""
+        out = self._embree.run(np.ascontiguousarray(origins, np.float32),
+                               np.ascontiguousarray(dirs, np.float32), output=1)
+        prim = out["primID"]
+        hit = prim >= 0
+        tri = np.full(len(prim), -1, np.int64)
+        tri[hit] = self._tri_of_prim[prim[hit]]
+        return tri, out["u"], out["v"], out["tfar"]
+
+    def visible(self, origins, dirs, dists):
+        """True where nothing blocks the ray within dists."""
+        d = np.where(np.isfinite(dists), dists, 1e30).astype(np.float32)
+        occ = self._embree.run(np.ascontiguousarray(origins, np.float32),
+                               np.ascontiguousarray(dirs, np.float32), dists=d, query="OCCLUDED")
+        return occ == -1
+
+
+def run_chunks(tasks, work, threads, tracker, stage, weight_of=None):
+    """Run work(task) for each task on a thread pool, in order of results by task index.
+
+    The caller's thread keeps reporting progress and polling cancel; workers stop taking
+    new chunks as soon as a cancel is seen, so a cancel lands within one chunk's time."""
+    stop = threading.Event()
+    results = [None] * len(tasks)
+    weights = [1.0] * len(tasks) if weight_of is None else [weight_of(t) for t in tasks]
+    total = float(sum(weights)) or 1.0
+
+    def guarded(k):
+        if stop.is_set():
+            return k, None
+        return k, work(tasks[k])
+
+    done_w = 0.0
+    with cf.ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
+        pending = {pool.submit(guarded, k) for k in range(len(tasks))}
+        try:
+            while pending:
+                finished, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
+                for f in finished:
+                    k, r = f.result()
+                    results[k] = r
+                    done_w += weights[k]
+                tracker.update(stage, done_w / total)
+                if tracker.cancelled():
+                    stop.set()
+                    for f in pending:
+                        f.cancel()
+                    raise Cancelled(f"bake cancelled during {stage}")
+        except BaseException:
+            stop.set()
+            for f in pending:
+                f.cancel()
+            raise
+    return results

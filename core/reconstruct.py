@@ -1,0 +1,50 @@
+"""From patch sides back to what callers store: triangles, corners and vertices.
+
+Triangles take the area-weighted mean of their patches. Corners take the direct light
+point-sampled at the corner itself (so shadow edges stay sharp) plus the indirect light
+averaged over the patches around the vertex on the same smooth surface; the albedo and
+emission of the corner's own triangle are applied last, so material borders stay crisp.
+"""
+import numpy as np
+
+from .solve import spmv
+
+
+def per_triangle(patches, values_side, T):
+    """(T, 3) front and back area-weighted means of per-side values (S, 3)."""
+    out = []
+    for b in (0, 1):
+        v = values_side[b::2] * patches.area[:, None]
+        acc = np.stack([np.bincount(patches.tri, weights=v[:, c], minlength=T) for c in range(3)], 1)
+        area = np.bincount(patches.tri, weights=patches.area, minlength=T)
+        out.append(acc / np.maximum(area, 1e-300)[:, None])
+    return out
+
+
+def corners(tr, scene, H_side, D_side, emission, albedo, light_scale):
+    """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each."""
+    C = len(tr.cpoint)
+    Hc = np.zeros((C, 3))
+    for l, light in enumerate(scene.lights):
+        Hc += tr.light_corner[l][:, None] * (light.scale * light_scale[l])[None, :]
+    Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
+    Hc += spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
+    T = len(scene.triangles)
+    idx = tr.corner_of
+    ok = idx >= 0
+    H = np.zeros((T, 3, 3))
+    H[ok] = Hc[idx[ok]]
+    L = emission[:, None, :] + albedo[:, None, :] * H
+    L[~scene.valid] = 0
+    return H, L
+
+
+def per_vertex(scene, corner_values):
+    """(V, 3): each vertex's corners averaged, weighted by their triangle's area."""
+    V = len(scene.vertices)
+    w = np.repeat(scene.area, 3)
+    vid = scene.triangles.reshape(-1)
+    vals = corner_values.reshape(-1, 3)
+    acc = np.stack([np.bincount(vid, weights=w * vals[:, c], minlength=V) for c in range(3)], 1)
+    tot = np.bincount(vid, weights=w, minlength=V)
+    return acc / np.maximum(tot, 1e-300)[:, None]

@@ -1,0 +1,99 @@
+"""The scene the core bakes: triangles as arrays, per-triangle materials, lights and a sky.
+
+All input checking happens here, so the rest of the core can trust its arrays.
+"""
+import warnings
+import numpy as np
+
+from .lights import LIGHT_TYPES
+
+
+class BakeWarning(UserWarning):
+    """Something was repaired or is probably not what the caller meant; the bake went on."""
+
+
+class Scene:
+    """vertices (V,3), triangles (T,3) int, albedo (T,3) in [0,1), emission (T,3) radiance
+    emitted from both sides; lights from core.lights; sky a uniform world radiance (r, g, b)."""
+
+    def __init__(self, vertices, triangles, albedo=None, emission=None, lights=(), sky=None):
+        self.warnings = []
+        v = np.asarray(vertices, dtype=np.float64)
+        if v.ndim != 2 or v.shape[1] != 3:
+            raise ValueError(f"vertices must have shape (V, 3), got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            bad = np.flatnonzero(~np.all(np.isfinite(v), axis=1))
+            raise ValueError(f"{len(bad)} vertices have NaN or infinite coordinates (first: vertex {bad[0]})")
+        t = np.asarray(triangles)
+        if t.size == 0:
+            raise ValueError("the scene is empty: there are no triangles to bake")
+        if t.ndim != 2 or t.shape[1] != 3:
+            raise ValueError(f"triangles must have shape (T, 3), got {t.shape}")
+        if not np.issubdtype(t.dtype, np.integer):
+            if not np.all(np.equal(np.mod(t, 1), 0)):
+                raise ValueError("triangles must hold integer vertex indices")
+        t = t.astype(np.int64)
+        if t.min() < 0 or t.max() >= len(v):
+            bad = int(np.flatnonzero((t < 0).any(1) | (t >= len(v)).any(1))[0])
+            raise ValueError(f"triangle {bad} indexes vertex {t[bad].tolist()}, outside 0..{len(v) - 1}")
+        self.vertices, self.triangles = v, t
+        T = len(t)
+        self.albedo = self._per_triangle(albedo, T, "albedo", 0.8)
+        if np.any(self.albedo < 0) or np.any(self.albedo >= 1):
+            n = int(np.sum(np.any((self.albedo < 0) | (self.albedo >= 1), axis=1)))
+            self._warn(f"{n} triangles have albedo outside [0, 1): clamped to [0, 0.999], "
+                       "since an albedo of 1 or more never converges")
+            self.albedo = np.clip(self.albedo, 0.0, 0.999)
+        self.emission = self._per_triangle(emission, T, "emission", 0.0)
+        if np.any(self.emission < 0):
+            raise ValueError("emission must not be negative (it is a radiance)")
+        self.lights = list(lights)
+        for i, light in enumerate(self.lights):
+            if not isinstance(light, LIGHT_TYPES):
+                raise TypeError(f"lights[{i}] is a {type(light).__name__}, not a core light")
+        sky = np.zeros(3) if sky is None else np.asarray(sky, dtype=np.float64).reshape(-1)
+        if sky.size == 1:
+            sky = np.repeat(sky, 3)
+        if sky.shape != (3,) or not np.all(np.isfinite(sky)) or np.any(sky < 0):
+            raise ValueError(f"sky must be a non-negative radiance (r, g, b), got {sky!r}")
+        self.sky = sky
+
+        p = v[t]
+        cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        double_area = np.linalg.norm(cross, axis=1)
+        lo, hi = p.reshape(-1, 3).min(0), p.reshape(-1, 3).max(0)
+        self.extent = float(np.linalg.norm(hi - lo))
+        # A triangle thinner than float32 can resolve at this scene's size is degenerate.
+        self.valid = double_area > (1e-7 * max(self.extent, 1e-30)) ** 2
+        if not self.valid.any():
+            raise ValueError("every triangle has zero area: there is no surface to bake")
+        self.area = 0.5 * double_area * self.valid
+        self.normal = np.zeros_like(cross)
+        self.normal[self.valid] = cross[self.valid] / double_area[self.valid, None]
+        self.degenerate_count = int(np.sum(~self.valid))
+        if not self.has_light():
+            self._warn("the scene has no light (no lights, no emission, black sky): the result is black")
+
+    def _per_triangle(self, a, T, name, default):
+        if a is None:
+            return np.full((T, 3), default, dtype=np.float64)
+        a = np.asarray(a, dtype=np.float64)
+        if a.ndim == 1 and a.shape[0] == 3:
+            a = np.broadcast_to(a, (T, 3))
+        if a.shape != (T, 3):
+            raise ValueError(f"{name} must have shape (T, 3) = ({T}, 3), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} holds NaN or infinite values")
+        return np.array(a)
+
+    def _warn(self, message):
+        self.warnings.append(message)
+        warnings.warn(message, BakeWarning, stacklevel=3)
+
+    def has_light(self):
+        lit = any(np.any(light.scale > 0) for light in self.lights)
+        return bool(lit or np.any(self.emission[self.valid] > 0) or np.any(self.sky > 0))
+
+    @property
+    def total_area(self):
+        return float(self.area.sum())

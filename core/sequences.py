@@ -1,0 +1,23 @@
+"""Low-discrepancy sample sequences with a random shift per group (Cranley-Patterson)."""
+import numpy as np
+
+
+def _kronecker_alpha(d):
+    # R_d sequence: g is the positive root of x^(d+1) = x + 1; alpha_k = g^-k
+    g = 2.0
+    for _ in range(60):
+        g -= (g ** (d + 1) - g - 1) / ((d + 1) * g ** d - 1)
+    return np.array([g ** -(k + 1) for k in range(d)]) % 1.0
+
+
+class ShiftedLattice:
+    """Sample m of group s in [0, 1)^d: frac(shift[s] + m * alpha). Stratifies each group's
+    samples like a lattice, while the random shift keeps the estimate unbiased."""
+
+    def __init__(self, n_groups, dims, rng):
+        self.alpha = _kronecker_alpha(dims)
+        self.shift = rng.random((n_groups, dims))
+
+    def __call__(self, groups, m):
+        x = self.shift[groups] + m[:, None] * self.alpha[None, :]
+        return x - np.floor(x)

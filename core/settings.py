@@ -1,0 +1,49 @@
+"""Bake settings: the quality presets and the explicit knobs that override them."""
+from dataclasses import dataclass, replace, fields
+
+QUALITY_PRESETS = {
+    # target patch count, gather rays per patch side, light samples per patch side, tolerance
+    "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=8, tolerance=1e-3),
+    "medium": dict(target_patches=6000, rays_per_patch=384, light_samples=16, tolerance=1e-4),
+    "high": dict(target_patches=20000, rays_per_patch=1024, light_samples=64, tolerance=1e-5),
+}
+
+
+@dataclass(frozen=True)
+class BakeSettings:
+    target_patches: int = 6000
+    patch_size: float | None = None  # world units; overrides target_patches when given
+    rays_per_patch: int = 384
+    light_samples: int = 16
+    corner_light_samples: int | None = None  # per corner; default 4 x light_samples
+    tolerance: float = 1e-4
+    max_iterations: int = 1000
+    threads: int = 2
+    hard_edge_degrees: float = 30.0  # corners average indirect light only across smoother edges
+    memory_limit: int | None = None  # bytes; default: what the machine has available
+
+    @classmethod
+    def from_quality(cls, quality="medium", **overrides):
+        if quality not in QUALITY_PRESETS:
+            raise ValueError(f"unknown quality {quality!r}: use one of {', '.join(QUALITY_PRESETS)}")
+        known = {f.name for f in fields(cls)}
+        bad = set(overrides) - known
+        if bad:
+            raise TypeError(f"unknown bake setting(s): {', '.join(sorted(bad))}")
+        given = {k: v for k, v in overrides.items() if v is not None}
+        s = replace(cls(), **QUALITY_PRESETS[quality], **given)
+        s.check()
+        return s
+
+    def check(self):
+        if self.patch_size is not None and not (self.patch_size > 0):
+            raise ValueError("patch_size must be a positive length in scene units")
+        for name in ("target_patches", "rays_per_patch", "light_samples", "max_iterations", "threads"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1")
+        if not (0 < self.tolerance < 1):
+            raise ValueError("tolerance must lie between 0 and 1 (a relative residual)")
+
+    @property
+    def corner_samples(self):
+        return self.corner_light_samples or 4 * self.light_samples

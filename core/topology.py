@@ -1,0 +1,65 @@
+"""Mesh topology: which triangle backs face the inside of a closed solid.
+
+A connected, edge-manifold, consistently wound component with positive signed volume
+encloses a solid that its normals point away from; the back sides of its triangles see
+only that solid's inside, which no camera outside it can see, so they need no rays.
+"""
+import numpy as np
+
+
+def components(triangles, n_vertices):
+    """Connected component label of every triangle (shared vertex indices connect)."""
+    parent = np.arange(n_vertices)
+    a = triangles.reshape(-1)
+    b = np.roll(triangles, 1, axis=1).reshape(-1)
+    while True:
+        pa, pb = parent[a], parent[b]
+        lo, hi = np.minimum(pa, pb), np.maximum(pa, pb)
+        diff = lo != hi
+        if not diff.any():
+            break
+        np.minimum.at(parent, hi[diff], lo[diff])
+        while True:  # pointer jumping: flatten the trees
+            pp = parent[parent]
+            if np.array_equal(pp, parent):
+                break
+            parent = pp
+    return parent[triangles[:, 0]]
+
+
+def interior_backs(scene):
+    """Boolean per triangle: its back side faces the inside of a closed solid."""
+    tris = scene.triangles
+    valid = scene.valid
+    out = np.zeros(len(tris), bool)
+    idx = np.flatnonzero(valid)
+    if len(idx) == 0:
+        return out
+    t = tris[idx]
+    comp = components(t, len(scene.vertices))
+    # directed edges; a closed, consistently wound component has each edge exactly once
+    # in each direction
+    src = t.reshape(-1)
+    dst = np.roll(t, -1, axis=1).reshape(-1)
+    ecomp = np.repeat(comp, 3)
+    V = np.int64(len(scene.vertices))
+    fwd = src * V + dst
+    rev = dst * V + src
+    order = np.argsort(fwd)
+    fs = fwd[order]
+    dup = np.zeros(len(fwd), bool)
+    dup[order[1:]] = fs[1:] == fs[:-1]
+    dup[order[:-1]] |= fs[1:] == fs[:-1]
+    pos = np.searchsorted(fs, rev)
+    pos = np.minimum(pos, len(fs) - 1)
+    has_rev = fs[pos] == rev
+    bad_edge = dup | ~has_rev
+    labels, inv = np.unique(comp, return_inverse=True)
+    bad = np.zeros(len(labels), bool)
+    np.logical_or.at(bad, inv[np.arange(len(fwd)) // 3], bad_edge)
+    p = scene.vertices[t]
+    vol6 = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2]))
+    volume = np.bincount(inv, weights=vol6, minlength=len(labels))
+    closed_out = ~bad & (volume > 0)
+    out[idx] = closed_out[inv]
+    return out

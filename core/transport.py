@@ -1,0 +1,326 @@
+"""Light transport that depends on geometry only: form factors and light visibility.
+
+Nothing here looks at albedo, emission values or light power (the emitters' sampling pdf
+uses emission, but any emission on those triangles stays unbiased), so a relight can
+re-solve from these arrays without casting a ray.
+
+Notation: a patch side s = 2 p + b (b = 0 front, 1 back) has normal (1 - 2 b) n_p.
+Incident light is kept as H = E / pi (what a Cycles DIFFUSE bake with no colour gives).
+"""
+import numpy as np
+
+from .rays import run_chunks
+from .sequences import ShiftedLattice
+from .topology import interior_backs
+
+CHUNK_RAYS = 1 << 17
+
+
+class Transport:
+    """Arrays, all for a fixed scene geometry and a fixed seed:
+    F_rows, F_cols, F_w   form factors side -> side as sparse triples (duplicates add up)
+    sky                   (S,) fraction of each side's hemisphere that sees the sky
+    light_side            (L, S) H per unit light power (white) at each side, shadowed
+    emit_rows, emit_tri, emit_w   H at side rows per unit emission of triangle emit_tri
+    corner_*              the same for corner points (light_corner, cemit_*), plus
+    interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
+    """
+
+
+def _sides_geometry(patches):
+    P = patches.count
+    n = np.repeat(patches.normal, 2, axis=0)
+    n[1::2] *= -1
+    c = patches.corners
+    t = c[:, 1] - c[:, 0]
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    b = np.cross(patches.normal, t)
+    return n, np.repeat(t, 2, axis=0), np.repeat(b, 2, axis=0)
+
+
+def _chunks_of(sides, rays_each):
+    per = max(1, CHUNK_RAYS // max(rays_each, 1))
+    return [sides[i:i + per] for i in range(0, len(sides), per)]
+
+
+class _Emitters:
+    """Emissive triangles, chosen by area x brightest channel, uniform within a triangle."""
+
+    def __init__(self, scene):
+        power = scene.area * scene.emission.max(axis=1) * scene.valid
+        self.tris = np.flatnonzero(power > 0)
+        self.prob = np.zeros(len(scene.triangles))
+        if len(self.tris):
+            q = power[self.tris] / power[self.tris].sum()
+            self.prob[self.tris] = q
+            self.cdf = np.cumsum(q)
+            self.cdf[-1] = 1.0
+        self.area_pdf = np.where(scene.area > 0, self.prob / np.maximum(scene.area, 1e-300), 0.0)
+
+    def __len__(self):
+        return len(self.tris)
+
+    def sample(self, scene, u):
+        k = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.tris) - 1)
+        tri = self.tris[k]
+        r1, r2 = u[:, 1], u[:, 2]
+        fold = r1 + r2 > 1
+        r1, r2 = np.where(fold, 1 - r1, r1), np.where(fold, 1 - r2, r2)
+        p = scene.vertices[scene.triangles[tri]]
+        y = p[:, 0] + r1[:, None] * (p[:, 1] - p[:, 0]) + r2[:, None] * (p[:, 2] - p[:, 0])
+        return tri, y
+
+
+def _emit_records(groups, tri, w, n_groups):
+    keep = w > 0
+    key = groups[keep] * np.int64(1 << 32) + tri[keep]
+    if key.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    uk, inv = np.unique(key, return_inverse=True)
+    ws = np.bincount(inv, weights=w[keep])
+    return uk >> 32, uk & ((1 << 32) - 1), ws
+
+
+def build(scene, patches, caster, settings, rng, tracker):
+    tr = Transport()
+    P = patches.count
+    S = 2 * P
+    N = int(settings.rays_per_patch)
+    M = int(settings.light_samples)
+    side_n, side_t, side_b = _sides_geometry(patches)
+    eps = caster.eps
+    interior = interior_backs(scene)
+    active = np.ones(S, bool)
+    active[1::2] = ~interior[patches.tri]
+    tr.active = active
+    emitters = _Emitters(scene)
+    tr.emitter_tris = emitters.tris
+    ray_count = [0]
+
+    gather_seq = ShiftedLattice(S, 4, rng)
+    light_seq = ShiftedLattice(S, 5, rng)
+
+    # ---- form factors: cosine-weighted gather rays from every active side ----
+    probe = min(N, max(16, N // 16))
+
+    def gather(task):
+        sides, m0, m1 = task
+        k = m1 - m0
+        s = np.repeat(sides, k)
+        m = np.tile(np.arange(m0, m1), len(sides))
+        u = gather_seq(s, m)
+        p = s >> 1
+        x = patches.points(p, u[:, 0], u[:, 1])
+        r = np.sqrt(u[:, 2])
+        phi = 2 * np.pi * u[:, 3]
+        cos_o = np.sqrt(1 - u[:, 2])
+        n = side_n[s]
+        d = (r * np.cos(phi))[:, None] * side_t[s] + (r * np.sin(phi))[:, None] * side_b[s] + cos_o[:, None] * n
+        tri, hu, hv, dist = caster.intersect(x + eps * n, d)
+        hit = tri >= 0
+        sky = np.bincount(np.searchsorted(sides, s[~hit]), minlength=len(sides))
+        th = tri[hit]
+        dst_p = patches.locate(th, hu[hit].astype(np.float64), hv[hit].astype(np.float64))
+        facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
+        dst = 2 * dst_p + (facing > 0)
+        src = s[hit]
+        key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
+        uk, cnt = np.unique(key, return_counts=True)
+        rows = sides[uk // S]
+        cols = uk % S
+        # emitter hits, weighted by the balance heuristic against the light samples
+        e_rows = e_tri = e_w = None
+        if len(emitters):
+            on = emitters.prob[th] > 0
+            if on.any():
+                t2 = th[on]
+                dd = dist[hit][on].astype(np.float64)
+                cos_e = np.abs(facing[on])
+                pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
+                pb = cos_o[hit][on] / np.pi
+                w = pb / (N * pb + M * pl)
+                e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
+        return rows, cols, cnt, sky, e_rows, e_tri, e_w
+
+    sides_all = np.flatnonzero(active)
+    tasks = [(c, 0, probe) for c in _chunks_of(sides_all, probe)]
+    res_probe = run_chunks(tasks, gather, settings.threads, tracker, "form factors",
+                           weight_of=lambda t: len(t[0]) * (t[2] - t[1]))
+    hits_probe = np.zeros(S, np.int64)
+    sky_count = np.zeros(S)
+    for (sides, _, _), r in zip(tasks, res_probe):
+        hits_probe[sides] += probe - r[3]
+        sky_count[sides] += r[3]
+    ray_count[0] += len(sides_all) * probe
+    # sides whose probes all escaped see (almost) only the sky: their probes are their estimate
+    rest = sides_all[hits_probe[sides_all] > 0] if N > probe else np.zeros(0, np.int64)
+    rays_used = np.zeros(S)
+    rays_used[sides_all] = probe
+    rays_used[rest] = N
+    tasks2 = [(c, probe, N) for c in _chunks_of(rest, N - probe)]
+    res_rest = run_chunks(tasks2, gather, settings.threads, tracker, "form factors",
+                          weight_of=lambda t: len(t[0]) * (t[2] - t[1])) if tasks2 else []
+    for (sides, m0, m1), r in zip(tasks2, res_rest):
+        sky_count[sides] += r[3]
+    ray_count[0] += len(rest) * (N - probe)
+    results = res_probe + res_rest
+    rows = np.concatenate([r[0] for r in results]) if results else np.zeros(0, np.int64)
+    cols = np.concatenate([r[1] for r in results]) if results else np.zeros(0, np.int64)
+    cnt = np.concatenate([r[2] for r in results]) if results else np.zeros(0)
+    tr.F_rows = rows.astype(np.int64)
+    tr.F_cols = cols.astype(np.int64)
+    tr.F_w = (cnt / np.maximum(rays_used[rows], 1)).astype(np.float64)
+    tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
+    eparts = [r[4:] for r in results if r[4] is not None]
+    tr.rays_used = rays_used
+    tracker.check("form factors")
+
+    # ---- direct light at points spread over each side ----
+    def side_points(groups, m):
+        u = light_seq(groups, m)
+        x = patches.points(groups >> 1, u[:, 0], u[:, 1])
+        return x, side_n[groups], u[:, 2:]
+
+    light_side, (er, et, ew), nrays = direct(scene, caster, emitters, sides_all, S, M, side_points,
+                                             rays_used, M, settings, tracker, "direct light")
+    ray_count[0] += nrays
+    tr.light_side = light_side
+    allr = [er] + [e[0] for e in eparts]
+    allt = [et] + [e[1] for e in eparts]
+    allw = [ew] + [e[2] for e in eparts]
+    tr.emit_rows = np.concatenate(allr)
+    tr.emit_tri = np.concatenate(allt)
+    tr.emit_w = np.concatenate(allw)
+
+    # ---- corners: direct light point-sampled where the corner sits, indirect interpolated ----
+    corner_geometry(tr, scene, patches, settings)
+    Mc = int(settings.corner_samples)
+    cseq = ShiftedLattice(len(tr.cpoint), 3, rng)
+
+    def corner_points(groups, m):
+        return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], cseq(groups, m)
+
+    light_c, (cr, ct, cw), nrays = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
+                                          len(tr.cpoint), Mc, corner_points, None, Mc, settings,
+                                          tracker, "corners")
+    ray_count[0] += nrays
+    tr.light_corner = light_c
+    tr.cemit_rows, tr.cemit_tri, tr.cemit_w = cr, ct, cw
+    tr.ray_count = ray_count[0]
+    return tr
+
+
+def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, M_total,
+           settings, tracker, stage):
+    """H per unit power of each light object, and emitter records, averaged over M samples
+    per group. rays_used (per group) enables the balance heuristic against gather rays."""
+    lights = scene.lights
+    L = len(lights)
+    eps = caster.eps
+    n_src = L + (1 if len(emitters) else 0)
+    out = np.zeros((L, n_groups))
+    if n_src == 0 or len(groups_all) == 0:
+        z = np.zeros(0, np.int64)
+        return out, (z, z, np.zeros(0)), 0
+
+    def work(groups):
+        g = np.repeat(groups, M)
+        m = np.tile(np.arange(M), len(groups))
+        x, n, u = points(g, m)
+        origin = x + eps * n
+        per_light = []
+        rays = 0
+        for light in lights:
+            val, tgt, dirs, dist = light.sample(x, n, u[:, :2])
+            live = val > 0
+            if live.any():
+                reach = dist[live] - 2 * eps if tgt is not None else np.full(live.sum(), np.inf)
+                vis = caster.visible(origin[live], dirs[live], np.maximum(reach, 0))
+                rays += int(live.sum())
+                val = val.copy()
+                val[np.flatnonzero(live)[~vis]] = 0
+            per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
+        rec = None
+        if len(emitters):
+            tri, y = emitters.sample(scene, u[:, -3:] if u.shape[1] >= 3 else u)
+            d = y - x
+            dist = np.linalg.norm(d, axis=1)
+            dirs = d / np.maximum(dist, 1e-30)[:, None]
+            cos_x = np.einsum("ij,ij->i", n, dirs)
+            cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
+            pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
+            pb = np.maximum(cos_x, 0) / np.pi
+            nb = rays_used[g] if rays_used is not None else 0.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                w = np.where((pb > 0) & (cos_e > 1e-12), pb / (nb * pb + M * pl), 0.0)
+            live = w > 0
+            if live.any():
+                vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - 2 * eps, 0))
+                rays += int(live.sum())
+                w[np.flatnonzero(live)[~vis]] = 0
+            rec = _emit_records(g, tri, w, n_groups)
+        return per_light, rec, rays
+
+    chunks = _chunks_of(groups_all, M * n_src)
+    res = run_chunks(chunks, work, settings.threads, tracker, stage, weight_of=len)
+    rays = 0
+    recs = []
+    for groups, (per_light, rec, r) in zip(chunks, res):
+        for l in range(L):
+            out[l, groups] = per_light[l]
+        if rec is not None:
+            recs.append(rec)
+        rays += r
+    if recs:
+        er = np.concatenate([r[0] for r in recs])
+        et = np.concatenate([r[1] for r in recs])
+        ew = np.concatenate([r[2] for r in recs])
+    else:
+        er = et = np.zeros(0, np.int64)
+        ew = np.zeros(0)
+    return out, (er, et, ew), rays
+
+
+def corner_geometry(tr, scene, patches, settings):
+    """Unique corner points (vertex, plane) and the sides whose indirect light they average.
+
+    A corner averages the corner patches of all triangles around its vertex whose normal is
+    within hard_edge_degrees of its own (either side, to allow flipped winding): lighting
+    stays continuous across smooth surfaces and material borders, and breaks at hard edges."""
+    tris = scene.triangles
+    valid = np.flatnonzero(scene.valid)
+    T = len(tris)
+    ct = np.repeat(valid, 3)
+    ck = np.tile(np.arange(3), len(valid))
+    cv = tris[ct, ck]
+    cn = scene.normal[ct]
+    # corners at one vertex on one plane share one sample point
+    q = np.round(cn * 1e4).astype(np.int64)
+    key = np.stack([cv, q[:, 0], q[:, 1], q[:, 2]], 1)
+    ukey, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    tr.corner_of = np.full((T, 3), -1, np.int64)
+    tr.corner_of[ct, ck] = inv
+    tr.cpoint = scene.vertices[cv[first]]
+    tr.cnormal = cn[first]
+    tr.cvertex = cv[first]
+    # pairs (unique corner, triangle corner) at the same vertex
+    order = np.argsort(cv, kind="stable")
+    sv = cv[order]
+    starts = np.searchsorted(sv, tr.cvertex, side="left")
+    ends = np.searchsorted(sv, tr.cvertex, side="right")
+    size = ends - starts
+    rows = np.repeat(np.arange(len(tr.cvertex)), size)
+    offs = np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
+    other = order[np.repeat(starts, size) + offs]
+    cosang = np.einsum("ij,ij->i", tr.cnormal[rows], cn[other])
+    lim = np.cos(np.radians(settings.hard_edge_degrees))
+    keep = np.abs(cosang) >= lim
+    rows, other, cosang = rows[keep], other[keep], cosang[keep]
+    patch = patches.corner_patch[ct[other], ck[other]]
+    side = 2 * patch + (cosang < 0)
+    w = patches.area[patch] * (tr.active[side])
+    tot = np.bincount(rows, weights=w, minlength=len(tr.cvertex))
+    tr.interp_rows = rows
+    tr.interp_cols = side
+    tr.interp_w = w / np.maximum(tot[rows], 1e-300)
