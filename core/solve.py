@@ -1,10 +1,12 @@
-"""The radiosity solve: with R the reflected radiance of every patch side,
+"""The radiosity solve (B = E + rho F B), split as a renderer splits it:
 
-    R = rho * (D + F (R + Le_g) + F_sky * L_sky)                       (B = E + rho F B)
+    H = D + I             incident light E/pi at each patch side
+    I = c + F (rho I)     indirect part, solved by Jacobi iteration
 
-D is the light arriving straight from light objects and sampled emitters (next-event
-estimation); Le_g is the emission of triangles outside the sampled set, which reaches the
-other patches through F. Jacobi iteration from R = 0 is the Neumann series of the bounces.
+D is the light straight from light objects and emitters (next-event estimation, balanced
+against gather rays that hit emitters). c is what reaches a side after exactly one bounce
+(plus the sky), gathered with each hit point's own direct light. The reflected radiance is
+R = rho H and the outgoing L = Le + R.
 """
 import numpy as np
 
@@ -29,22 +31,39 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
     Le_g = emission[tri_of_side] * (~in_nee[tri_of_side])[:, None]
-    fixed = D + tr.sky[:, None] * scene.sky[None, :]
+    # c: indirect light every side receives before any further bounce: the sky, emitters
+    # outside the sampled set, and the first bounce off the gather rays' hit points, each hit
+    # with its own direct light (a patch half over a lamp would otherwise leak its mean)
+    c = tr.sky[:, None] * scene.sky[None, :]
     if np.any(Le_g > 0):
-        fixed = fixed + spmv(tr.F_rows, tr.F_cols, tr.F_w, Le_g, S)
-    b = rho * fixed
-    R = b.copy()
-    residual = 0.0 if not np.any(b) else 1.0
+        c = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, Le_g, S)
+    L = len(scene.lights)
+    if len(tr.X_w):
+        rho_hit = albedo[patches.tri[tr.F_cols[tr.X_entry] >> 1]]
+        is_light = tr.X_src < L
+        amount = np.zeros((len(tr.X_w), 3))
+        if is_light.any():
+            scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
+            amount[is_light] = scales[tr.X_src[is_light]]
+        amount[~is_light] = emission[tr.X_src[~is_light] - L]
+        x = tr.X_w[:, None] * rho_hit * amount
+        rows = tr.F_rows[tr.X_entry]
+        c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
+    c = c * tr.active[:, None]
+    # I = c + F (rho I): Jacobi from I = c, i.e. the Neumann series of the later bounces
+    I = c.copy()
+    residual = 0.0 if not np.any(c) else 1.0
     it = 0
-    weight = area_side[:, None]
+    weight = (area_side[:, None] * rho)
     while residual > tolerance and it < max_iterations:
-        new = b + rho * spmv(tr.F_rows, tr.F_cols, tr.F_w, R, S)
+        new = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, rho * I, S)
         denom = float(np.sum(weight * np.abs(new)))
-        residual = float(np.sum(weight * np.abs(new - R))) / denom if denom > 0 else 0.0
-        R = new
+        residual = float(np.sum(weight * np.abs(new - I))) / denom if denom > 0 else 0.0
+        I = new
         it += 1
         if tracker is not None:
             tracker.update("solve", min(1.0, np.log(max(residual, 1e-300)) / np.log(tolerance)))
             tracker.check("solve")
-    H = fixed + spmv(tr.F_rows, tr.F_cols, tr.F_w, R, S)
+    H = D + I
+    R = rho * H
     return R, H, D, it, residual

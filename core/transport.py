@@ -71,6 +71,78 @@ class _Emitters:
         return tri, y
 
 
+class _Sources:
+    """Every light object plus the emissive triangles as one source, for one-sample
+    next-event estimation: a source is picked in proportion to a rough estimate of its power."""
+
+    def __init__(self, scene, emitters):
+        self.scene, self.emitters = scene, emitters
+        L = len(scene.lights)
+        est = []
+        for light in scene.lights:
+            if hasattr(light, "strength"):
+                est.append(light.strength * scene.total_area / 4)
+            else:
+                est.append(light.power)
+        if len(emitters):
+            e = scene.emission.max(1) * scene.area
+            est.append(2 * np.pi * e.sum())
+        est = np.asarray(est, float) * np.array([1.0] * len(est))
+        if len(est):
+            colour = [max(l.color.max(), 1e-6) for l in scene.lights] + ([1.0] if len(emitters) else [])
+            est = est * np.asarray(colour)
+            floor = 0.05 * est.mean() if est.mean() > 0 else 1.0
+            est = np.maximum(est, floor)
+            self.prob = est / est.sum()
+            self.cdf = np.cumsum(self.prob)
+            self.cdf[-1] = 1.0
+        self.L = L
+
+    def sample_one(self, caster, x, n, u):
+        """(source index, weighted value) for one sample per point; value is H per unit of
+        the source's power (lights) or emission (source L + triangle), already divided by
+        the selection probability and shadowed."""
+        m = len(x)
+        src = np.zeros(m, np.int64)
+        val = np.zeros(m)
+        if not hasattr(self, "prob") or m == 0:
+            return src, val
+        pick = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.prob) - 1)
+        uu = u[:, 1:]
+        eps = caster.eps
+        origin = x + eps * n
+        reach = np.zeros(m)
+        dirs = np.zeros((m, 3))
+        for k in range(len(self.prob)):
+            sel = np.flatnonzero(pick == k)
+            if len(sel) == 0:
+                continue
+            if k < self.L:
+                g, tgt, dr, dist = self.scene.lights[k].sample(x[sel], n[sel], uu[sel, :2])
+                src[sel] = k
+                val[sel] = g / self.prob[k]
+                reach[sel] = dist - 2 * eps if tgt is not None else np.inf
+            else:
+                tri, y = self.emitters.sample(self.scene, uu[sel])
+                dv = y - x[sel]
+                dist = np.linalg.norm(dv, axis=1)
+                dr = dv / np.maximum(dist, 1e-30)[:, None]
+                cos_x = np.maximum(np.einsum("ij,ij->i", n[sel], dr), 0)
+                cos_e = np.abs(np.einsum("ij,ij->i", self.scene.normal[tri], dr))
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    g = np.where(cos_x > 0, cos_x * cos_e / (np.pi * np.maximum(dist * dist, 1e-30)
+                                                            * self.emitters.area_pdf[tri]), 0.0)
+                src[sel] = self.L + tri
+                val[sel] = g / self.prob[k]
+                reach[sel] = dist * (1 - 1e-4) - 2 * eps
+            dirs[sel] = dr
+        live = np.flatnonzero(val > 0)
+        if len(live):
+            vis = caster.visible(origin[live], dirs[live], np.maximum(reach[live], 0))
+            val[live[~vis]] = 0
+        return src, val
+
+
 def _emit_records(groups, tri, w, n_groups):
     keep = w > 0
     key = groups[keep] * np.int64(1 << 32) + tri[keep]
@@ -97,7 +169,9 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.emitter_tris = emitters.tris
     ray_count = [0]
 
-    gather_seq = ShiftedLattice(S, 4, rng)
+    gather_seq = ShiftedLattice(S, 8, rng)
+    sources = _Sources(scene, emitters)
+    T = len(scene.triangles)
     light_seq = ShiftedLattice(S, 5, rng)
 
     # ---- form factors: cosine-weighted gather rays from every active side ----
@@ -125,9 +199,20 @@ def build(scene, patches, caster, settings, rng, tracker):
         dst = 2 * dst_p + (facing > 0)
         src = s[hit]
         key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
-        uk, cnt = np.unique(key, return_counts=True)
+        uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
         rows = sides[uk // S]
         cols = uk % S
+        # next-event estimation at every hit point: the first bounce then sees each point's
+        # own direct light, not its patch's mean (a patch half over a lamp would leak light)
+        y_hit = (x + eps * n)[hit] + d[hit] * dist[hit, None].astype(np.float64)
+        ny = -np.sign(facing)[:, None] * scene.normal[th]
+        nee_src, val = sources.sample_one(caster, y_hit, ny, u[hit, 4:8])
+        live = val > 0
+        x_key = inv[live].astype(np.int64) * np.int64(len(scene.lights) + T) + nee_src[live]
+        xk, xinv = np.unique(x_key, return_inverse=True)
+        x_w = np.bincount(xinv, weights=val[live]) / N
+        x_entry = xk // (len(scene.lights) + T)
+        x_src = xk % (len(scene.lights) + T)
         # emitter hits, weighted by the balance heuristic against the light samples
         e_rows = e_tri = e_w = None
         if len(emitters):
@@ -140,7 +225,7 @@ def build(scene, patches, caster, settings, rng, tracker):
                 pb = cos_o[hit][on] / np.pi
                 w = pb / (N * pb + M * pl)
                 e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
-        return rows, cols, cnt, sky, e_rows, e_tri, e_w
+        return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w
 
     sides_all = np.flatnonzero(active)
     tasks = [(c, 0, probe) for c in _chunks_of(sides_all, probe)]
@@ -170,8 +255,13 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.F_rows = rows.astype(np.int64)
     tr.F_cols = cols.astype(np.int64)
     tr.F_w = (cnt / np.maximum(rays_used[rows], 1)).astype(np.float64)
+    # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
+    offsets = np.concatenate([[0], np.cumsum([len(r[0]) for r in results])[:-1]]).astype(np.int64)
+    tr.X_entry = np.concatenate([r[7] + o for r, o in zip(results, offsets)]) if results else np.zeros(0, np.int64)
+    tr.X_src = np.concatenate([r[8] for r in results]) if results else np.zeros(0, np.int64)
+    tr.X_w = np.concatenate([r[9] for r in results]) if results else np.zeros(0)
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    eparts = [r[4:] for r in results if r[4] is not None]
+    eparts = [r[4:7] for r in results if r[4] is not None]
     tr.rays_used = rays_used
     tracker.check("form factors")
 

@@ -1,0 +1,115 @@
+"""Converged Cycles references for triangle scenes, through the bpy module.
+
+Patch means come from an image bake: every patch gets its own square cell in a UV atlas,
+mapped affinely, so the texels inside a cell are evenly spread over the patch and their
+mean is the patch's mean radiance. Settings follow GUIDE section 1 (bounces 128, no clamp,
+no light threshold, no denoising, a black world unless a sky is asked for).
+"""
+import numpy as np
+
+
+def converged_cycles(scene, samples):
+    c = scene.cycles
+    scene.render.engine = "CYCLES"
+    c.device = "CPU"
+    c.samples = samples
+    c.use_denoising = False
+    c.use_adaptive_sampling = False
+    c.max_bounces = c.diffuse_bounces = 128
+    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
+    c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
+    c.light_sampling_threshold = 0.0
+    c.caustics_reflective = c.caustics_refractive = False
+    scene.render.threads_mode = "FIXED"
+    scene.render.threads = 2
+
+
+def make_world(bpy, sky):
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes.get("Background")
+    bg.inputs["Color"].default_value = (*[float(x) for x in sky], 1.0)
+    bg.inputs["Strength"].default_value = 1.0
+    return world
+
+
+def material(bpy, name, albedo, emission):
+    m = bpy.data.materials.new(name)
+    m.use_nodes = True
+    nt = m.node_tree
+    nt.nodes.clear()
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    diff = nt.nodes.new("ShaderNodeBsdfDiffuse")
+    diff.inputs["Color"].default_value = (*albedo, 1.0)
+    diff.inputs["Roughness"].default_value = 0.0
+    strength = float(max(emission))
+    if strength > 0:
+        em = nt.nodes.new("ShaderNodeEmission")
+        em.inputs["Color"].default_value = (*[e / strength for e in emission], 1.0)
+        em.inputs["Strength"].default_value = strength
+        add = nt.nodes.new("ShaderNodeAddShader")
+        nt.links.new(diff.outputs[0], add.inputs[0])
+        nt.links.new(em.outputs[0], add.inputs[1])
+        nt.links.new(add.outputs[0], out.inputs["Surface"])
+    else:
+        nt.links.new(diff.outputs[0], out.inputs["Surface"])
+    return m
+
+
+def patch_reference(corners, albedo, emission, lights_fn=None, sky=(0, 0, 0), samples=1024,
+                    cell=8, bake_type="COMBINED"):
+    """Mean Cycles bake value over each patch (front side). corners (P,3,3); albedo and
+    emission (P,3). lights_fn(bpy, scene) may add light objects. Returns (P, 3)."""
+    import bpy
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    converged_cycles(scene, samples)
+    scene.world = make_world(bpy, sky)
+    P = len(corners)
+    grid = int(np.ceil(np.sqrt(P)))
+    res = grid * cell
+    mesh = bpy.data.meshes.new("ref")
+    mesh.from_pydata(corners.reshape(-1, 3).tolist(), [], np.arange(3 * P).reshape(P, 3).tolist())
+    uv = mesh.uv_layers.new(name="UVMap")
+    cx, cy = (np.arange(P) % grid) * cell, (np.arange(P) // grid) * cell
+    m, L = 0.5, cell - 1.5
+    loc = np.stack([np.stack([cx + m, cy + m], 1), np.stack([cx + m + L, cy + m], 1),
+                    np.stack([cx + m, cy + m + L], 1)], 1) / res
+    uv.data.foreach_set("uv", loc.reshape(-1).astype(np.float32))
+    # one material per distinct (albedo, emission)
+    key = np.concatenate([albedo, emission], 1)
+    ukey, inv = np.unique(np.round(key, 9), axis=0, return_inverse=True)
+    image = bpy.data.images.new("bake", res, res, float_buffer=True, alpha=False)
+    for k, row in enumerate(ukey):
+        mat = material(bpy, f"m{k}", tuple(row[:3]), tuple(row[3:]))
+        tex = mat.node_tree.nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        mat.node_tree.nodes.active = tex
+        mesh.materials.append(mat)
+    mesh.polygons.foreach_set("material_index", inv.reshape(-1).astype(np.int32))
+    mesh.update()
+    ob = bpy.data.objects.new("ref", mesh)
+    scene.collection.objects.link(ob)
+    if lights_fn is not None:
+        lights_fn(bpy, scene)
+    bpy.context.view_layer.objects.active = ob
+    ob.select_set(True)
+    scene.render.bake.margin = 0
+    if bake_type == "DIFFUSE":
+        scene.render.bake.use_pass_direct = scene.render.bake.use_pass_indirect = True
+        scene.render.bake.use_pass_color = False
+    bpy.ops.object.bake(type=bake_type, target="IMAGE_TEXTURES", use_clear=True, margin=0)
+    px = np.empty(res * res * 4, np.float32)
+    image.pixels.foreach_get(px)
+    px = px.reshape(res, res, 4)[..., :3]  # rows from the bottom, like UV v
+    # texel centres strictly inside each cell's triangle
+    i = np.arange(cell) + 0.5
+    X, Y = np.meshgrid(i, i)
+    a, b = (X - m) / L, (Y - m) / L
+    d = 0.6 / L
+    inside = (a > d) & (b > d) & (a + b < 1 - d)
+    xs, ys = X[inside] - 0.5, Y[inside] - 0.5
+    out = np.empty((P, 3))
+    for p in range(P):
+        out[p] = px[(cy[p] + ys).astype(int), (cx[p] + xs).astype(int)].mean(0)
+    return out
