@@ -31,7 +31,7 @@ class BakeSettings:
         if bad:
             raise TypeError(f"unknown bake setting(s): {', '.join(sorted(bad))}")
         given = {k: v for k, v in overrides.items() if v is not None}
-        s = replace(cls(), **QUALITY_PRESETS[quality], **given)
+        s = replace(cls(), **{**QUALITY_PRESETS[quality], **given})
         s.check()
         return s
 

@@ -49,6 +49,9 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
         x = tr.X_w[:, None] * rho_hit * amount
         rows = tr.F_rows[tr.X_entry]
         c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
+    # evenly lit hit patches pass on their mean direct light
+    even_D = D * (~tr.uneven)[:, None]
+    c = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, albedo[tri_of_side] * even_D, S)
     c = c * tr.active[:, None]
     # I = c + F (rho I): Jacobi from I = c, i.e. the Neumann series of the later bounces
     I = c.copy()

@@ -14,6 +14,10 @@ from .sequences import ShiftedLattice
 from .topology import interior_backs
 
 CHUNK_RAYS = 1 << 17
+# a light or emitter closer than this many patch radii makes the patch's direct light uneven
+NEAR_RADII = 4.0
+# emitter triangles tested for nearness, brightest first
+NEAR_EMITTERS = 512
 
 
 class Transport:
@@ -129,11 +133,13 @@ class _Sources:
                 dr = dv / np.maximum(dist, 1e-30)[:, None]
                 cos_x = np.maximum(np.einsum("ij,ij->i", n[sel], dr), 0)
                 cos_e = np.abs(np.einsum("ij,ij->i", self.scene.normal[tri], dr))
+                # balanced against one cosine-sampled continuation ray from the same point
+                pl = self.prob[k] * self.emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
+                pb = cos_x / np.pi
                 with np.errstate(divide="ignore", invalid="ignore"):
-                    g = np.where(cos_x > 0, cos_x * cos_e / (np.pi * np.maximum(dist * dist, 1e-30)
-                                                            * self.emitters.area_pdf[tri]), 0.0)
+                    g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), 0.0)
                 src[sel] = self.L + tri
-                val[sel] = g / self.prob[k]
+                val[sel] = g
                 reach[sel] = dist * (1 - 1e-4) - 2 * eps
             dirs[sel] = dr
         live = np.flatnonzero(val > 0)
@@ -141,6 +147,84 @@ class _Sources:
             vis = caster.visible(origin[live], dirs[live], np.maximum(reach[live], 0))
             val[live[~vis]] = 0
         return src, val
+
+    def continuation(self, caster, x, n, u):
+        """One cosine-sampled ray per point: (triangle, weight) where it reaches a sampled
+        emitter, weighted by the balance heuristic against sample_one's emitter sample."""
+        if not len(self.emitters):
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+        t, b = _tangents(n)
+        r = np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        cz = np.sqrt(1 - u[:, 0])
+        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+        tri, _, _, dist = caster.intersect(x + caster.eps * n, d)
+        ok = np.flatnonzero(tri >= 0)
+        ok = ok[self.emitters.prob[tri[ok]] > 0]
+        tri_h = tri[ok]
+        dd = dist[ok].astype(np.float64)
+        cos_e = np.abs(np.einsum("ij,ij->i", d[ok], self.scene.normal[tri_h]))
+        pl = self.prob[self.L] * self.emitters.area_pdf[tri_h] * dd * dd / np.maximum(cos_e, 1e-12)
+        pb = cz[ok] / np.pi
+        return ok, pb / (pb + pl), tri_h
+
+
+def _tangents(n):
+    a = np.where(np.abs(n[:, :1]) > 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    t = np.cross(n, a)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return t, np.cross(n, t)
+
+
+def _point_triangle_distance(x, a, b, c):
+    """Distance from points x (N,3) to one triangle (a, b, c), by clamping to its plane and edges."""
+    def seg(p, q):
+        d = q - p
+        t = np.clip(((x - p) @ d) / max(d @ d, 1e-300), 0, 1)
+        return np.linalg.norm(x - (p + t[:, None] * d), axis=1)
+    n = np.cross(b - a, c - a)
+    nn = np.linalg.norm(n)
+    if nn == 0:
+        return np.minimum(seg(a, b), seg(b, c))
+    n = n / nn
+    h = (x - a) @ n
+    proj = x - h[:, None] * n
+    inside = np.ones(len(x), bool)
+    for p, q in ((a, b), (b, c), (c, a)):
+        inside &= (np.cross(q - p, proj - p) @ n) >= 0
+    edge = np.minimum(np.minimum(seg(a, b), seg(b, c)), seg(c, a))
+    return np.where(inside, np.abs(h), edge)
+
+
+def _near_sources(scene, patches, emitters):
+    """Patches with a light or emitter so close that their direct light varies strongly
+    across them: their hit points get samples of their own in the gather."""
+    centre = patches.corners.mean(1)
+    radius = np.linalg.norm(patches.corners - centre[:, None], axis=2).max(1)
+    near = np.zeros(patches.count, bool)
+    for light in scene.lights:
+        pos = getattr(light, "position", None)
+        if pos is None:
+            pos = getattr(light, "center", None)
+        if pos is None:
+            continue
+        extra = 0.0
+        if hasattr(light, "u_axis"):
+            extra = 0.5 * (np.linalg.norm(light.u_axis) + np.linalg.norm(light.v_axis))
+        near |= np.linalg.norm(centre - pos, axis=1) - extra < NEAR_RADII * radius
+    if len(emitters):
+        power = emitters.prob[emitters.tris]
+        top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
+        V, T = scene.vertices, scene.triangles
+        for t in top:
+            a, b, c = V[T[t]]
+            d = _point_triangle_distance(centre, a, b, c)
+            # what leaks is a bright part of a patch hidden behind an emitter facing it; an
+            # emitter in the patch's own plane cannot light it, one across a corner hides nothing
+            facing = np.abs(patches.normal @ scene.normal[t]) > 0.5
+            off_plane = np.abs((centre - a) @ scene.normal[t]) > 1e-3 * radius
+            near |= (d < NEAR_RADII * radius) & facing & off_plane
+    return near
 
 
 def _emit_records(groups, tri, w, n_groups):
@@ -169,10 +253,24 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.emitter_tris = emitters.tris
     ray_count = [0]
 
-    gather_seq = ShiftedLattice(S, 8, rng)
+    gather_seq = ShiftedLattice(S, 10, rng)
     sources = _Sources(scene, emitters)
     T = len(scene.triangles)
     light_seq = ShiftedLattice(S, 5, rng)
+
+    # ---- direct light at points spread over each side ----
+    def side_points(groups, m):
+        u = light_seq(groups, m)
+        x = patches.points(groups >> 1, u[:, 0], u[:, 1])
+        return x, side_n[groups], u[:, 2:]
+
+    sides_all = np.flatnonzero(active)
+    light_side, (er, et, ew), nrays, uneven = direct(scene, caster, emitters, sides_all, S, M, side_points,
+                                                     np.full(S, float(N)), M, settings, tracker, "direct light")
+    ray_count[0] += nrays
+    tr.light_side = light_side
+    uneven = tr.uneven = uneven | np.repeat(_near_sources(scene, patches, emitters), 2)
+
 
     # ---- form factors: cosine-weighted gather rays from every active side ----
     probe = min(N, max(16, N // 16))
@@ -204,13 +302,24 @@ def build(scene, patches, caster, settings, rng, tracker):
         cols = uk % S
         # next-event estimation at every hit point: the first bounce then sees each point's
         # own direct light, not its patch's mean (a patch half over a lamp would leak light)
-        y_hit = (x + eps * n)[hit] + d[hit] * dist[hit, None].astype(np.float64)
-        ny = -np.sign(facing)[:, None] * scene.normal[th]
-        nee_src, val = sources.sample_one(caster, y_hit, ny, u[hit, 4:8])
+        # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
+        sel = np.flatnonzero(uneven[dst])
+        extra = 0
+        y_hit = (x + eps * n)[hit][sel] + d[hit][sel] * dist[hit][sel, None].astype(np.float64)
+        ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+        nee_src, val = sources.sample_one(caster, y_hit, ny, u[hit][sel, 4:8])
+        extra += int(np.count_nonzero(val))
         live = val > 0
-        x_key = inv[live].astype(np.int64) * np.int64(len(scene.lights) + T) + nee_src[live]
+        ent, srcs, vals = inv[sel][live], nee_src[live], val[live]
+        if len(emitters) and len(sel):
+            k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u[hit][sel, 8:10])
+            extra += len(sel)
+            ent = np.concatenate([ent, inv[sel][k_ok]])
+            srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
+            vals = np.concatenate([vals, w_ok])
+        x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
         xk, xinv = np.unique(x_key, return_inverse=True)
-        x_w = np.bincount(xinv, weights=val[live]) / N
+        x_w = np.bincount(xinv, weights=vals) / N
         x_entry = xk // (len(scene.lights) + T)
         x_src = xk % (len(scene.lights) + T)
         # emitter hits, weighted by the balance heuristic against the light samples
@@ -225,9 +334,8 @@ def build(scene, patches, caster, settings, rng, tracker):
                 pb = cos_o[hit][on] / np.pi
                 w = pb / (N * pb + M * pl)
                 e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
-        return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w
+        return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
 
-    sides_all = np.flatnonzero(active)
     tasks = [(c, 0, probe) for c in _chunks_of(sides_all, probe)]
     res_probe = run_chunks(tasks, gather, settings.threads, tracker, "form factors",
                            weight_of=lambda t: len(t[0]) * (t[2] - t[1]))
@@ -263,24 +371,15 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
     eparts = [r[4:7] for r in results if r[4] is not None]
     tr.rays_used = rays_used
+    ray_count[0] += sum(r[10] for r in results)
     tracker.check("form factors")
-
-    # ---- direct light at points spread over each side ----
-    def side_points(groups, m):
-        u = light_seq(groups, m)
-        x = patches.points(groups >> 1, u[:, 0], u[:, 1])
-        return x, side_n[groups], u[:, 2:]
-
-    light_side, (er, et, ew), nrays = direct(scene, caster, emitters, sides_all, S, M, side_points,
-                                             rays_used, M, settings, tracker, "direct light")
-    ray_count[0] += nrays
-    tr.light_side = light_side
     allr = [er] + [e[0] for e in eparts]
     allt = [et] + [e[1] for e in eparts]
     allw = [ew] + [e[2] for e in eparts]
     tr.emit_rows = np.concatenate(allr)
     tr.emit_tri = np.concatenate(allt)
     tr.emit_w = np.concatenate(allw)
+
 
     # ---- corners: direct light point-sampled where the corner sits, indirect interpolated ----
     corner_geometry(tr, scene, patches, settings)
@@ -290,7 +389,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     def corner_points(groups, m):
         return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], cseq(groups, m)
 
-    light_c, (cr, ct, cw), nrays = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
+    light_c, (cr, ct, cw), nrays, _ = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
                                           len(tr.cpoint), Mc, corner_points, None, Mc, settings,
                                           tracker, "corners")
     ray_count[0] += nrays
@@ -311,7 +410,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
     out = np.zeros((L, n_groups))
     if n_src == 0 or len(groups_all) == 0:
         z = np.zeros(0, np.int64)
-        return out, (z, z, np.zeros(0)), 0
+        return out, (z, z, np.zeros(0)), 0, np.zeros(n_groups, bool)
 
     def work(groups):
         g = np.repeat(groups, M)
@@ -320,6 +419,8 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         origin = x + eps * n
         per_light = []
         rays = 0
+        blocked = np.zeros(len(g), bool)
+        lit = np.zeros(len(g), bool)
         for light in lights:
             val, tgt, dirs, dist = light.sample(x, n, u[:, :2])
             live = val > 0
@@ -329,6 +430,8 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                 rays += int(live.sum())
                 val = val.copy()
                 val[np.flatnonzero(live)[~vis]] = 0
+                blocked[np.flatnonzero(live)[~vis]] = True
+                lit[np.flatnonzero(live)[vis]] = True
             per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
         rec = None
         if len(emitters):
@@ -348,14 +451,23 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                 vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - 2 * eps, 0))
                 rays += int(live.sum())
                 w[np.flatnonzero(live)[~vis]] = 0
+                blocked[np.flatnonzero(live)[~vis]] = True
+                lit[np.flatnonzero(live)[vis]] = True
             rec = _emit_records(g, tri, w, n_groups)
-        return per_light, rec, rays
+        # a group is partly shadowed when some of its samples are blocked and others not
+        k = np.searchsorted(groups, g)
+        part = (np.bincount(k, weights=blocked, minlength=len(groups)) > 0) & \
+               (np.bincount(k, weights=lit, minlength=len(groups)) > 0)
+        uneven = part
+        return per_light, rec, rays, uneven
 
     chunks = _chunks_of(groups_all, M * n_src)
     res = run_chunks(chunks, work, settings.threads, tracker, stage, weight_of=len)
     rays = 0
     recs = []
-    for groups, (per_light, rec, r) in zip(chunks, res):
+    uneven = np.zeros(n_groups, bool)
+    for groups, (per_light, rec, r, un) in zip(chunks, res):
+        uneven[groups] = un
         for l in range(L):
             out[l, groups] = per_light[l]
         if rec is not None:
@@ -368,7 +480,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
     else:
         er = et = np.zeros(0, np.int64)
         ew = np.zeros(0)
-    return out, (er, et, ew), rays
+    return out, (er, et, ew), rays, uneven
 
 
 def corner_geometry(tr, scene, patches, settings):
