@@ -129,7 +129,7 @@ def _light_scale(s, L):
     return s
 
 
-STAGES = (("patches", 1), ("form factors", 60), ("direct light", 15), ("corners", 10),
+STAGES = (("patches", 1), ("direct light", 15), ("form factors", 60), ("corners", 10),
           ("solve", 10), ("reconstruct", 4))
 
 

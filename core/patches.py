@@ -22,9 +22,15 @@ def split_counts(scene, patch_size):
 
 
 def patch_size_for(scene, target_patches):
-    """Edge length that gives about target_patches patches of equilateral shape."""
-    per_patch = scene.total_area / max(int(target_patches), 1)
-    return float(np.sqrt(4 * per_patch / np.sqrt(3)))
+    """Edge length that gives about target_patches patches (rounding each triangle's split
+    up adds patches, so the first guess is corrected once by the count it gives)."""
+    target = max(int(target_patches), 1)
+    size = float(np.sqrt(4 * scene.total_area / target / np.sqrt(3)))
+    for _ in range(2):
+        n = split_counts(scene, size)
+        count = max(int(np.sum(n * n)), 1)
+        size *= np.sqrt(count / target)
+    return size
 
 
 def _local_cells(n):

@@ -2,7 +2,6 @@
 two-thread pool (embreex releases the GIL while it traces)."""
 import concurrent.futures as cf
 import threading
-import time
 
 import numpy as np
 from embreex import rtcore_scene, mesh_construction
@@ -38,7 +37,7 @@ class RayCaster:
         return occ == -1
 
 
-def run_chunks(tasks, work, threads, tracker, stage, weight_of=None):
+def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0)):
     """Run work(task) for each task on a thread pool, in order of results by task index.
 
     The caller's thread keeps reporting progress and polling cancel; workers stop taking
@@ -63,7 +62,7 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None):
                     k, r = f.result()
                     results[k] = r
                     done_w += weights[k]
-                tracker.update(stage, done_w / total)
+                tracker.update(stage, span[0] + (span[1] - span[0]) * done_w / total)
                 if tracker.cancelled():
                     stop.set()
                     for f in pending:

@@ -338,7 +338,7 @@ def build(scene, patches, caster, settings, rng, tracker):
 
     tasks = [(c, 0, probe) for c in _chunks_of(sides_all, probe)]
     res_probe = run_chunks(tasks, gather, settings.threads, tracker, "form factors",
-                           weight_of=lambda t: len(t[0]) * (t[2] - t[1]))
+                           weight_of=lambda t: len(t[0]) * (t[2] - t[1]), span=(0.0, probe / N))
     hits_probe = np.zeros(S, np.int64)
     sky_count = np.zeros(S)
     for (sides, _, _), r in zip(tasks, res_probe):
@@ -352,7 +352,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     rays_used[rest] = N
     tasks2 = [(c, probe, N) for c in _chunks_of(rest, N - probe)]
     res_rest = run_chunks(tasks2, gather, settings.threads, tracker, "form factors",
-                          weight_of=lambda t: len(t[0]) * (t[2] - t[1])) if tasks2 else []
+                          weight_of=lambda t: len(t[0]) * (t[2] - t[1]), span=(probe / N, 1.0)) if tasks2 else []
     for (sides, m0, m1), r in zip(tasks2, res_rest):
         sky_count[sides] += r[3]
     ray_count[0] += len(rest) * (N - probe)

@@ -1,0 +1,59 @@
+"""The Cornell box against a converged Cycles bake kept in tests/data (make_references.py)."""
+import os
+
+import numpy as np
+import pytest
+
+import core
+from sample_blends.scenes import cornell_box
+
+DATA = os.path.join(os.path.dirname(__file__), "data", "cornell_patches.npz")
+
+
+@pytest.fixture(scope="module")
+def baked():
+    ref = np.load(DATA)
+    v, t, a, e, objects, materials = cornell_box()
+    scene = core.Scene(v, t, a, e)
+    result = core.bake(scene, "medium", patch_size=float(ref["patch_size"]))
+    return scene, result, ref, objects, materials
+
+
+def test_same_patches_as_the_reference(baked):
+    _, result, ref, _, _ = baked
+    np.testing.assert_allclose(result._patches.corners, ref["corners"], atol=1e-12)
+
+
+def test_per_wall_mean_and_total_reflected_power_within_2_percent(baked):
+    scene, result, ref, objects, materials = baked
+    patches = result._patches
+    ours = result.patch_radiance[:, 0]
+    cyc = ref["radiance"]
+    area = patches.area[:, None]
+    not_light = materials[patches.tri] != "light"
+    for name in np.unique(objects):
+        k = (objects[patches.tri] == name) & not_light
+        if not k.any():
+            continue
+        ratio = (ours[k] * area[k]).sum(0) / (cyc[k] * area[k]).sum(0)
+        assert np.all(np.abs(ratio - 1) < 0.02), (name, ratio)
+    # reflected power = pi x radiance x area over every surface but the light
+    ratio = (ours[not_light] * area[not_light]).sum(0) / (cyc[not_light] * area[not_light]).sum(0)
+    assert np.all(np.abs(ratio - 1) < 0.02), ratio
+
+
+def test_per_patch_median_error_within_3_percent(baked):
+    scene, result, ref, objects, materials = baked
+    patches = result._patches
+    cyc = ref["radiance"]
+    lit = (materials[patches.tri] != "light") & (cyc.mean(1) > 0.01)
+    err = np.abs(result.patch_radiance[lit, 0] - cyc[lit]) / cyc[lit]
+    assert np.median(err.mean(1)) <= 0.03
+
+
+def test_medium_quality_stats(baked):
+    _, result, _, _, _ = baked
+    s = result.stats
+    assert s["patches"] == len(result._patches.tri) and s["rays"] > 0
+    assert s["residual"] <= 1e-4 and s["iterations"] > 1
+    assert s["peak_bytes"] > 0 and s["seconds"] > 0
