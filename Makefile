@@ -2,7 +2,7 @@ PY ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
 
-.PHONY: demo test bench venv clean
+.PHONY: demo test bench bench-quick venv clean
 
 $(VENV)/.installed: requirements.txt
 	test -x $(VPY) || $(PY) -m venv $(VENV)
@@ -20,6 +20,9 @@ test: venv
 
 bench: venv
 	$(VPY) -m bench.core_bench
+
+bench-quick: venv
+	$(VPY) -m bench.core_bench --quick
 
 clean:
 	rm -rf out dist .pytest_cache

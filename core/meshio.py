@@ -58,6 +58,7 @@ def write_ply(path, vertices, triangles, colors):
             f.write(header.encode("ascii"))
             f.write(vert.tobytes())
             f.write(face.tobytes())
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)

@@ -114,8 +114,11 @@ class Patches:
 
     def points(self, patch, r1, r2):
         """Uniform points in the given patches from two uniform numbers each."""
+        if not hasattr(self, "_edges"):
+            c = self.corners
+            self._edges = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
         fold = r1 + r2 > 1
-        r1 = np.where(fold, 1 - r1, r1)
-        r2 = np.where(fold, 1 - r2, r2)
-        c = self.corners[patch]
-        return c[:, 0] + r1[:, None] * (c[:, 1] - c[:, 0]) + r2[:, None] * (c[:, 2] - c[:, 0])
+        r1 = np.where(fold, 1 - r1, r1)[:, None]
+        r2 = np.where(fold, 1 - r2, r2)[:, None]
+        o, e1, e2 = self._edges
+        return o[patch] + r1 * e1[patch] + r2 * e2[patch]

@@ -16,8 +16,17 @@ class ShiftedLattice:
 
     def __init__(self, n_groups, dims, rng):
         self.alpha = _kronecker_alpha(dims)
-        self.shift = rng.random((n_groups, dims))
+        self.shift = rng.random((n_groups, dims)).astype(np.float32)
+        self._base = np.zeros((0, dims), np.float32)
 
-    def __call__(self, groups, m):
-        x = self.shift[groups] + m[:, None] * self.alpha[None, :]
-        return x - np.floor(x)
+    def _table(self, m_max):
+        if len(self._base) <= m_max:
+            m = np.arange(max(m_max + 1, 2 * len(self._base)))
+            self._base = ((m[:, None] * self.alpha[None, :]) % 1.0).astype(np.float32)
+        return self._base
+
+    def __call__(self, groups, m, dims=slice(None)):
+        base = self._table(int(m.max()) if len(m) else 0)
+        x = self.shift[groups, dims] + base[m, dims]
+        x -= np.floor(x)
+        return x

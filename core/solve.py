@@ -18,8 +18,31 @@ def spmv(rows, cols, w, x, n):
     return np.stack([np.bincount(rows, weights=w * x[cols, c], minlength=n) for c in range(x.shape[1])], 1)
 
 
+class CSR:
+    """The form factors merged and sorted by row once, for the many products of the solve."""
+
+    def __init__(self, rows, cols, w, n):
+        key = rows.astype(np.int64) * n + cols
+        uk, inv = np.unique(key, return_inverse=True)
+        self.w = np.bincount(inv, weights=w).astype(np.float32)
+        r = uk // n
+        self.cols = (uk % n).astype(np.int32)
+        self.rows_present, self.starts = np.unique(r, return_index=True)
+        self.n = n
+
+    def __matmul__(self, x):
+        y = np.zeros((self.n, x.shape[1]))
+        if len(self.w):
+            prod = x.astype(np.float32)[self.cols] * self.w[:, None]
+            y[self.rows_present] = np.add.reduceat(prod, self.starts, axis=0, dtype=np.float64)
+        return y
+
+
 def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iterations, tracker=None):
     S = 2 * patches.count
+    if getattr(tr, "F_csr", None) is None:
+        tr.F_csr = CSR(tr.F_rows, tr.F_cols, tr.F_w, S)
+    F = tr.F_csr
     tri_of_side = np.repeat(patches.tri, 2)
     area_side = np.repeat(patches.area, 2) * tr.active
     rho = albedo[tri_of_side] * tr.active[:, None]
@@ -36,7 +59,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
     # with its own direct light (a patch half over a lamp would otherwise leak its mean)
     c = tr.sky[:, None] * scene.sky[None, :]
     if np.any(Le_g > 0):
-        c = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, Le_g, S)
+        c = c + F @ Le_g
     L = len(scene.lights)
     if len(tr.X_w):
         rho_hit = albedo[patches.tri[tr.F_cols[tr.X_entry] >> 1]]
@@ -51,7 +74,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
         c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
     # evenly lit hit patches pass on their mean direct light
     even_D = D * (~tr.uneven)[:, None]
-    c = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, albedo[tri_of_side] * even_D, S)
+    c = c + F @ (albedo[tri_of_side] * even_D)
     c = c * tr.active[:, None]
     # I = c + F (rho I): Jacobi from I = c, i.e. the Neumann series of the later bounces
     I = c.copy()
@@ -59,7 +82,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
     it = 0
     weight = (area_side[:, None] * rho)
     while residual > tolerance and it < max_iterations:
-        new = c + spmv(tr.F_rows, tr.F_cols, tr.F_w, rho * I, S)
+        new = c + F @ (rho * I)
         denom = float(np.sum(weight * np.abs(new)))
         residual = float(np.sum(weight * np.abs(new - I))) / denom if denom > 0 else 0.0
         I = new

@@ -227,6 +227,14 @@ def _near_sources(scene, patches, emitters):
     return near
 
 
+def _power_heuristic(a, b):
+    """MIS weight of the technique with (count x pdf) a against one with b (Veach's power
+    heuristic, beta = 2): it leans harder than the balance heuristic on the better one."""
+    a2, b2 = a * a, b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(a2 + b2 > 0, a2 / (a2 + b2), 0.0)
+
+
 def _emit_records(groups, tri, w, n_groups):
     keep = w > 0
     key = groups[keep] * np.int64(1 << 32) + tri[keep]
@@ -280,7 +288,7 @@ def build(scene, patches, caster, settings, rng, tracker):
         k = m1 - m0
         s = np.repeat(sides, k)
         m = np.tile(np.arange(m0, m1), len(sides))
-        u = gather_seq(s, m)
+        u = gather_seq(s, m, slice(0, 4))
         p = s >> 1
         x = patches.points(p, u[:, 0], u[:, 1])
         r = np.sqrt(u[:, 2])
@@ -305,14 +313,17 @@ def build(scene, patches, caster, settings, rng, tracker):
         # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
         sel = np.flatnonzero(uneven[dst])
         extra = 0
+        hit_idx = np.flatnonzero(hit)[sel]
+        u_sel = np.empty((len(sel), 10), np.float32)
+        u_sel[:, 4:] = gather_seq(s[hit_idx], m[hit_idx], slice(4, 10))
         y_hit = (x + eps * n)[hit][sel] + d[hit][sel] * dist[hit][sel, None].astype(np.float64)
         ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
-        nee_src, val = sources.sample_one(caster, y_hit, ny, u[hit][sel, 4:8])
+        nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
         extra += int(np.count_nonzero(val))
         live = val > 0
         ent, srcs, vals = inv[sel][live], nee_src[live], val[live]
         if len(emitters) and len(sel):
-            k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u[hit][sel, 8:10])
+            k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 8:10])
             extra += len(sel)
             ent = np.concatenate([ent, inv[sel][k_ok]])
             srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
@@ -332,7 +343,7 @@ def build(scene, patches, caster, settings, rng, tracker):
                 cos_e = np.abs(facing[on])
                 pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
                 pb = cos_o[hit][on] / np.pi
-                w = pb / (N * pb + M * pl)
+                w = _power_heuristic(N * pb, M * pl) / N
                 e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
         return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
 
@@ -445,7 +456,9 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             pb = np.maximum(cos_x, 0) / np.pi
             nb = rays_used[g] if rays_used is not None else 0.0
             with np.errstate(divide="ignore", invalid="ignore"):
-                w = np.where((pb > 0) & (cos_e > 1e-12), pb / (nb * pb + M * pl), 0.0)
+                # light sample value pb / pl per unit emission, over M samples, times its weight
+                w = np.where((pb > 0) & (cos_e > 1e-12),
+                             _power_heuristic(M * pl, nb * pb) * pb / np.maximum(M * pl, 1e-300), 0.0)
             live = w > 0
             if live.any():
                 vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - 2 * eps, 0))
