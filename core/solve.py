@@ -8,6 +8,8 @@ against gather rays that hit emitters). c is what reaches a side after exactly o
 (plus the sky), gathered with each hit point's own direct light. The reflected radiance is
 R = rho H and the outgoing L = Le + R.
 """
+import concurrent.futures as cf
+
 import numpy as np
 
 
@@ -19,29 +21,42 @@ def spmv(rows, cols, w, x, n):
 
 
 class CSR:
-    """The form factors merged and sorted by row once, for the many products of the solve."""
+    """The form factors sorted by row once, for the many products of the solve; each
+    product runs on two threads over halves of the rows (NumPy releases the GIL)."""
 
-    def __init__(self, rows, cols, w, n):
-        key = rows.astype(np.int64) * n + cols
-        uk, inv = np.unique(key, return_inverse=True)
-        self.w = np.bincount(inv, weights=w).astype(np.float32)
-        r = uk // n
-        self.cols = (uk % n).astype(np.int32)
+    def __init__(self, rows, cols, w, n, threads=2):
+        order = np.argsort(rows.astype(np.int32), kind="stable")
+        r = rows[order]
+        self.cols = cols[order].astype(np.int32)
+        self.w = w[order].astype(np.float32)
         self.rows_present, self.starts = np.unique(r, return_index=True)
         self.n = n
+        k = len(self.starts)
+        cut = int(np.searchsorted(self.starts, len(self.w) // 2)) if threads > 1 and k > 1 else k
+        self.parts = [(0, cut), (cut, k)] if 0 < cut < k else [(0, k)]
+
+    def _part(self, x, a, b, y):
+        if a == b:
+            return
+        lo = self.starts[a]
+        hi = self.starts[b] if b < len(self.starts) else len(self.w)
+        prod = x[self.cols[lo:hi]] * self.w[lo:hi, None]
+        y[self.rows_present[a:b]] = np.add.reduceat(prod, self.starts[a:b] - lo, axis=0, dtype=np.float64)
 
     def __matmul__(self, x):
         y = np.zeros((self.n, x.shape[1]))
         if len(self.w):
-            prod = x.astype(np.float32)[self.cols] * self.w[:, None]
-            y[self.rows_present] = np.add.reduceat(prod, self.starts, axis=0, dtype=np.float64)
+            xf = np.ascontiguousarray(x, dtype=np.float32)
+            if len(self.parts) == 1:
+                self._part(xf, *self.parts[0], y)
+            else:
+                with cf.ThreadPoolExecutor(len(self.parts)) as pool:
+                    list(pool.map(lambda ab: self._part(xf, ab[0], ab[1], y), self.parts))
         return y
 
 
 def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iterations, tracker=None):
     S = 2 * patches.count
-    if getattr(tr, "F_csr", None) is None:
-        tr.F_csr = CSR(tr.F_rows, tr.F_cols, tr.F_w, S)
     F = tr.F_csr
     tri_of_side = np.repeat(patches.tri, 2)
     area_side = np.repeat(patches.area, 2) * tr.active
@@ -62,7 +77,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
         c = c + F @ Le_g
     L = len(scene.lights)
     if len(tr.X_w):
-        rho_hit = albedo[patches.tri[tr.F_cols[tr.X_entry] >> 1]]
+        rho_hit = albedo[tr.X_tri]
         is_light = tr.X_src < L
         amount = np.zeros((len(tr.X_w), 3))
         if is_light.any():
@@ -70,7 +85,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
             amount[is_light] = scales[tr.X_src[is_light]]
         amount[~is_light] = emission[tr.X_src[~is_light] - L]
         x = tr.X_w[:, None] * rho_hit * amount
-        rows = tr.F_rows[tr.X_entry]
+        rows = tr.X_rows
         c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
     # evenly lit hit patches pass on their mean direct light
     even_D = D * (~tr.uneven)[:, None]

@@ -22,7 +22,7 @@ NEAR_EMITTERS = 512
 
 class Transport:
     """Arrays, all for a fixed scene geometry and a fixed seed:
-    F_rows, F_cols, F_w   form factors side -> side as sparse triples (duplicates add up)
+    F_csr                 form factors side -> side, sorted by row (solve.CSR)
     sky                   (S,) fraction of each side's hemisphere that sees the sky
     light_side            (L, S) H per unit light power (white) at each side, shadowed
     emit_rows, emit_tri, emit_w   H at side rows per unit emission of triangle emit_tri
@@ -306,8 +306,9 @@ def build(scene, patches, caster, settings, rng, tracker):
         src = s[hit]
         key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
         uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-        rows = sides[uk // S]
-        cols = uk % S
+        rows = sides[uk // S].astype(np.int32)
+        cols = (uk % S).astype(np.int32)
+        cnt = cnt.astype(np.float32)
         # next-event estimation at every hit point: the first bounce then sees each point's
         # own direct light, not its patch's mean (a patch half over a lamp would leak light)
         # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
@@ -371,9 +372,10 @@ def build(scene, patches, caster, settings, rng, tracker):
     rows = np.concatenate([r[0] for r in results]) if results else np.zeros(0, np.int64)
     cols = np.concatenate([r[1] for r in results]) if results else np.zeros(0, np.int64)
     cnt = np.concatenate([r[2] for r in results]) if results else np.zeros(0)
-    tr.F_rows = rows.astype(np.int64)
-    tr.F_cols = cols.astype(np.int64)
-    tr.F_w = (cnt / np.maximum(rays_used[rows], 1)).astype(np.float64)
+    tr.F_rows = rows.astype(np.int32)
+    tr.F_cols = cols.astype(np.int32)
+    tr.F_w = (cnt / np.maximum(rays_used[rows], 1)).astype(np.float32)
+    del rows, cols, cnt
     # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
     offsets = np.concatenate([[0], np.cumsum([len(r[0]) for r in results])[:-1]]).astype(np.int64)
     tr.X_entry = np.concatenate([r[7] + o for r, o in zip(results, offsets)]) if results else np.zeros(0, np.int64)
@@ -407,6 +409,13 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.light_corner = light_c
     tr.cemit_rows, tr.cemit_tri, tr.cemit_w = cr, ct, cw
     tr.ray_count = ray_count[0]
+    # resolve first-bounce records to (receiving side, hit triangle), then keep F only as CSR
+    tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
+    tr.X_tri = patches.tri[tr.F_cols[tr.X_entry] >> 1]
+    from .solve import CSR
+    tr.F_csr = CSR(tr.F_rows, tr.F_cols, tr.F_w, S, settings.threads)
+    tr.nnz = len(tr.F_w)
+    del tr.F_rows, tr.F_cols, tr.F_w, tr.X_entry
     return tr
 
 
