@@ -383,8 +383,9 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.X_w = np.concatenate([r[9] for r in results]) if results else np.zeros(0)
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
     eparts = [r[4:7] for r in results if r[4] is not None]
-    tr.rays_used = rays_used
     ray_count[0] += sum(r[10] for r in results)
+    del results, res_probe, res_rest  # the chunks' arrays now live in the merged ones
+    tr.rays_used = rays_used
     tracker.check("form factors")
     allr = [er] + [e[0] for e in eparts]
     allt = [et] + [e[1] for e in eparts]
