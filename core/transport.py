@@ -28,11 +28,13 @@ class Transport:
     emit_rows, emit_tri, emit_w   H at side rows per unit emission of triangle emit_tri
     corner_*              the same for corner points (light_corner, cemit_*), plus
     interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
+    uneven                (S,) sides whose hit points get their own direct-light samples
+    X_rows, X_tri, X_src, X_w   first bounce: light reflected off triangle X_tri into side
+                          X_rows, per unit of source X_src (a light, or L + emitting triangle)
     """
 
 
 def _sides_geometry(patches):
-    P = patches.count
     n = np.repeat(patches.normal, 2, axis=0)
     n[1::2] *= -1
     c = patches.corners
@@ -91,7 +93,7 @@ class _Sources:
         if len(emitters):
             e = scene.emission.max(1) * scene.area
             est.append(2 * np.pi * e.sum())
-        est = np.asarray(est, float) * np.array([1.0] * len(est))
+        est = np.asarray(est, float)
         if len(est):
             colour = [max(l.color.max(), 1e-6) for l in scene.lights] + ([1.0] if len(emitters) else [])
             est = est * np.asarray(colour)
