@@ -100,25 +100,31 @@ class Patches:
         cp[ok, 1] = self.offset[ok] + local_index(nn - 1, zero, zero.astype(bool), nn)
         cp[ok, 2] = self.offset[ok] + local_index(zero, nn - 1, zero.astype(bool), nn)
         self.corner_patch = cp
+        self._edges = {}
 
     def locate(self, tri, u, v):
         """Patch index of hits at barycentric (u, v) of triangles tri (vectorised)."""
         n = self.n[tri]
-        a, b = u * n, v * n
-        i = np.clip(np.floor(a), 0, n - 1).astype(np.int64)
-        j = np.clip(np.floor(b), 0, n - 1).astype(np.int64)
+        nf = n.astype(u.dtype)
+        a, b = u * nf, v * nf
+        i = np.clip(np.floor(a), 0, nf - 1).astype(np.int64)
+        j = np.clip(np.floor(b), 0, nf - 1).astype(np.int64)
         over = i + j > n - 1  # rounding at the hypotenuse
         i = np.where(over, n - 1 - j, i)
         upper = ((a - i) + (b - j) > 1) & (i + j < n - 1)
         return self.offset[tri] + local_index(i, j, upper, n)
 
-    def points(self, patch, r1, r2):
+    def points(self, patch, r1, r2, dtype=np.float64):
         """Uniform points in the given patches from two uniform numbers each."""
-        if not hasattr(self, "_edges"):
-            c = self.corners
-            self._edges = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+        key = np.dtype(dtype).str
+        if key not in self._edges:
+            c = self.corners.astype(dtype)
+            self._edges[key] = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
         fold = r1 + r2 > 1
-        r1 = np.where(fold, 1 - r1, r1)[:, None]
-        r2 = np.where(fold, 1 - r2, r2)[:, None]
-        o, e1, e2 = self._edges
-        return o[patch] + r1 * e1[patch] + r2 * e2[patch]
+        r1 = np.where(fold, 1 - r1, r1).astype(dtype, copy=False)[:, None]
+        r2 = np.where(fold, 1 - r2, r2).astype(dtype, copy=False)[:, None]
+        o, e1, e2 = self._edges[key]
+        out = e1[patch] * r1
+        out += e2[patch] * r2
+        out += o[patch]
+        return out

@@ -7,6 +7,8 @@ re-solve from these arrays without casting a ray.
 Notation: a patch side s = 2 p + b (b = 0 front, 1 back) has normal (1 - 2 b) n_p.
 Incident light is kept as H = E / pi (what a Cycles DIFFUSE bake with no colour gives).
 """
+import functools
+
 import numpy as np
 
 from .rays import run_chunks
@@ -285,70 +287,10 @@ def build(scene, patches, caster, settings, rng, tracker):
     # ---- form factors: cosine-weighted gather rays from every active side ----
     probe = min(N, max(16, N // 16))
 
-    def gather(task):
-        sides, m0, m1 = task
-        k = m1 - m0
-        s = np.repeat(sides, k)
-        m = np.tile(np.arange(m0, m1), len(sides))
-        u = gather_seq(s, m, slice(0, 4))
-        p = s >> 1
-        x = patches.points(p, u[:, 0], u[:, 1])
-        r = np.sqrt(u[:, 2])
-        phi = 2 * np.pi * u[:, 3]
-        cos_o = np.sqrt(1 - u[:, 2])
-        n = side_n[s]
-        d = (r * np.cos(phi))[:, None] * side_t[s] + (r * np.sin(phi))[:, None] * side_b[s] + cos_o[:, None] * n
-        tri, hu, hv, dist = caster.intersect(x + eps * n, d)
-        hit = tri >= 0
-        sky = np.bincount(np.searchsorted(sides, s[~hit]), minlength=len(sides))
-        th = tri[hit]
-        dst_p = patches.locate(th, hu[hit].astype(np.float64), hv[hit].astype(np.float64))
-        facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
-        dst = 2 * dst_p + (facing > 0)
-        src = s[hit]
-        key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
-        uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
-        rows = sides[uk // S].astype(np.int32)
-        cols = (uk % S).astype(np.int32)
-        cnt = cnt.astype(np.float32)
-        # next-event estimation at every hit point: the first bounce then sees each point's
-        # own direct light, not its patch's mean (a patch half over a lamp would leak light)
-        # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
-        sel = np.flatnonzero(uneven[dst])
-        extra = 0
-        hit_idx = np.flatnonzero(hit)[sel]
-        u_sel = np.empty((len(sel), 10), np.float32)
-        u_sel[:, 4:] = gather_seq(s[hit_idx], m[hit_idx], slice(4, 10))
-        y_hit = (x + eps * n)[hit][sel] + d[hit][sel] * dist[hit][sel, None].astype(np.float64)
-        ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
-        nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
-        extra += int(np.count_nonzero(val))
-        live = val > 0
-        ent, srcs, vals = inv[sel][live], nee_src[live], val[live]
-        if len(emitters) and len(sel):
-            k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 8:10])
-            extra += len(sel)
-            ent = np.concatenate([ent, inv[sel][k_ok]])
-            srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
-            vals = np.concatenate([vals, w_ok])
-        x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
-        xk, xinv = np.unique(x_key, return_inverse=True)
-        x_w = np.bincount(xinv, weights=vals) / N
-        x_entry = xk // (len(scene.lights) + T)
-        x_src = xk % (len(scene.lights) + T)
-        # emitter hits, weighted by the balance heuristic against the light samples
-        e_rows = e_tri = e_w = None
-        if len(emitters):
-            on = emitters.prob[th] > 0
-            if on.any():
-                t2 = th[on]
-                dd = dist[hit][on].astype(np.float64)
-                cos_e = np.abs(facing[on])
-                pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
-                pb = cos_o[hit][on] / np.pi
-                w = _power_heuristic(N * pb, M * pl) / N
-                e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
-        return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
+    ctx = (patches, scene, caster, eps, side_n.astype(np.float32), side_t.astype(np.float32),
+           side_b.astype(np.float32), gather_seq, uneven, sources, emitters, N, M, S, T,
+           scene.normal.astype(np.float32))
+    gather = functools.partial(_gather, ctx)
 
     tasks = [(c, 0, probe) for c in _chunks_of(sides_all, probe)]
     res_probe = run_chunks(tasks, gather, settings.threads, tracker, "form factors",
@@ -420,6 +362,80 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.nnz = len(tr.F_w)
     del tr.F_rows, tr.F_cols, tr.F_w, tr.X_entry
     return tr
+
+
+def _gather(ctx, task):
+    """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
+    emitter hits (MIS records) and first-bounce records for one chunk."""
+    (patches, scene, caster, eps, side_n, side_t, side_b, gather_seq, uneven, sources,
+     emitters, N, M, S, T, normal32) = ctx
+    sides, m0, m1 = task
+    k = m1 - m0
+    s = np.repeat(sides, k)
+    m = np.tile(np.arange(m0, m1), len(sides))
+    u = gather_seq(s, m, slice(0, 4))  # float32, like everything up to the trace
+    p = s >> 1
+    x = patches.points(p, u[:, 0], u[:, 1], np.float32)
+    r = np.sqrt(u[:, 2])
+    phi = np.float32(2 * np.pi) * u[:, 3]
+    cos_o = np.sqrt(1 - u[:, 2])
+    n = side_n[s]
+    d = (r * np.cos(phi))[:, None] * side_t[s]
+    d += (r * np.sin(phi))[:, None] * side_b[s]
+    d += cos_o[:, None] * n
+    origin = x + np.float32(eps) * n
+    del x
+    tri, hu, hv, dist = caster.intersect(origin, d)
+    hit = tri >= 0
+    sky = np.bincount(np.searchsorted(sides, s[~hit]), minlength=len(sides))
+    th = tri[hit]
+    dst_p = patches.locate(th, hu[hit], hv[hit])
+    facing = np.einsum("ij,ij->i", d[hit], normal32[th])
+    dst = 2 * dst_p + (facing > 0)
+    src = s[hit]
+    key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
+    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    rows = sides[uk // S].astype(np.int32)
+    cols = (uk % S).astype(np.int32)
+    cnt = cnt.astype(np.float32)
+    # next-event estimation at every hit point: the first bounce then sees each point's
+    # own direct light, not its patch's mean (a patch half over a lamp would leak light)
+    # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
+    sel = np.flatnonzero(uneven[dst])
+    extra = 0
+    hit_idx = np.flatnonzero(hit)[sel]
+    u_sel = np.empty((len(sel), 10), np.float32)
+    u_sel[:, 4:] = gather_seq(s[hit_idx], m[hit_idx], slice(4, 10))
+    y_hit = (origin[hit_idx] + d[hit_idx] * dist[hit_idx, None]).astype(np.float64)
+    ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+    nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
+    extra += int(np.count_nonzero(val))
+    live = val > 0
+    ent, srcs, vals = inv[sel][live], nee_src[live], val[live]
+    if len(emitters) and len(sel):
+        k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 8:10])
+        extra += len(sel)
+        ent = np.concatenate([ent, inv[sel][k_ok]])
+        srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
+        vals = np.concatenate([vals, w_ok])
+    x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
+    xk, xinv = np.unique(x_key, return_inverse=True)
+    x_w = np.bincount(xinv, weights=vals) / N
+    x_entry = xk // (len(scene.lights) + T)
+    x_src = xk % (len(scene.lights) + T)
+    # emitter hits, weighted by the balance heuristic against the light samples
+    e_rows = e_tri = e_w = None
+    if len(emitters):
+        on = emitters.prob[th] > 0
+        if on.any():
+            t2 = th[on]
+            dd = dist[hit][on].astype(np.float64)
+            cos_e = np.abs(facing[on]).astype(np.float64)
+            pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
+            pb = cos_o[hit][on].astype(np.float64) / np.pi
+            w = _power_heuristic(N * pb, M * pl) / N
+            e_rows, e_tri, e_w = _emit_records(src[on], t2, w, S)
+    return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
 
 
 def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, M_total,
