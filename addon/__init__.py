@@ -1,9 +1,25 @@
 """The Blender side: the only package that imports bpy (operators, panels, scene I/O)."""
+from . import operators, panels, properties
+
+_cli_handle = None
 
 
 def register():
-    pass
+    global _cli_handle
+    properties.register()
+    operators.register()
+    panels.register()
+    import bpy
+    from . import cli
+    _cli_handle = bpy.utils.register_cli_command("radiosity", cli.command)
 
 
 def unregister():
-    pass
+    global _cli_handle
+    import bpy
+    if _cli_handle is not None:
+        bpy.utils.unregister_cli_command(_cli_handle)
+        _cli_handle = None
+    panels.unregister()
+    operators.unregister()
+    properties.unregister()

@@ -58,7 +58,7 @@ class BakeResult:
         self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
         self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
         t0 = time.perf_counter()
-        R, H, D, it, residual = solve(tr, patches, scene, albedo, emission, light_scale,
+        R, H, D, Le_g, it, residual = solve(tr, patches, scene, albedo, emission, light_scale,
                                       settings.tolerance, settings.max_iterations, tracker)
         tri_side = np.repeat(patches.tri, 2)
         L = emission[tri_side] + R
@@ -70,7 +70,7 @@ class BakeResult:
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         self.corner_irradiance, self.corner_radiance = reconstruct.corners(
-            tr, scene, H, D, emission, albedo, light_scale)
+            tr, scene, H, D, R, Le_g, emission, albedo, light_scale)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
         area_side = np.repeat(patches.area, 2)

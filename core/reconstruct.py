@@ -21,14 +21,21 @@ def per_triangle(patches, values_side, T):
     return out
 
 
-def corners(tr, scene, H_side, D_side, emission, albedo, light_scale):
-    """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each."""
+def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, albedo, light_scale):
+    """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each.
+    Crease corners gather their indirect light (R_side: reflected radiance of every side,
+    Le_gather: emission not sampled as direct light); the others interpolate the patches'."""
     C = len(tr.cpoint)
     Hc = np.zeros((C, 3))
     for l, light in enumerate(scene.lights):
         Hc += tr.light_corner[l][:, None] * (light.scale * light_scale[l])[None, :]
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
-    Hc += spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
+    indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
+    if len(tr.cg_w) or tr.cedge.any():
+        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, R_side + Le_gather, C)
+        gathered += tr.csky[:, None] * scene.sky[None, :]
+        indirect[tr.cedge] = gathered[tr.cedge]
+    Hc += indirect
     T = len(scene.triangles)
     idx = tr.corner_of
     ok = idx >= 0

@@ -107,4 +107,4 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
             tracker.check("solve")
     H = D + I
     R = rho * H
-    return R, H, D, it, residual
+    return R, H, D, Le_g, it, residual

@@ -18,6 +18,10 @@ from .topology import interior_backs
 CHUNK_RAYS = 1 << 17
 # a light or emitter closer than this many patch radii makes the patch's direct light uneven
 NEAR_RADII = 4.0
+# corners near an emitter take this many times the corner samples
+NEAR_CORNER_FACTOR = 16
+# gather at corners on open borders too (where separate objects meet)
+OPEN_BORDER_GATHER = True
 # emitter triangles tested for nearness, brightest first
 NEAR_EMITTERS = 512
 
@@ -205,7 +209,13 @@ def _near_sources(scene, patches, emitters):
     across them: their hit points get samples of their own in the gather."""
     centre = patches.corners.mean(1)
     radius = np.linalg.norm(patches.corners - centre[:, None], axis=2).max(1)
-    near = np.zeros(patches.count, bool)
+    return _near(scene, centre, radius, patches.normal, emitters)
+
+
+def _near(scene, centre, radius, normal, emitters):
+    """Points (with a size `radius` and a normal) that have a light or a facing emitter
+    within NEAR_RADII x radius."""
+    near = np.zeros(len(centre), bool)
     for light in scene.lights:
         pos = getattr(light, "position", None)
         if pos is None:
@@ -225,7 +235,7 @@ def _near_sources(scene, patches, emitters):
             d = _point_triangle_distance(centre, a, b, c)
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
             # emitter in the patch's own plane cannot light it, one across a corner hides nothing
-            facing = np.abs(patches.normal @ scene.normal[t]) > 0.5
+            facing = np.abs(normal @ scene.normal[t]) > 0.5
             off_plane = np.abs((centre - a) @ scene.normal[t]) > 1e-3 * radius
             near |= (d < NEAR_RADII * radius) & facing & off_plane
     return near
@@ -278,7 +288,7 @@ def build(scene, patches, caster, settings, rng, tracker):
 
     sides_all = np.flatnonzero(active)
     light_side, (er, et, ew), nrays, uneven = direct(scene, caster, emitters, sides_all, S, M, side_points,
-                                                     np.full(S, float(N)), M, settings, tracker, "direct light")
+                                                     np.full(S, float(N)), False, settings, tracker, "direct light")
     ray_count[0] += nrays
     tr.light_side = light_side
     uneven = tr.uneven = uneven | np.repeat(_near_sources(scene, patches, emitters), 2)
@@ -340,19 +350,70 @@ def build(scene, patches, caster, settings, rng, tracker):
 
 
     # ---- corners: direct light point-sampled where the corner sits, indirect interpolated ----
-    corner_geometry(tr, scene, patches, settings)
+    corner_geometry(tr, scene, patches, settings, 8 * eps)
     Mc = int(settings.corner_samples)
-    cseq = ShiftedLattice(len(tr.cpoint), 3, rng)
+    cseq = ShiftedLattice(len(tr.cpoint), 5, rng)
 
     def corner_points(groups, m):
         return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], cseq(groups, m)
 
     light_c, (cr, ct, cw), nrays, _ = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
-                                          len(tr.cpoint), Mc, corner_points, None, Mc, settings,
+                                          len(tr.cpoint), Mc, corner_points, None, True, settings,
                                           tracker, "corners")
     ray_count[0] += nrays
+    # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
+    # need many more samples: what they see of it is a thin, grazing sliver
+    near = np.flatnonzero(_near(scene, tr.cpoint, np.full(len(tr.cpoint), patches.patch_size),
+                                tr.cnormal, emitters)) if len(emitters) else np.zeros(0, np.int64)
+    if len(near):
+        Mn = NEAR_CORNER_FACTOR * Mc
+        nseq = ShiftedLattice(len(tr.cpoint), 5, rng)
+
+        def near_points(groups, m):
+            return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], nseq(groups, m)
+
+        light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(tr.cpoint), Mn,
+                                                 near_points, None, True, settings, tracker, "corners")
+        ray_count[0] += nrays
+        light_c[:, near] = light_n[:, near]
+        keep = ~np.isin(cr, near)
+        cr, ct, cw = np.concatenate([cr[keep], nr]), np.concatenate([ct[keep], nt]), np.concatenate([cw[keep], nw])
     tr.light_corner = light_c
     tr.cemit_rows, tr.cemit_tri, tr.cemit_w = cr, ct, cw
+    # final gather at crease corners: interpolating patches there is off by the patch's size
+    # on the steep fall-off where two faces meet
+    edge = np.flatnonzero(tr.cedge)
+    K = N
+    eseq = ShiftedLattice(len(tr.cpoint), 2, rng)
+
+    def edge_gather(groups):
+        g = np.repeat(groups, K)
+        m = np.tile(np.arange(K), len(groups))
+        u = eseq(g, m)
+        n = tr.cnormal[g]
+        t, b = _tangents(n)
+        r = np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        cz = np.sqrt(1 - u[:, 0])
+        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+        tri, hu, hv, dist = caster.intersect(tr.cpoint[g] + eps * n, d)
+        hit = tri >= 0
+        th = tri[hit]
+        dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (np.einsum("ij,ij->i", d[hit], scene.normal[th]) > 0)
+        key = g[hit].astype(np.int64) * S + dst
+        uk, cnt = np.unique(key, return_counts=True)
+        sky = np.bincount(np.searchsorted(groups, g[~hit]), minlength=len(groups))
+        return uk // S, uk % S, cnt / K, sky / K
+
+    res = run_chunks(_chunks_of(edge, K), edge_gather, settings.threads, tracker, "corners",
+                     span=(0.5, 1.0)) if len(edge) else []
+    ray_count[0] += len(edge) * K
+    tr.cg_rows = np.concatenate([r[0] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cg_cols = np.concatenate([r[1] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cg_w = np.concatenate([r[2] for r in res]) if res else np.zeros(0)
+    tr.csky = np.zeros(len(tr.cpoint))
+    for groups, r in zip(_chunks_of(edge, K), res):
+        tr.csky[groups] = r[3]
     tr.ray_count = ray_count[0]
     # resolve first-bounce records to (receiving side, hit triangle), then keep F only as CSR
     tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
@@ -438,10 +499,13 @@ def _gather(ctx, task):
     return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
 
 
-def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, M_total,
+def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, own_rays,
            settings, tracker, stage):
     """H per unit power of each light object, and emitter records, averaged over M samples
-    per group. rays_used (per group) enables the balance heuristic against gather rays."""
+    per group. Emitter samples are weighted against the gather rays (rays_used per group)
+    or, with own_rays, against M cosine rays shot here from the same points (for corners,
+    which have no gather: an emitter a hair away, like the Cornell lamp under its ceiling,
+    is found by those rays, not by area samples)."""
     lights = scene.lights
     L = len(lights)
     eps = caster.eps
@@ -474,7 +538,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
         rec = None
         if len(emitters):
-            tri, y = emitters.sample(scene, u[:, -3:] if u.shape[1] >= 3 else u)
+            tri, y = emitters.sample(scene, u[:, :3])
             d = y - x
             dist = np.linalg.norm(d, axis=1)
             dirs = d / np.maximum(dist, 1e-30)[:, None]
@@ -482,7 +546,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
             pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
             pb = np.maximum(cos_x, 0) / np.pi
-            nb = rays_used[g] if rays_used is not None else 0.0
+            nb = rays_used[g] if rays_used is not None else (float(M) if own_rays else 0.0)
             with np.errstate(divide="ignore", invalid="ignore"):
                 # light sample value pb / pl per unit emission, over M samples, times its weight
                 w = np.where((pb > 0) & (cos_e > 1e-12),
@@ -494,7 +558,28 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                 w[np.flatnonzero(live)[~vis]] = 0
                 blocked[np.flatnonzero(live)[~vis]] = True
                 lit[np.flatnonzero(live)[vis]] = True
-            rec = _emit_records(g, tri, w, n_groups)
+            if own_rays:
+                t, b = _tangents(n)
+                r = np.sqrt(u[:, 3])
+                phi = 2 * np.pi * u[:, 4]
+                cz = np.sqrt(1 - u[:, 3])
+                d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+                htri, _, _, hdist = caster.intersect(origin, d)
+                rays += len(htri)
+                ok = np.flatnonzero(htri >= 0)
+                ok = ok[emitters.prob[htri[ok]] > 0]
+                th = htri[ok]
+                dd = hdist[ok].astype(np.float64)
+                ce = np.abs(np.einsum("ij,ij->i", d[ok], scene.normal[th]))
+                plh = emitters.area_pdf[th] * dd * dd / np.maximum(ce, 1e-12)
+                pbh = cz[ok] / np.pi
+                wb = _power_heuristic(M * pbh, M * plh) / M
+                g2 = np.concatenate([g, g[ok]])
+                tri2 = np.concatenate([tri, th])
+                w = np.concatenate([w, wb])
+                rec = _emit_records(g2, tri2, w, n_groups)
+            else:
+                rec = _emit_records(g, tri, w, n_groups)
         # a group is partly shadowed when some of its samples are blocked and others not
         k = np.searchsorted(groups, g)
         part = (np.bincount(k, weights=blocked, minlength=len(groups)) > 0) & \
@@ -524,7 +609,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
     return out, (er, et, ew), rays, uneven
 
 
-def corner_geometry(tr, scene, patches, settings):
+def corner_geometry(tr, scene, patches, settings, inset):
     """Unique corner points (vertex, plane) and the sides whose indirect light they average.
 
     A corner averages the corner patches of all triangles around its vertex whose normal is
@@ -544,7 +629,12 @@ def corner_geometry(tr, scene, patches, settings):
     inv = inv.reshape(-1)
     tr.corner_of = np.full((T, 3), -1, np.int64)
     tr.corner_of[ct, ck] = inv
-    tr.cpoint = scene.vertices[cv[first]]
+    # a hair inside the corner's triangle, as Cycles bakes it: a corner where walls meet would
+    # otherwise sit on the other wall's plane and shadow itself
+    p = scene.vertices[cv[first]]
+    towards = scene.vertices[tris[ct[first]]].mean(1) - p
+    length = np.linalg.norm(towards, axis=1, keepdims=True)
+    tr.cpoint = p + towards / np.maximum(length, 1e-300) * np.minimum(inset, 0.25 * length)
     tr.cnormal = cn[first]
     tr.cvertex = cv[first]
     # pairs (unique corner, triangle corner) at the same vertex
@@ -559,6 +649,15 @@ def corner_geometry(tr, scene, patches, settings):
     cosang = np.einsum("ij,ij->i", tr.cnormal[rows], cn[other])
     lim = np.cos(np.radians(settings.hard_edge_degrees))
     keep = np.abs(cosang) >= lim
+    # corners on a crease see the other face up close; their indirect light is gathered there
+    tr.cedge = np.bincount(rows[~keep], minlength=len(tr.cvertex)) > 0
+    # ... and so do corners on an open border, where another object often meets this one
+    vt = tris[valid]
+    e = np.sort(np.stack([vt, np.roll(vt, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    ue, cnt = np.unique(e, axis=0, return_counts=True)
+    border = np.zeros(len(scene.vertices), bool)
+    border[ue[cnt == 1].reshape(-1)] = True
+    tr.cedge |= border[tr.cvertex] & OPEN_BORDER_GATHER
     rows, other, cosang = rows[keep], other[keep], cosang[keep]
     patch = patches.corner_patch[ct[other], ck[other]]
     side = 2 * patch + (cosang < 0)

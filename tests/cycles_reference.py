@@ -113,3 +113,30 @@ def patch_reference(corners, albedo, emission, lights_fn=None, sky=(0, 0, 0), sa
     for p in range(P):
         out[p] = px[(cy[p] + ys).astype(int), (cx[p] + xs).astype(int)].mean(0)
     return out
+
+
+def vertex_bake(blend_path, samples, bake_type="COMBINED"):
+    """Cycles' bake to colour attributes for every mesh of a .blend: {object: (loops, 3)}.
+    COMBINED gives outgoing radiance; DIFFUSE (direct + indirect, no colour) gives E/pi."""
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
+    scene = bpy.context.scene
+    converged_cycles(scene, samples)
+    meshes = [ob for ob in scene.objects if ob.type == "MESH" and not ob.hide_render]
+    for ob in scene.objects:
+        ob.select_set(ob in meshes)
+    bpy.context.view_layer.objects.active = meshes[0]
+    for ob in meshes:
+        attr = ob.data.color_attributes.new("CyclesRef", "FLOAT_COLOR", "CORNER")
+        ob.data.color_attributes.active_color = attr
+    bake = scene.render.bake
+    if bake_type == "DIFFUSE":
+        bake.use_pass_direct = bake.use_pass_indirect = True
+        bake.use_pass_color = False
+    bpy.ops.object.bake(type=bake_type, target="VERTEX_COLORS")
+    out = {}
+    for ob in meshes:
+        px = np.empty(len(ob.data.loops) * 4, np.float32)
+        ob.data.color_attributes["CyclesRef"].data.foreach_get("color", px)
+        out[ob.name] = px.reshape(-1, 4)[:, :3].astype(np.float64)
+    return out

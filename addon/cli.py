@@ -1,0 +1,124 @@
+"""`blender -b -c radiosity ...` and `.venv/bin/radiosity ...`: one implementation.
+
+    radiosity bake scene.blend -o baked.blend [--quality draft|medium|high] [--content
+              COMBINED|LIGHT] [--attribute NAME] [--patch-size M] [--rays N]
+              [--light-samples N] [--tolerance T] [--seed S] [--json]
+"""
+import argparse
+import json
+import os
+import sys
+import time
+
+import bpy
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="radiosity", description="Bake radiosity into colour attributes")
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("bake", help="bake a .blend file and save the result")
+    b.add_argument("input", help="the .blend file to bake")
+    b.add_argument("-o", "--output", required=True, help="where to save the baked .blend")
+    b.add_argument("--quality", choices=["draft", "medium", "high"])
+    b.add_argument("--content", choices=["COMBINED", "LIGHT"])
+    b.add_argument("--attribute")
+    b.add_argument("--patch-size", type=float)
+    b.add_argument("--rays", type=int, dest="rays_per_patch")
+    b.add_argument("--light-samples", type=int)
+    b.add_argument("--tolerance", type=float)
+    b.add_argument("--seed", type=int)
+    b.add_argument("--json", action="store_true", help="one JSON progress line per update on stdout")
+    return p
+
+
+class _Progress:
+    def __init__(self, as_json):
+        self.as_json = as_json
+        self.last = 0.0
+
+    def __call__(self, fraction, stage):
+        now = time.monotonic()
+        if now - self.last < 0.25 and fraction < 1:
+            return
+        self.last = now
+        if self.as_json:
+            print(json.dumps({"progress": round(fraction, 4), "stage": stage}), flush=True)
+        else:
+            bar = "#" * int(30 * fraction)
+            print(f"\r[{bar:<30s}] {100 * fraction:5.1f} % {stage:<14s}", end="", file=sys.stderr, flush=True)
+
+
+def _fail(msg, as_json):
+    if as_json:
+        print(json.dumps({"error": msg}), flush=True)
+    print(f"radiosity: {msg}", file=sys.stderr)
+    return 1
+
+
+def _check_output(path):
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    if not os.path.isdir(folder):
+        return f"output folder {folder} does not exist"
+    if not os.access(folder, os.W_OK):
+        return f"cannot write to {folder}"
+    return None
+
+
+def bake_command(args):
+    from .job import BakeJob
+    if not os.path.isfile(args.input):
+        return _fail(f"input file {args.input} does not exist", args.json)
+    problem = _check_output(args.output)
+    if problem:
+        return _fail(problem, args.json)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
+    except RuntimeError as exc:
+        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
+    scene = bpy.context.scene
+    s = scene.radiosity
+    for name in ("quality", "content", "seed"):
+        if getattr(args, name) is not None:
+            setattr(s, name, getattr(args, name))
+    if args.attribute:
+        s.attribute_name = args.attribute
+    if any(getattr(args, n) is not None for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance")):
+        s.use_advanced = True
+        for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance"):
+            if getattr(args, n) is not None:
+                setattr(s, n, getattr(args, n))
+    try:
+        job = BakeJob(bpy.context, s)
+    except ValueError as exc:
+        return _fail(str(exc), args.json)
+    for level, text in job.messages:
+        print(f"{level.lower()}: {text}", file=sys.stderr)
+    job._progress = _Progress(args.json)  # the job's progress hook, on this thread
+    job.run()
+    if not args.json:
+        print(file=sys.stderr)
+    if job.error is not None:
+        return _fail(f"bake failed: {job.error}", args.json)
+    written = job.finish()
+    tmp = os.path.abspath(args.output) + ".tmp.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, compress=True)
+    os.replace(tmp, os.path.abspath(args.output))
+    summary = job.summary()
+    if args.json:
+        print(json.dumps({"done": True, "output": args.output, "meshes": written, **{
+            k: job.result.stats[k] for k in ("patches", "rays", "iterations", "residual", "seconds")},
+            "read_seconds": job.read_seconds, "write_seconds": job.write_seconds}), flush=True)
+    else:
+        print(f"{summary}; wrote {len(written)} mesh(es) to {args.output}", file=sys.stderr)
+    return 0
+
+
+def command(argv):
+    """The registered CLI command: argv are the words after `-c radiosity`."""
+    try:
+        args = _parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if args.command == "bake":
+        return bake_command(args)
+    return 1

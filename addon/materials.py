@@ -1,0 +1,72 @@
+"""Material -> (albedo, emission) for the radiosity core, read from the node tree."""
+import numpy as np
+
+DEFAULT_ALBEDO = (0.8, 0.8, 0.8)  # Blender's surface without a material
+
+
+def _socket_colour(sock, warnings, what):
+    """A colour input's value; an Image Texture feeding it gives the image's mean."""
+    if sock is None:
+        return None
+    if sock.is_linked:
+        node = sock.links[0].from_node
+        if node.type == "TEX_IMAGE" and node.image is not None and node.image.size[0] > 0:
+            px = np.empty(len(node.image.pixels), np.float32)
+            node.image.pixels.foreach_get(px)
+            rgb = px.reshape(-1, node.image.channels)[:, :3].astype(np.float64)
+            if node.image.colorspace_settings.name.lower().startswith("srgb") and not node.image.is_float:
+                rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+            warnings.append(f"{what}: image texture '{node.image.name}' is used as its average colour")
+            return tuple(rgb.mean(0))
+        warnings.append(f"{what}: '{node.name}' feeding the colour is not read; its value is used")
+    v = sock.default_value
+    return tuple(float(x) for x in v[:3])
+
+
+def _input(node, *names):
+    for n in names:
+        s = node.inputs.get(n)
+        if s is not None:
+            return s
+    return None
+
+
+def read_material(mat, warnings):
+    """(albedo rgb, emission rgb radiance) of a material, as Cycles would shade a diffuse surface."""
+    if mat is None:
+        return DEFAULT_ALBEDO, (0.0, 0.0, 0.0)
+    what = f"material '{mat.name}'"
+    fallback = tuple(mat.diffuse_color[:3]), (0.0, 0.0, 0.0)
+    if not mat.use_nodes or mat.node_tree is None:
+        return fallback
+    out = None
+    for node in mat.node_tree.nodes:
+        if node.type == "OUTPUT_MATERIAL" and (node.is_active_output or out is None):
+            out = node
+    if out is None or not out.inputs["Surface"].is_linked:
+        warnings.append(f"{what}: no surface shader; its viewport colour is used")
+        return fallback
+    return _shader(out.inputs["Surface"].links[0].from_node, warnings, what, fallback)
+
+
+def _shader(node, warnings, what, fallback):
+    if node.type == "BSDF_PRINCIPLED":
+        albedo = _socket_colour(_input(node, "Base Color"), warnings, what)
+        ec = _socket_colour(_input(node, "Emission Color", "Emission"), warnings, what) or (0, 0, 0)
+        es = _input(node, "Emission Strength")
+        strength = float(es.default_value) if es is not None else 1.0
+        return albedo, tuple(c * strength for c in ec)
+    if node.type == "BSDF_DIFFUSE":
+        return _socket_colour(_input(node, "Color"), warnings, what), (0.0, 0.0, 0.0)
+    if node.type == "EMISSION":
+        ec = _socket_colour(_input(node, "Color"), warnings, what)
+        strength = float(_input(node, "Strength").default_value)
+        return (0.0, 0.0, 0.0), tuple(c * strength for c in ec)
+    if node.type == "ADD_SHADER":
+        parts = [_shader(s.links[0].from_node, warnings, what, fallback) for s in node.inputs if s.is_linked]
+        if parts:
+            a = np.clip(np.sum([p[0] for p in parts], 0), 0, 0.999)
+            e = np.sum([p[1] for p in parts], 0)
+            return tuple(a), tuple(e)
+    warnings.append(f"{what}: the '{node.name}' shader is not read; its viewport colour is used")
+    return fallback

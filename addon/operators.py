@@ -1,0 +1,160 @@
+"""Bake and Clear. execute() is the complete synchronous path (background mode, scripts);
+invoke() runs the core in a worker thread with progress in the panel and the status bar,
+and Esc to cancel."""
+import bpy
+
+from .job import BakeJob
+from .writeback import clear_attribute
+
+
+def _report_messages(op, messages):
+    for level, text in messages:
+        op.report({level if level in {"INFO", "WARNING", "ERROR"} else "INFO"}, text)
+
+
+def _has_meshes(context):
+    return any(ob.type == "MESH" for ob in context.scene.objects)
+
+
+class RADIOSITY_OT_bake(bpy.types.Operator):
+    """Bake diffuse global illumination into a colour attribute on every included mesh"""
+    bl_idname = "radiosity.bake"
+    bl_label = "Bake Radiosity"
+    bl_options = {"REGISTER", "UNDO"}
+
+    _job = None
+    _timer = None
+
+    @classmethod
+    def poll(cls, context):
+        if context.window_manager.radiosity_runtime.running:
+            cls.poll_message_set("A radiosity bake is already running")
+            return False
+        if not _has_meshes(context):
+            cls.poll_message_set("The scene has no mesh to bake")
+            return False
+        return True
+
+    def _prepare(self, context):
+        try:
+            job = BakeJob(context, context.scene.radiosity)
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Radiosity: {exc}")
+            return None
+        _report_messages(self, job.messages)
+        return job
+
+    def _complete(self, context, job):
+        if job.cancelled:
+            self.report({"WARNING"}, "Radiosity bake cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if job.error is not None:
+            self.report({"ERROR"}, f"Radiosity bake failed: {job.error}")
+            return {"CANCELLED"}
+        written = job.finish()
+        for w in job.result.stats.get("warnings", []):
+            self.report({"WARNING"}, w)
+        self.report({"INFO"}, f"{job.summary()}; wrote '{job.attribute_name}' on {len(written)} mesh(es)")
+        return {"FINISHED"}
+
+    def execute(self, context):
+        job = self._prepare(context)
+        if job is None:
+            return {"CANCELLED"}
+        job.run()
+        return self._complete(context, job)
+
+    def invoke(self, context, event):
+        if bpy.app.background:
+            return self.execute(context)
+        job = self._prepare(context)
+        if job is None:
+            return {"CANCELLED"}
+        self._job = job
+        context.window_manager.radiosity_cancel = False
+        rt = context.window_manager.radiosity_runtime
+        rt.running, rt.progress, rt.stage = True, 0.0, "starting"
+        job.start()
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.1, window=context.window)
+        wm.progress_begin(0, 100)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _end(self, context):
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        rt = wm.radiosity_runtime
+        rt.running, rt.progress, rt.stage = False, 0.0, ""
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
+        for area in context.screen.areas if context.screen else ():
+            area.tag_redraw()
+
+    def modal(self, context, event):
+        job = self._job
+        if event.type == "ESC" or (getattr(context.window_manager, "radiosity_cancel", False)):
+            job.cancel()
+        if event.type == "ESC":
+            return {"RUNNING_MODAL"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}  # the rest of Blender stays usable while the bake runs
+        rt = context.window_manager.radiosity_runtime
+        rt.progress, rt.stage = job.progress, job.stage
+        context.window_manager.progress_update(int(100 * job.progress))
+        if context.workspace is not None:
+            context.workspace.status_text_set(f"Radiosity: {job.stage} {100 * job.progress:.0f} %  (Esc to cancel)")
+        for area in context.screen.areas if context.screen else ():
+            if area.type == "PROPERTIES":
+                area.tag_redraw()
+        if not job.done:
+            return {"RUNNING_MODAL"}
+        self._end(context)
+        return self._complete(context, job)
+
+
+class RADIOSITY_OT_cancel(bpy.types.Operator):
+    """Stop the running radiosity bake; the scene is left as it was"""
+    bl_idname = "radiosity.cancel"
+    bl_label = "Cancel Radiosity Bake"
+
+    @classmethod
+    def poll(cls, context):
+        return context.window_manager.radiosity_runtime.running
+
+    def execute(self, context):
+        context.window_manager.radiosity_cancel = True
+        return {"FINISHED"}
+
+
+class RADIOSITY_OT_clear(bpy.types.Operator):
+    """Remove the radiosity colour attribute from every mesh in the scene"""
+    bl_idname = "radiosity.clear"
+    bl_label = "Clear Radiosity"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return not context.window_manager.radiosity_runtime.running and _has_meshes(context)
+
+    def execute(self, context):
+        name = context.scene.radiosity.attribute_name or "Radiosity"
+        cleared = clear_attribute(context.scene.objects, name)
+        self.report({"INFO"}, f"Removed '{name}' from {len(cleared)} mesh(es)")
+        return {"FINISHED"}
+
+
+CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_cancel, RADIOSITY_OT_clear)
+
+
+def register():
+    bpy.types.WindowManager.radiosity_cancel = bpy.props.BoolProperty(default=False)
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)
+    del bpy.types.WindowManager.radiosity_cancel

@@ -1,0 +1,78 @@
+"""Render Properties > Radiosity, and Object Properties > Radiosity."""
+import bpy
+
+
+class RENDER_PT_radiosity(bpy.types.Panel):
+    bl_label = "Radiosity"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        settings = context.scene.radiosity
+        rt = context.window_manager.radiosity_runtime
+        layout.prop(settings, "quality")
+        layout.prop(settings, "content")
+        if rt.running:
+            row = layout.row(align=True)
+            row.progress(factor=rt.progress, text=f"{rt.stage} {100 * rt.progress:.0f} %")
+            row.operator("radiosity.cancel", text="", icon="CANCEL")
+        else:
+            row = layout.row(align=True)
+            row.operator("radiosity.bake", icon="LIGHT_SUN")
+            row.operator("radiosity.clear", icon="X")
+
+
+class RENDER_PT_radiosity_advanced(bpy.types.Panel):
+    bl_label = "Advanced"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+    bl_parent_id = "RENDER_PT_radiosity"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    def draw_header(self, context):
+        self.layout.prop(context.scene.radiosity, "use_advanced", text="")
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        s = context.scene.radiosity
+        col = layout.column()
+        col.active = s.use_advanced
+        col.prop(s, "patch_size")
+        col.prop(s, "rays_per_patch")
+        col.prop(s, "light_samples")
+        col.prop(s, "tolerance")
+        layout.prop(s, "attribute_name")
+        layout.prop(s, "seed")
+
+
+class OBJECT_PT_radiosity(bpy.types.Panel):
+    bl_label = "Radiosity"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "object"
+    bl_options = {"DEFAULT_CLOSED"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.object is not None and context.object.type in {"MESH", "CURVE", "FONT", "SURFACE", "META"}
+
+    def draw(self, context):
+        self.layout.prop(context.object, "radiosity_include")
+
+
+CLASSES = (RENDER_PT_radiosity, RENDER_PT_radiosity_advanced, OBJECT_PT_radiosity)
+
+
+def register():
+    for c in CLASSES:
+        bpy.utils.register_class(c)
+
+
+def unregister():
+    for c in reversed(CLASSES):
+        bpy.utils.unregister_class(c)
