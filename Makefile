@@ -2,27 +2,37 @@ PY ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
 
-.PHONY: demo test bench bench-quick venv clean
+.PHONY: demo test bench bench-quick venv samples clean
 
 $(VENV)/.installed: requirements.txt
 	test -x $(VPY) || $(PY) -m venv $(VENV)
 	$(VPY) -m pip install --quiet --upgrade pip
 	$(VPY) -m pip install --quiet -r requirements.txt
+	printf '#!/bin/sh\n# radiosity CLI without a Blender binary: the extension inside the bpy module\nexec "%s" "%s" "$$@"\n' \
+		"$(CURDIR)/$(VPY)" "$(CURDIR)/addon/standalone.py" > $(VENV)/bin/radiosity
+	chmod +x $(VENV)/bin/radiosity
 	touch $@
 
 venv: $(VENV)/.installed
 
 demo: venv
 	$(VPY) -m bench.demo
+	mkdir -p out
+	$(VENV)/bin/radiosity bake sample_blends/cornell_box.blend -o out/cornell_box_baked.blend
 
 test: venv
 	$(VPY) -m pytest -q
 
 bench: venv
 	$(VPY) -m bench.core_bench
+	$(VPY) -m bench.addon_bench
 
 bench-quick: venv
 	$(VPY) -m bench.core_bench --quick
+	$(VPY) -m bench.addon_bench
+
+samples: venv
+	$(VPY) sample_blends/make_samples.py
 
 clean:
 	rm -rf out dist .pytest_cache
