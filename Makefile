@@ -2,7 +2,7 @@ PY ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
 
-.PHONY: demo test bench bench-quick venv samples clean
+.PHONY: demo test bench bench-quick build venv samples clean
 
 $(VENV)/.installed: requirements.txt
 	test -x $(VPY) || $(PY) -m venv $(VENV)
@@ -20,7 +20,7 @@ demo: venv
 	mkdir -p out
 	$(VENV)/bin/radiosity bake sample_blends/cornell_box.blend -o out/cornell_box_baked.blend
 
-test: venv
+test: venv build
 	$(VPY) -m pytest -q
 
 bench: venv
@@ -31,8 +31,11 @@ bench-quick: venv
 	$(VPY) -m bench.core_bench --quick
 	$(VPY) -m bench.addon_bench
 
+build: venv
+	$(VPY) bench/build_extension.py
+
 samples: venv
 	$(VPY) sample_blends/make_samples.py
 
 clean:
-	rm -rf out dist .pytest_cache
+	rm -rf out dist wheels .pytest_cache

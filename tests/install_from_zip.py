@@ -1,0 +1,25 @@
+"""Run in a fresh process with BLENDER_USER_RESOURCES pointing at an empty folder:
+install the built zip as a user would, enable it, and bake the Cornell box with it.
+
+    python tests/install_from_zip.py <zip> <cornell.blend>
+"""
+import sys
+
+import bpy
+
+zip_path, blend = sys.argv[1], sys.argv[2]
+result = bpy.ops.extensions.package_install_files(filepath=zip_path, repo="user_default",
+                                                   enable_on_install=True)
+assert result == {"FINISHED"}, result
+import addon_utils  # noqa: E402
+
+name = "bl_ext.user_default.radiosity_baker"
+assert addon_utils.check(name)[1], "the extension is not enabled after install"
+mod = sys.modules[name]
+print("installed at", mod.__file__)
+bpy.ops.wm.open_mainfile(filepath=blend, load_ui=False)
+bpy.context.scene.radiosity.quality = "draft"
+assert bpy.ops.radiosity.bake() == {"FINISHED"}
+floor = bpy.context.scene.objects["floor"].data
+assert floor.color_attributes.get("Radiosity") is not None
+print("BAKED-WITH-ZIP")
