@@ -1,6 +1,7 @@
 PY ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
+LTS := .venv42
 
 .PHONY: demo test bench bench-quick build venv samples clean
 
@@ -20,8 +21,15 @@ demo: venv
 	mkdir -p out
 	$(VENV)/bin/radiosity bake sample_blends/cornell_box.blend -o out/cornell_box_baked.blend
 
-test: venv build
+$(LTS)/.installed: requirements-lts.txt
+	test -x $(LTS)/bin/python || $(PY) -m venv $(LTS)
+	$(LTS)/bin/python -m pip install --quiet -r requirements-lts.txt
+	touch $@
+
+# the whole suite on Blender 5.0, then the extension's loading, bake and CLI tests on 4.2 LTS
+test: venv build $(LTS)/.installed
 	$(VPY) -m pytest -q
+	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py
 
 bench: venv
 	$(VPY) -m bench.core_bench

@@ -36,4 +36,9 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # the bpy 4.2 module can crash while Python tears it down after a bake; the work is
+    # saved by now, so leave without the teardown
+    os._exit(code)

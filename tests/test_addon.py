@@ -15,6 +15,15 @@ bpy = pytest.importorskip("bpy")
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
 
+LTS = bpy.app.version < (5, 0, 0)
+if LTS:
+    # Blender 5.0 writes .blend files that 4.x cannot read: make the sample with this version
+    import tempfile
+    sys.path.insert(0, ROOT)
+    from sample_blends import make_samples  # noqa: E402
+    CORNELL = os.path.join(tempfile.mkdtemp(prefix="radiosity-lts-"), "cornell_box.blend")
+    make_samples.cornell(CORNELL)
+
 EXT = standalone.load_extension()
 cli = sys.modules[standalone.MODULE + ".addon.cli"]
 job_mod = sys.modules[standalone.MODULE + ".addon.job"]
@@ -168,7 +177,7 @@ def test_console_script_runs_the_same_command(tmp_path):
     assert out.exists() and "wrote 8 mesh(es)" in p.stderr
 
 
-@pytest.mark.skipif(not os.path.exists(VREF), reason="no Cycles vertex reference")
+@pytest.mark.skipif(LTS, reason="the Cycles reference is Blender 5.0's")
 @pytest.mark.parametrize("content,key", [("COMBINED", "combined"), ("LIGHT", "diffuse")])
 def test_cornell_matches_cycles_vertex_bake(content, key):
     ref = np.load(VREF)
