@@ -6,3 +6,17 @@ import sys
 ROOT = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 sys.path.insert(0, ROOT)
+
+
+def pytest_sessionfinish(session, exitstatus):
+    session.config._radiosity_exit = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    # The bpy 4.2 module can crash while Python tears it down (after every test has run and
+    # been reported): leave with pytest's own exit status instead.
+    bpy = sys.modules.get("bpy")
+    if bpy is not None and bpy.app.version < (5, 0, 0):
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(getattr(config, "_radiosity_exit", 0))

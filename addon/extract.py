@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import bpy
 import numpy as np
 
-from ..core import AreaLight, PointLight, SpotLight, SunLight
-from .materials import read_material
+from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
+from .materials import base_image, image_linear, read_material
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
 
@@ -34,6 +34,7 @@ class Extracted:
     emission: np.ndarray
     lights: list
     sky: tuple
+    textures: list = field(default_factory=list)
     targets: list = field(default_factory=list)
     messages: list = field(default_factory=list)  # (level, text)
 
@@ -89,6 +90,8 @@ def extract(depsgraph, warnings=None):
     offset = 0
     tri_count = 0
     material_cache = {}
+    image_cache = {}
+    tex_parts = []
     hidden = set()
     for inst in depsgraph.object_instances:
         ob = inst.object
@@ -119,6 +122,22 @@ def extract(depsgraph, warnings=None):
             if np.linalg.det(M[:3, :3]) < 0:  # mirrored: keep the front on Blender's normal side
                 vt, loops = vt[:, ::-1], loops[:, ::-1]
             slots = [s.material for s in ob.material_slots] or [None]
+            for slot, m in enumerate(slots):
+                found = base_image(m)
+                if found is None:
+                    continue
+                image, uv_name = found
+                layer = mesh.uv_layers.get(uv_name) if uv_name else next(
+                    (l for l in mesh.uv_layers if l.active_render), None)
+                sel = np.flatnonzero(np.clip(mats, 0, len(slots) - 1) == slot)
+                if layer is None or not len(sel):
+                    continue
+                uv = np.empty(len(mesh.loops) * 2, np.float32)
+                layer.uv.foreach_get("vector", uv)
+                uv = uv.reshape(-1, 2).astype(np.float64)
+                if image.name not in image_cache:
+                    image_cache[image.name] = image_linear(image)
+                tex_parts.append((image.name, tri_count + sel, uv[loops[sel]]))
             table = []
             for m in slots:
                 key = m.name if m is not None else None
@@ -145,8 +164,13 @@ def extract(depsgraph, warnings=None):
     sky = _world(scene, messages)
     if tri_count == 0:
         raise ValueError("there are no visible meshes with faces to bake")
+    textures = []
+    for name in dict.fromkeys(p[0] for p in tex_parts):
+        parts = [p for p in tex_parts if p[0] == name]
+        textures.append(Texture(image_cache[name], np.concatenate([p[1] for p in parts]),
+                                np.concatenate([p[2] for p in parts])))
     return Extracted(np.concatenate(verts), np.concatenate(tris), np.concatenate(albedo),
-                     np.concatenate(emission), lights, sky, targets, messages)
+                     np.concatenate(emission), lights, sky, textures, targets, messages)
 
 
 def _light(data, M):

@@ -4,21 +4,38 @@ import numpy as np
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)  # Blender's surface without a material
 
 
+def image_linear(image):
+    """(H, W, 3) linear RGB of a Blender image, row 0 at the bottom. 8-bit sRGB images come
+    back from bpy encoded, so they are decoded here."""
+    w, h = image.size
+    px = np.empty(w * h * image.channels, np.float32)
+    image.pixels.foreach_get(px)
+    rgb = px.reshape(h, w, image.channels)[..., :3].astype(np.float64)
+    if image.colorspace_settings.name.lower().startswith("srgb") and not image.is_float:
+        rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    return rgb
+
+
+def _plain_image_node(sock):
+    """The Image Texture node feeding a colour socket directly (default UVs), if any."""
+    if sock is None or not sock.is_linked:
+        return None
+    node = sock.links[0].from_node
+    if node.type == "TEX_IMAGE" and node.image is not None and node.image.size[0] > 0:
+        return node
+    return None
+
+
 def _socket_colour(sock, warnings, what):
-    """A colour input's value; an Image Texture feeding it gives the image's mean."""
+    """A colour input's value; an Image Texture feeding it gives the image's mean (the
+    texture itself is applied per patch by the caller when it can be, see base_image)."""
     if sock is None:
         return None
     if sock.is_linked:
-        node = sock.links[0].from_node
-        if node.type == "TEX_IMAGE" and node.image is not None and node.image.size[0] > 0:
-            px = np.empty(len(node.image.pixels), np.float32)
-            node.image.pixels.foreach_get(px)
-            rgb = px.reshape(-1, node.image.channels)[:, :3].astype(np.float64)
-            if node.image.colorspace_settings.name.lower().startswith("srgb") and not node.image.is_float:
-                rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
-            warnings.append(f"{what}: image texture '{node.image.name}' is used as its average colour")
-            return tuple(rgb.mean(0))
-        warnings.append(f"{what}: '{node.name}' feeding the colour is not read; its value is used")
+        node = _plain_image_node(sock)
+        if node is not None:
+            return tuple(image_linear(node.image).reshape(-1, 3).mean(0))
+        warnings.append(f"{what}: '{sock.links[0].from_node.name}' feeding the colour is not read; its value is used")
     v = sock.default_value
     return tuple(float(x) for x in v[:3])
 
@@ -29,6 +46,30 @@ def _input(node, *names):
         if s is not None:
             return s
     return None
+
+
+def base_image(mat):
+    """The image a material's Principled base colour or Diffuse colour reads directly from
+    an Image Texture node, with its UV map name ('' = the mesh's active render map), or None."""
+    if mat is None or not mat.use_nodes or mat.node_tree is None:
+        return None
+    out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
+    if out is None or not out.inputs["Surface"].is_linked:
+        return None
+    shader = out.inputs["Surface"].links[0].from_node
+    sock = {"BSDF_PRINCIPLED": "Base Color", "BSDF_DIFFUSE": "Color"}.get(shader.type)
+    node = _plain_image_node(shader.inputs.get(sock)) if sock else None
+    if node is None:
+        return None
+    uv_name = ""
+    vec = node.inputs.get("Vector")
+    if vec is not None and vec.is_linked:
+        src = vec.links[0].from_node
+        if src.type == "UVMAP":
+            uv_name = src.uv_map
+        else:
+            return None
+    return node.image, uv_name
 
 
 def read_material(mat, warnings):

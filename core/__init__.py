@@ -1,11 +1,12 @@
 """Radiosity core: NumPy arrays in, NumPy arrays out. Never imports bpy."""
 from .lights import AreaLight, PointLight, SpotLight, SunLight
 from .scene import BakeWarning, Scene
+from .textures import Texture
 from .settings import QUALITY_PRESETS, BakeSettings
 from .progress import Cancelled
 from .bake import BakeResult, MemoryEstimateError, bake, estimate_bytes
 
 __all__ = [
-    "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "BakeWarning", "QUALITY_PRESETS",
+    "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate_bytes",
 ]

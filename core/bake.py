@@ -12,6 +12,7 @@ from .rays import RayCaster
 from .scene import Scene
 from .settings import BakeSettings
 from .solve import solve
+from .textures import patch_and_corner_albedo
 
 
 class MemoryEstimateError(MemoryError):
@@ -54,11 +55,16 @@ class BakeResult:
     stats                                          dict
     """
 
-    def __init__(self, scene, patches, tr, settings, albedo, emission, light_scale, stats, tracker=None):
+    def __init__(self, scene, patches, tr, settings, albedo, emission, light_scale, stats, tracker=None,
+                 patch_albedo=None, corner_albedo=None):
         self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
         self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
+        if patch_albedo is None:
+            patch_albedo = albedo[patches.tri]
+            corner_albedo = np.repeat(albedo[:, None, :], 3, axis=1)
+        self._patch_albedo, self._corner_albedo = patch_albedo, corner_albedo
         t0 = time.perf_counter()
-        R, H, D, Le_g, it, residual = solve(tr, patches, scene, albedo, emission, light_scale,
+        R, H, D, Le_g, it, residual = solve(tr, patches, scene, patch_albedo, emission, light_scale,
                                       settings.tolerance, settings.max_iterations, tracker)
         tri_side = np.repeat(patches.tri, 2)
         L = emission[tri_side] + R
@@ -70,7 +76,7 @@ class BakeResult:
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         self.corner_irradiance, self.corner_radiance = reconstruct.corners(
-            tr, scene, H, D, R, Le_g, emission, albedo, light_scale)
+            tr, scene, H, D, R, Le_g, emission, corner_albedo, light_scale)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
         area_side = np.repeat(patches.area, 2)
@@ -89,15 +95,18 @@ class BakeResult:
         self.stats = stats
 
     def relight(self, albedo=None, emission=None, light_scale=None):
-        """Re-solve with new colours or light intensities; reuses every ray of the bake."""
+        """Re-solve with new colours or light intensities; reuses every ray of the bake.
+        A new albedo is per triangle and replaces the scene's textures too."""
         t0 = time.perf_counter()
         scene = self._scene
         T = len(scene.triangles)
+        pa, ca = (self._patch_albedo, self._corner_albedo) if albedo is None else (None, None)
         albedo = self.albedo if albedo is None else _checked_albedo(albedo, T, scene)
         emission = self.emission if emission is None else _checked_emission(emission, T)
         light_scale = self.light_scale if light_scale is None else _light_scale(light_scale, len(scene.lights))
         stats = dict(self.stats, rays=0, relit=True)
-        r = BakeResult(scene, self._patches, self._transport, self._settings, albedo, emission, light_scale, stats)
+        r = BakeResult(scene, self._patches, self._transport, self._settings, albedo, emission, light_scale, stats,
+                       patch_albedo=pa, corner_albedo=ca)
         r.stats["seconds"] = time.perf_counter() - t0
         return r
 
@@ -173,8 +182,9 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
             seed=seed,
         )
         stats["transport_seconds"] = time.perf_counter() - t0
+        pa, ca = patch_and_corner_albedo(scene, patches)
         result = BakeResult(scene, patches, tr, cfg, scene.albedo, scene.emission,
-                            np.ones(len(scene.lights)), stats, tracker)
+                            np.ones(len(scene.lights)), stats, tracker, patch_albedo=pa, corner_albedo=ca)
         result.stats["seconds"] = time.perf_counter() - t0
         result.stats["rays_per_second"] = tr.ray_count / max(result.stats["transport_seconds"], 1e-9)
         result.stats["peak_bytes"] = tracemalloc.get_traced_memory()[1]

@@ -21,7 +21,7 @@ def per_triangle(patches, values_side, T):
     return out
 
 
-def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, albedo, light_scale):
+def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, light_scale):
     """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each.
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
     Le_gather: emission not sampled as direct light); the others interpolate the patches'."""
@@ -41,7 +41,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, albedo, ligh
     ok = idx >= 0
     H = np.zeros((T, 3, 3))
     H[ok] = Hc[idx[ok]]
-    L = emission[:, None, :] + albedo[:, None, :] * H
+    L = emission[:, None, :] + corner_albedo * H
     L[~scene.valid] = 0
     return H, L
 

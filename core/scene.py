@@ -14,9 +14,10 @@ class BakeWarning(UserWarning):
 
 class Scene:
     """vertices (V,3), triangles (T,3) int, albedo (T,3) in [0,1), emission (T,3) radiance
-    emitted from both sides; lights from core.lights; sky a uniform world radiance (r, g, b)."""
+    emitted from both sides; lights from core.lights; sky a uniform world radiance (r, g, b);
+    textures: core.Texture albedo maps that replace `albedo` on the triangles they cover."""
 
-    def __init__(self, vertices, triangles, albedo=None, emission=None, lights=(), sky=None):
+    def __init__(self, vertices, triangles, albedo=None, emission=None, lights=(), sky=None, textures=()):
         self.warnings = []
         v = np.asarray(vertices, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 3:
@@ -57,6 +58,13 @@ class Scene:
         if sky.shape != (3,) or not np.all(np.isfinite(sky)) or np.any(sky < 0):
             raise ValueError(f"sky must be a non-negative radiance (r, g, b), got {sky!r}")
         self.sky = sky
+        from .textures import Texture
+        self.textures = list(textures)
+        for i, tex in enumerate(self.textures):
+            if not isinstance(tex, Texture):
+                raise TypeError(f"textures[{i}] is a {type(tex).__name__}, not a core.Texture")
+            if len(tex.triangles) and (tex.triangles.min() < 0 or tex.triangles.max() >= T):
+                raise ValueError(f"textures[{i}] names triangles outside 0..{T - 1}")
 
         p = v[t]
         cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])

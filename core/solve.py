@@ -55,12 +55,13 @@ class CSR:
         return y
 
 
-def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iterations, tracker=None):
+def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, max_iterations, tracker=None):
     S = 2 * patches.count
     F = tr.F_csr
     tri_of_side = np.repeat(patches.tri, 2)
     area_side = np.repeat(patches.area, 2) * tr.active
-    rho = albedo[tri_of_side] * tr.active[:, None]
+    side_albedo = np.repeat(patch_albedo, 2, axis=0)
+    rho = side_albedo * tr.active[:, None]
     # direct light at the sides
     D = np.zeros((S, 3))
     for l, light in enumerate(scene.lights):
@@ -77,7 +78,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
         c = c + F @ Le_g
     L = len(scene.lights)
     if len(tr.X_w):
-        rho_hit = albedo[tr.X_tri]
+        rho_hit = patch_albedo[tr.X_patch]
         is_light = tr.X_src < L
         amount = np.zeros((len(tr.X_w), 3))
         if is_light.any():
@@ -89,7 +90,7 @@ def solve(tr, patches, scene, albedo, emission, light_scale, tolerance, max_iter
         c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
     # evenly lit hit patches pass on their mean direct light
     even_D = D * (~tr.uneven)[:, None]
-    c = c + F @ (albedo[tri_of_side] * even_D)
+    c = c + F @ (side_albedo * even_D)
     c = c * tr.active[:, None]
     # I = c + F (rho I): Jacobi from I = c, i.e. the Neumann series of the later bounces
     I = c.copy()

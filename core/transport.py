@@ -35,7 +35,7 @@ class Transport:
     corner_*              the same for corner points (light_corner, cemit_*), plus
     interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
     uneven                (S,) sides whose hit points get their own direct-light samples
-    X_rows, X_tri, X_src, X_w   first bounce: light reflected off triangle X_tri into side
+    X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     """
 
@@ -417,7 +417,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.ray_count = ray_count[0]
     # resolve first-bounce records to (receiving side, hit triangle), then keep F only as CSR
     tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
-    tr.X_tri = patches.tri[tr.F_cols[tr.X_entry] >> 1]
+    tr.X_patch = tr.F_cols[tr.X_entry] >> 1
     from .solve import CSR
     tr.F_csr = CSR(tr.F_rows, tr.F_cols, tr.F_w, S, settings.threads)
     tr.nnz = len(tr.F_w)

@@ -208,3 +208,25 @@ def test_hard_edge_keeps_faces_apart():
     row_tri_normal = tr.cnormal[tr.interp_rows]
     dots = np.einsum("ij,ij->i", row_tri_normal, scene.normal[side_tri])
     assert np.all(np.abs(dots) > 0.99)
+
+
+def test_texture_albedo_is_sampled_per_patch_and_corner():
+    # one quad = two triangles; the image is dark on its left half, bright on its right
+    v, t = quad((0, 0, 0), (1, 0, 0), (0, 1, 0))
+    img = np.full((32, 32, 3), 0.2)
+    img[:, 16:] = 0.8
+    uv = v[t][..., :2]  # the quad spans uv [0, 1]^2 like its x, y
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), lights=[core.SunLight((0, 0, -1), np.pi)],
+                       textures=[core.Texture(img, np.arange(len(t)), uv)])
+    r = core.bake(scene, "draft", patch_size=0.1)
+    centre_x = r._patches.corners.mean(1)[:, 0]
+    L = r.patch_radiance[:, 0, 0]  # radiance = albedo x S / pi = albedo
+    np.testing.assert_allclose(L[centre_x < 0.45], 0.2, rtol=1e-6)
+    np.testing.assert_allclose(L[centre_x > 0.55], 0.8, rtol=1e-6)
+    # corners take the texture where they sit (x = 0: dark, x = 1: bright; repeat wraps the rest)
+    cx = v[t][..., 0]
+    np.testing.assert_allclose(r.corner_radiance[..., 0][cx == 0.0], 0.5, rtol=1e-6)  # edge texel blend
+    mean = (r.triangle_radiance[:, 0] * scene.area).sum() / scene.area.sum()
+    assert mean == pytest.approx(0.5, rel=0.02)
+    # a relight with a plain albedo drops the texture
+    np.testing.assert_allclose(r.relight(albedo=np.full((len(t), 3), 0.3)).patch_radiance[:, 0], 0.3, rtol=1e-6)

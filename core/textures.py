@@ -1,0 +1,59 @@
+"""Albedo textures: an image (linear RGB) mapped onto triangles through per-corner UVs.
+
+Patches take the texture at their centre, corners at the corner itself, so a textured floor
+made of two triangles still gets its pattern at the patches' resolution."""
+import numpy as np
+
+
+class Texture:
+    """image (H, W, 3) linear albedo, row 0 at the bottom (as Blender stores pixels);
+    triangles (k,) the triangles it covers; uv (k, 3, 2) their corners' texture coordinates.
+    Sampled bilinearly with repeat, like Blender's Image Texture node (Linear, Repeat)."""
+
+    def __init__(self, image, triangles, uv):
+        img = np.asarray(image, np.float64)
+        if img.ndim != 3 or img.shape[2] < 3 or img.shape[0] < 1 or img.shape[1] < 1:
+            raise ValueError(f"a texture image must have shape (H, W, 3), got {img.shape}")
+        if not np.all(np.isfinite(img[..., :3])):
+            raise ValueError("a texture image holds NaN or infinite values")
+        self.image = np.clip(img[..., :3], 0.0, 0.999)
+        self.triangles = np.asarray(triangles, np.int64).reshape(-1)
+        self.uv = np.asarray(uv, np.float64).reshape(len(self.triangles), 3, 2)
+        if not np.all(np.isfinite(self.uv)):
+            raise ValueError("texture coordinates hold NaN or infinite values")
+
+    def sample(self, uv):
+        H, W = self.image.shape[:2]
+        x = uv[:, 0] * W - 0.5
+        y = uv[:, 1] * H - 0.5
+        x0, y0 = np.floor(x), np.floor(y)
+        fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+        x0, y0 = x0.astype(np.int64) % W, y0.astype(np.int64) % H
+        x1, y1 = (x0 + 1) % W, (y0 + 1) % H
+        im = self.image
+        return ((1 - fx) * (1 - fy) * im[y0, x0] + fx * (1 - fy) * im[y0, x1]
+                + (1 - fx) * fy * im[y1, x0] + fx * fy * im[y1, x1])
+
+    def at(self, local, bary_uv):
+        """Texture at barycentric (u, v) points of this texture's local triangles `local`."""
+        c = self.uv[local]
+        w0 = 1 - bary_uv[:, 0] - bary_uv[:, 1]
+        uv = w0[:, None] * c[:, 0] + bary_uv[:, :1] * c[:, 1] + bary_uv[:, 1:2] * c[:, 2]
+        return self.sample(uv)
+
+
+def patch_and_corner_albedo(scene, patches):
+    """(P, 3) albedo per patch and (T, 3, 3) per triangle corner, textures applied."""
+    pa = scene.albedo[patches.tri].copy()
+    ca = np.repeat(scene.albedo[:, None, :], 3, axis=1)
+    for tex in scene.textures:
+        local = np.full(len(scene.triangles), -1, np.int64)
+        local[tex.triangles] = np.arange(len(tex.triangles))
+        sel = np.flatnonzero(local[patches.tri] >= 0)
+        if len(sel):
+            centre = patches.uv[sel].mean(1)
+            pa[sel] = tex.at(local[patches.tri[sel]], centre)
+        corners_uv = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+        for k in range(3):
+            ca[tex.triangles, k] = tex.at(np.arange(len(tex.triangles)), np.repeat(corners_uv[k:k + 1], len(tex.triangles), 0))
+    return pa, ca
