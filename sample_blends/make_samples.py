@@ -8,6 +8,14 @@ and block face a grid of quads so colour attributes have vertices to hold the li
 footprints on the floor (hidden under the blocks) are left out. Albedos and the lamp's
 radiance are the GUIDE's; materials are Principled BSDFs with no specular, the lamp an
 emission shader. The world is black. Camera as published (35 mm lens on a 25 mm film).
+
+lamp_room.blend: a 4 x 3 x 2.5 m room and a 0.6 m box, lit by a point, a spot and an area
+light; the floor's base colour is a packed 8-bit sRGB checker image (an Image Texture node).
+
+window_room.blend: a 4 x 4 x 2.5 m room with a 1.25 x 1 m window in one wall, lit by a sun
+through the window and by a uniform sky (world colour x strength).
+
+All three are made by this script alone, so any of them can be rebuilt from this text.
 """
 import math
 import os
@@ -107,6 +115,115 @@ def cornell(path):
     bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
 
 
+def grid_object(scene, name, corner, e1, e2, n1, n2, material, skip=None):
+    """A parallelogram corner + s e1 + t e2 as n1 x n2 quads facing e1 x e2; skip(i, j)
+    leaves cell (i, j) out (a window)."""
+    c, e1, e2 = (np.asarray(a, float) for a in (corner, e1, e2))
+    s, t = np.meshgrid(np.linspace(0, 1, n1 + 1), np.linspace(0, 1, n2 + 1), indexing="ij")
+    v = c + s.reshape(-1, 1) * e1 + t.reshape(-1, 1) * e2
+    idx = np.arange((n1 + 1) * (n2 + 1)).reshape(n1 + 1, n2 + 1)
+    faces = [[idx[i, j], idx[i + 1, j], idx[i + 1, j + 1], idx[i, j + 1]]
+             for i in range(n1) for j in range(n2) if skip is None or not skip(i, j)]
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(v.tolist(), [], faces)
+    mesh.materials.append(material)
+    mesh.validate()
+    ob = bpy.data.objects.new(name, mesh)
+    scene.collection.objects.link(ob)
+    return ob
+
+
+def room(scene, size, cell, materials, window=None):
+    """Six inward-facing grids; materials: dict floor/ceiling/wall."""
+    X, Y, Z = size
+    nx, ny, nz = (max(1, round(d / cell)) for d in size)
+    grid_object(scene, "floor", (0, 0, 0), (X, 0, 0), (0, Y, 0), nx, ny, materials["floor"])
+    grid_object(scene, "ceiling", (0, 0, Z), (0, Y, 0), (X, 0, 0), ny, nx, materials["ceiling"])
+    grid_object(scene, "wall_south", (0, 0, 0), (0, 0, Z), (X, 0, 0), nz, nx, materials["wall"],
+                skip=window)
+    grid_object(scene, "wall_north", (0, Y, 0), (X, 0, 0), (0, 0, Z), nx, nz, materials["wall"])
+    grid_object(scene, "wall_west", (0, 0, 0), (0, Y, 0), (0, 0, Z), ny, nz, materials["wall"])
+    grid_object(scene, "wall_east", (X, 0, 0), (0, 0, Z), (0, Y, 0), nz, ny, materials["wall"])
+
+
+def block(scene, name, lo, hi, n, material):
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    dx, dy, dz = np.diag(hi - lo)
+    for k, (c, e1, e2) in enumerate([(lo, dy, dx), (lo + dz, dx, dy), (lo, dx, dz), (lo + dy, dz, dx),
+                                      (lo, dz, dy), (lo + dx, dy, dz)]):
+        if k == 0:
+            continue  # the bottom rests on the floor
+        grid_object(scene, f"{name}_{k}", c, e1, e2, n, n, material)
+
+
+def black_world(scene, colour=(0, 0, 0), strength=1.0):
+    world = bpy.data.worlds.new("World")
+    world.use_nodes = True
+    bg = world.node_tree.nodes["Background"]
+    bg.inputs["Color"].default_value = (*colour, 1)
+    bg.inputs["Strength"].default_value = strength
+    scene.world = world
+
+
+def checker_material(name, a, b, squares=8, res=256):
+    img = bpy.data.images.new(f"{name}_checker", res, res, alpha=False)
+    i = np.arange(res) * squares // res
+    mask = ((i[:, None] + i[None, :]) % 2).astype(bool)
+    px = np.where(mask[..., None], np.asarray(b), np.asarray(a))  # sRGB-encoded bytes, as painted
+    rgba = np.concatenate([px, np.ones((res, res, 1))], -1).astype(np.float32)
+    img.pixels.foreach_set(rgba.reshape(-1))
+    img.pack()
+    m = principled(name, (0.5, 0.5, 0.5))
+    tex = m.node_tree.nodes.new("ShaderNodeTexImage")
+    tex.image = img
+    m.node_tree.links.new(tex.outputs["Color"], m.node_tree.nodes["Principled BSDF"].inputs["Base Color"])
+    return m
+
+
+def add_light(scene, name, kind, location, energy, direction=(0, 0, -1), **props):
+    data = bpy.data.lights.new(name, kind)
+    data.energy = energy
+    for k, v in props.items():
+        setattr(data, k, v)
+    ob = bpy.data.objects.new(name, data)
+    ob.location = location
+    from mathutils import Vector
+    ob.rotation_euler = (-Vector(direction)).to_track_quat("Z", "Y").to_euler()
+    scene.collection.objects.link(ob)
+    return ob
+
+
+def lamp_room(path):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    wall = principled("wall", (0.7, 0.7, 0.7))
+    room(scene, (4.0, 3.0, 2.5), 0.25, {"floor": checker_material("floor", (0.8, 0.45, 0.3), (0.3, 0.5, 0.75)),
+                                         "ceiling": principled("ceiling", (0.8, 0.8, 0.8)), "wall": wall})
+    block(scene, "box", (2.3, 0.9, 0.0), (2.9, 1.5, 0.6), 3, principled("box", (0.6, 0.55, 0.4)))
+    add_light(scene, "Point", "POINT", (1.0, 1.0, 2.0), 300.0, shadow_soft_size=0.1, color=(1.0, 0.9, 0.8))
+    add_light(scene, "Spot", "SPOT", (3.0, 2.2, 2.3), 800.0, direction=(0.1, -0.2, -1), spot_size=math.radians(50),
+              spot_blend=0.2, shadow_soft_size=0.05)
+    add_light(scene, "Area", "AREA", (2.0, 1.5, 2.45), 150.0, shape="SQUARE", size=0.6)
+    black_world(scene)
+    bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
+
+
+def window_room(path):
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    # wall_south cells are (i along z, j along x) of 0.25 m: the window spans x 1.5-2.75, z 1.0-2.0
+    room(scene, (4.0, 4.0, 2.5), 0.25, {"floor": principled("floor", (0.55, 0.45, 0.35)),
+                                         "ceiling": principled("ceiling", (0.8, 0.8, 0.8)),
+                                         "wall": principled("wall", (0.7, 0.7, 0.7))},
+         window=lambda i, j: 4 <= i < 8 and 6 <= j < 11)
+    add_light(scene, "Sun", "SUN", (2.0, -3.0, 4.0), 3.0, direction=(0.2, 0.8, -0.55), angle=math.radians(1.0))
+    black_world(scene, (0.25, 0.35, 0.5), 1.0)
+    bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
+
+
+SAMPLES = {"cornell_box": cornell, "lamp_room": lamp_room, "window_room": window_room}
+
 if __name__ == "__main__":
-    cornell(os.path.join(HERE, "cornell_box.blend"))
-    print("wrote", os.path.join(HERE, "cornell_box.blend"))
+    for name, make in SAMPLES.items():
+        make(os.path.join(HERE, f"{name}.blend"))
+        print("wrote", os.path.join(HERE, f"{name}.blend"))
