@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 
 from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
-from .materials import base_image, image_linear, read_material
+from .materials import base_image, image_pixels, read_material
 
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
 
@@ -136,7 +136,7 @@ def extract(depsgraph, warnings=None):
                 layer.uv.foreach_get("vector", uv)
                 uv = uv.reshape(-1, 2).astype(np.float64)
                 if image.name not in image_cache:
-                    image_cache[image.name] = image_linear(image)
+                    image_cache[image.name] = image_pixels(image)
                 tex_parts.append((image.name, tri_count + sel, uv[loops[sel]]))
             table = []
             for m in slots:
@@ -167,8 +167,9 @@ def extract(depsgraph, warnings=None):
     textures = []
     for name in dict.fromkeys(p[0] for p in tex_parts):
         parts = [p for p in tex_parts if p[0] == name]
-        textures.append(Texture(image_cache[name], np.concatenate([p[1] for p in parts]),
-                                np.concatenate([p[2] for p in parts])))
+        pixels, srgb = image_cache[name]
+        textures.append(Texture(pixels, np.concatenate([p[1] for p in parts]),
+                                np.concatenate([p[2] for p in parts]), srgb=srgb))
     return Extracted(np.concatenate(verts), np.concatenate(tris), np.concatenate(albedo),
                      np.concatenate(emission), lights, sky, textures, targets, messages)
 

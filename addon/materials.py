@@ -4,14 +4,20 @@ import numpy as np
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)  # Blender's surface without a material
 
 
-def image_linear(image):
-    """(H, W, 3) linear RGB of a Blender image, row 0 at the bottom. 8-bit sRGB images come
-    back from bpy encoded, so they are decoded here."""
+def image_pixels(image):
+    """(H, W, 3) RGB of a Blender image, row 0 at the bottom, and whether the values are
+    8-bit sRGB-encoded (bpy returns those encoded)."""
     w, h = image.size
     px = np.empty(w * h * image.channels, np.float32)
     image.pixels.foreach_get(px)
     rgb = px.reshape(h, w, image.channels)[..., :3].astype(np.float64)
-    if image.colorspace_settings.name.lower().startswith("srgb") and not image.is_float:
+    return rgb, image.colorspace_settings.name.lower().startswith("srgb") and not image.is_float
+
+
+def image_linear(image):
+    """(H, W, 3) linear RGB of a Blender image."""
+    rgb, srgb = image_pixels(image)
+    if srgb:
         rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
     return rgb
 

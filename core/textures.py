@@ -6,17 +6,20 @@ import numpy as np
 
 
 class Texture:
-    """image (H, W, 3) linear albedo, row 0 at the bottom (as Blender stores pixels);
-    triangles (k,) the triangles it covers; uv (k, 3, 2) their corners' texture coordinates.
-    Sampled bilinearly with repeat, like Blender's Image Texture node (Linear, Repeat)."""
+    """image (H, W, 3) albedo, row 0 at the bottom (as Blender stores pixels); triangles (k,)
+    the triangles it covers; uv (k, 3, 2) their corners' texture coordinates. Sampled
+    bilinearly with repeat, like Blender's Image Texture node (Linear, Repeat). With srgb the
+    image holds 8-bit sRGB-encoded values: Cycles filters those before decoding, and so
+    does this (between a dark and a light texel the two orders differ by a third)."""
 
-    def __init__(self, image, triangles, uv):
+    def __init__(self, image, triangles, uv, srgb=False):
         img = np.asarray(image, np.float64)
         if img.ndim != 3 or img.shape[2] < 3 or img.shape[0] < 1 or img.shape[1] < 1:
             raise ValueError(f"a texture image must have shape (H, W, 3), got {img.shape}")
         if not np.all(np.isfinite(img[..., :3])):
             raise ValueError("a texture image holds NaN or infinite values")
-        self.image = np.clip(img[..., :3], 0.0, 0.999)
+        self.srgb = bool(srgb)
+        self.image = np.clip(img[..., :3], 0.0, 1.0 if self.srgb else 0.999)
         self.triangles = np.asarray(triangles, np.int64).reshape(-1)
         self.uv = np.asarray(uv, np.float64).reshape(len(self.triangles), 3, 2)
         if not np.all(np.isfinite(self.uv)):
@@ -31,8 +34,11 @@ class Texture:
         x0, y0 = x0.astype(np.int64) % W, y0.astype(np.int64) % H
         x1, y1 = (x0 + 1) % W, (y0 + 1) % H
         im = self.image
-        return ((1 - fx) * (1 - fy) * im[y0, x0] + fx * (1 - fy) * im[y0, x1]
-                + (1 - fx) * fy * im[y1, x0] + fx * fy * im[y1, x1])
+        c = ((1 - fx) * (1 - fy) * im[y0, x0] + fx * (1 - fy) * im[y0, x1]
+             + (1 - fx) * fy * im[y1, x0] + fx * fy * im[y1, x1])
+        if self.srgb:
+            c = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+        return np.minimum(c, 0.999)
 
     def at(self, local, bary_uv):
         """Texture at barycentric (u, v) points of this texture's local triangles `local`."""

@@ -126,6 +126,12 @@ def grid_object(scene, name, corner, e1, e2, n1, n2, material, skip=None):
              for i in range(n1) for j in range(n2) if skip is None or not skip(i, j)]
     mesh = bpy.data.meshes.new(name)
     mesh.from_pydata(v.tolist(), [], faces)
+    # UVs: the grid's own (s, t) parameters, so a texture spans the whole surface once
+    st = np.stack([s.reshape(-1), t.reshape(-1)], 1)
+    uv = mesh.uv_layers.new(name="UVMap")
+    loop_vert = np.empty(len(mesh.loops), np.int32)
+    mesh.loops.foreach_get("vertex_index", loop_vert)
+    uv.data.foreach_set("uv", st[loop_vert].astype(np.float32).reshape(-1))
     mesh.materials.append(material)
     mesh.validate()
     ob = bpy.data.objects.new(name, mesh)

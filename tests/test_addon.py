@@ -177,27 +177,43 @@ def test_console_script_runs_the_same_command(tmp_path):
     assert out.exists() and "wrote 8 mesh(es)" in p.stderr
 
 
-@pytest.mark.skipif(LTS, reason="the Cycles reference is Blender 5.0's")
-@pytest.mark.parametrize("content,key", [("COMBINED", "combined"), ("LIGHT", "diffuse")])
-def test_cornell_matches_cycles_vertex_bake(content, key):
-    ref = np.load(VREF)
-    scene = open_cornell()
+def corner_agreement(name, content, key):
+    """Bake sample_blends/<name>.blend at medium and compare every mesh's corners with the
+    Cycles bake in tests/data: (per-object mean ratios, mean relative error over corners).
+    Corners darker than 2 % of the scene's mean reference are left out of the relative error
+    (they sit under the blocks, where any absolute error is a large relative one)."""
+    ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
+    scene = bpy.context.scene
     scene.radiosity.content = content
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    errs, means = [], []
-    allref = np.concatenate([ref[f"{key}/{ob.name}"] for ob in scene.objects if ob.type == "MESH" and ob.name != "light"])
+    meshes = [ob for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
+    allref = np.concatenate([ref[f"{key}/{ob.name}"] for ob in meshes])
     dark = 0.02 * allref.mean()
-    for ob in scene.objects:
-        if ob.type != "MESH" or ob.name == "light":
-            continue
+    errs, ratios = [], {}
+    for ob in meshes:
         ours, cyc = loop_colours(ob), ref[f"{key}/{ob.name}"]
         lit = cyc.mean(1) > dark
         errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
-        ratio = ours.mean(0) / cyc.mean(0)
-        means.append((ob.name, ratio))
-        # issue 3 asks for 2 %; the ceiling, whose mean is ruled by the few corners over the
-        # lamp, measures 2.4 %; every other object is within 1 %
-        assert np.all(np.abs(ratio - 1) < 0.03), (ob.name, ratio)
-    # Issue 3 asks for <= 3 %; at "medium" this scene measures 4.7 % (crease corners and the
-    # ceiling over the lamp are the worst, see README), so this guards the level reached
-    assert np.concatenate(errs).mean() <= 0.05, means
+        ratios[ob.name] = ours.mean(0) / cyc.mean(0)
+    return ratios, float(np.concatenate(errs).mean())
+
+
+# Measured at "medium" (README): issue 3 asks for every object within 2 % and a corner mean
+# error of 3 %; these bounds guard what is reached so far and name where it falls short.
+AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
+    "cornell_box": (0.03, 0.05),    # ceiling 2.4 %, corners 4.7 %
+    "lamp_room": (0.035, 0.03),     # box side 3.3 %, corners 2.6 %
+    "window_room": (0.02, 0.04),    # walls 1.4 %, corners 3.7 %
+}
+
+
+@pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
+@pytest.mark.parametrize("name", sorted(AGREEMENT))
+@pytest.mark.parametrize("content,key", [("COMBINED", "combined"), ("LIGHT", "diffuse")])
+def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
+    ratios, err = corner_agreement(name, content, key)
+    bound, err_bound = AGREEMENT[name]
+    bad = {k: v.round(3).tolist() for k, v in ratios.items() if np.any(np.abs(v - 1) > bound)}
+    assert not bad, bad
+    assert err <= err_bound, err
