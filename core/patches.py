@@ -114,12 +114,18 @@ class Patches:
         upper = ((a - i) + (b - j) > 1) & (i + j < n - 1)
         return self.offset[tri] + local_index(i, j, upper, n)
 
-    def points(self, patch, r1, r2, dtype=np.float64):
-        """Uniform points in the given patches from two uniform numbers each."""
+    def edges(self, dtype=np.float64):
+        """(origin, edge 1, edge 2) of every patch, (P, 3) each."""
         key = np.dtype(dtype).str
         if key not in self._edges:
             c = self.corners.astype(dtype)
             self._edges[key] = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
+        return self._edges[key]
+
+    def points(self, patch, r1, r2, dtype=np.float64):
+        """Uniform points in the given patches from two uniform numbers each."""
+        self.edges(dtype)
+        key = np.dtype(dtype).str
         fold = r1 + r2 > 1
         r1 = np.where(fold, 1 - r1, r1).astype(dtype, copy=False)[:, None]
         r2 = np.where(fold, 1 - r2, r2).astype(dtype, copy=False)[:, None]

@@ -25,6 +25,13 @@ class ShiftedLattice:
             self._base = ((m[:, None] * self.alpha[None, :]) % 1.0).astype(np.float32)
         return self._base
 
+    def block(self, groups, m0, m1, dims=slice(None)):
+        """Samples m0..m1-1 of every group, shaped (groups, m1 - m0, dims)."""
+        base = self._table(m1)
+        x = self.shift[groups, dims][:, None, :] + base[None, m0:m1, dims]
+        x -= np.floor(x)
+        return x
+
     def __call__(self, groups, m, dims=slice(None)):
         base = self._table(int(m.max()) if len(m) else 0)
         x = self.shift[groups, dims] + base[m, dims]

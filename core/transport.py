@@ -73,14 +73,15 @@ class _Emitters:
         return len(self.tris)
 
     def sample(self, scene, u):
+        if not hasattr(self, "_edges"):
+            p = scene.vertices[scene.triangles[self.tris]]
+            self._edges = (p[:, 0], p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
         k = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.tris) - 1)
-        tri = self.tris[k]
         r1, r2 = u[:, 1], u[:, 2]
         fold = r1 + r2 > 1
-        r1, r2 = np.where(fold, 1 - r1, r1), np.where(fold, 1 - r2, r2)
-        p = scene.vertices[scene.triangles[tri]]
-        y = p[:, 0] + r1[:, None] * (p[:, 1] - p[:, 0]) + r2[:, None] * (p[:, 2] - p[:, 0])
-        return tri, y
+        r1, r2 = np.where(fold, 1 - r1, r1)[:, None], np.where(fold, 1 - r2, r2)[:, None]
+        o, e1, e2 = self._edges
+        return self.tris[k], o[k] + r1 * e1[k] + r2 * e2[k]
 
 
 class _Sources:
@@ -434,18 +435,25 @@ def _gather(ctx, task):
     k = m1 - m0
     s = np.repeat(sides, k)
     m = np.tile(np.arange(m0, m1), len(sides))
-    u = gather_seq(s, m, slice(0, 4))  # float32, like everything up to the trace
-    p = s >> 1
-    x = patches.points(p, u[:, 0], u[:, 1], np.float32)
-    r = np.sqrt(u[:, 2])
-    phi = np.float32(2 * np.pi) * u[:, 3]
-    cos_o = np.sqrt(1 - u[:, 2])
-    n = side_n[s]
-    d = (r * np.cos(phi))[:, None] * side_t[s]
-    d += (r * np.sin(phi))[:, None] * side_b[s]
-    d += cos_o[:, None] * n
-    origin = x + np.float32(eps) * n
-    del x
+    # rays laid out (side, ray): per-side data is broadcast, not gathered ray by ray
+    u = gather_seq.block(sides, m0, m1, slice(0, 4))  # (sides, k, 4) float32
+    o, e1, e2 = patches.edges(np.float32)
+    p = sides >> 1
+    r1, r2 = u[..., 0], u[..., 1]
+    fold = r1 + r2 > 1
+    r1 = np.where(fold, 1 - r1, r1)[..., None]
+    r2 = np.where(fold, 1 - r2, r2)[..., None]
+    n_s = side_n[sides][:, None]
+    origin = o[p][:, None] + r1 * e1[p][:, None]
+    origin += r2 * e2[p][:, None]
+    origin += np.float32(eps) * n_s
+    r = np.sqrt(u[..., 2])
+    phi = np.float32(2 * np.pi) * u[..., 3]
+    cos_o = np.sqrt(1 - u[..., 2])
+    d = (r * np.cos(phi))[..., None] * side_t[sides][:, None]
+    d += (r * np.sin(phi))[..., None] * side_b[sides][:, None]
+    d += cos_o[..., None] * n_s
+    origin, d, cos_o = origin.reshape(-1, 3), d.reshape(-1, 3), cos_o.reshape(-1)
     tri, hu, hv, dist = caster.intersect(origin, d)
     hit = tri >= 0
     sky = np.bincount(np.searchsorted(sides, s[~hit]), minlength=len(sides))
