@@ -21,19 +21,29 @@ def spmv(rows, cols, w, x, n):
 
 
 class CSR:
-    """The form factors sorted by row once, for the many products of the solve; each
-    product runs on two threads over halves of the rows (NumPy releases the GIL)."""
+    """The form factors sorted by row once, for the many products of the solve. A product
+    runs over blocks of rows on two threads (NumPy releases the GIL), small enough that the
+    per-block temporaries stay a fraction of the matrix."""
 
-    def __init__(self, rows, cols, w, n, threads=2):
-        order = np.argsort(rows.astype(np.int32), kind="stable")
+    BLOCK = 1 << 22  # entries per block
+
+    def __init__(self, triples, n, threads=2):
+        """triples: a list [rows, cols, w]; emptied as the arrays are consumed."""
+        rows = triples.pop(0)
+        order = np.argsort(rows.astype(np.int32, copy=False), kind="stable")
         r = rows[order]
-        self.cols = cols[order].astype(np.int32)
-        self.w = w[order].astype(np.float32)
+        del rows
         self.rows_present, self.starts = np.unique(r, return_index=True)
+        del r
+        self.cols = triples.pop(0)[order].astype(np.int32, copy=False)
+        self.w = triples.pop(0)[order].astype(np.float32, copy=False)
+        del order
         self.n = n
+        self.threads = max(1, threads)
         k = len(self.starts)
-        cut = int(np.searchsorted(self.starts, len(self.w) // 2)) if threads > 1 and k > 1 else k
-        self.parts = [(0, cut), (cut, k)] if 0 < cut < k else [(0, k)]
+        cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), self.BLOCK)[1:])
+        bounds = np.unique(np.concatenate([[0], cuts, [k]]))
+        self.parts = list(zip(bounds[:-1], bounds[1:]))
 
     def _part(self, x, a, b, y):
         if a == b:
@@ -47,10 +57,11 @@ class CSR:
         y = np.zeros((self.n, x.shape[1]))
         if len(self.w):
             xf = np.ascontiguousarray(x, dtype=np.float32)
-            if len(self.parts) == 1:
-                self._part(xf, *self.parts[0], y)
+            if len(self.parts) == 1 or self.threads == 1:
+                for a, b in self.parts:
+                    self._part(xf, a, b, y)
             else:
-                with cf.ThreadPoolExecutor(len(self.parts)) as pool:
+                with cf.ThreadPoolExecutor(self.threads) as pool:
                     list(pool.map(lambda ab: self._part(xf, ab[0], ab[1], y), self.parts))
         return y
 

@@ -257,7 +257,7 @@ def _emit_records(groups, tri, w, n_groups):
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
     uk, inv = np.unique(key, return_inverse=True)
     ws = np.bincount(inv, weights=w[keep])
-    return uk >> 32, uk & ((1 << 32) - 1), ws
+    return (uk >> 32).astype(np.int32), (uk & ((1 << 32) - 1)).astype(np.int32), ws.astype(np.float32)
 
 
 def build(scene, patches, caster, settings, rng, tracker):
@@ -419,10 +419,12 @@ def build(scene, patches, caster, settings, rng, tracker):
     # resolve first-bounce records to (receiving side, hit triangle), then keep F only as CSR
     tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
     tr.X_patch = tr.F_cols[tr.X_entry] >> 1
+    del tr.X_entry
     from .solve import CSR
-    tr.F_csr = CSR(tr.F_rows, tr.F_cols, tr.F_w, S, settings.threads)
     tr.nnz = len(tr.F_w)
-    del tr.F_rows, tr.F_cols, tr.F_w, tr.X_entry
+    triples = [tr.F_rows, tr.F_cols, tr.F_w]
+    del tr.F_rows, tr.F_cols, tr.F_w
+    tr.F_csr = CSR(triples, S, settings.threads)
     return tr
 
 
@@ -489,9 +491,9 @@ def _gather(ctx, task):
         vals = np.concatenate([vals, w_ok])
     x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
     xk, xinv = np.unique(x_key, return_inverse=True)
-    x_w = np.bincount(xinv, weights=vals) / N
-    x_entry = xk // (len(scene.lights) + T)
-    x_src = xk % (len(scene.lights) + T)
+    x_w = (np.bincount(xinv, weights=vals) / N).astype(np.float32)
+    x_entry = (xk // (len(scene.lights) + T)).astype(np.int32)
+    x_src = (xk % (len(scene.lights) + T)).astype(np.int32)
     # emitter hits, weighted by the balance heuristic against the light samples
     e_rows = e_tri = e_w = None
     if len(emitters):
