@@ -217,3 +217,67 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
     bad = {k: v.round(3).tolist() for k, v in ratios.items() if np.any(np.abs(v - 1) > bound)}
     assert not bad, bad
     assert err <= err_bound, err
+
+
+def plane_scene():
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    scene.world = None
+    scene.radiosity.quality = "draft"
+    bpy.ops.object.light_add(type="POINT", location=(0, 0, 1))
+    bpy.context.object.data.energy = 200
+    return scene
+
+
+def test_mirrored_object_is_lit_on_its_visible_side():
+    scene = plane_scene()
+    bpy.ops.mesh.primitive_plane_add(size=2, location=(0, 0, 0))
+    plain = bpy.context.object
+    bpy.ops.mesh.primitive_plane_add(size=2, location=(0, 0, 0))
+    mirrored = bpy.context.object
+    mirrored.scale = (-1, 1, 1)  # negative scale flips the winding in world space
+    mirrored.location.z = -0.001  # just under the other, facing up too (normals follow the mirror)
+    plain.location.z = 0.0
+    mirrored.radiosity_include = True
+    plain.hide_render = True
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    lit = loop_colours(mirrored).mean()
+    plain.hide_render, mirrored.hide_render = False, True
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert lit == pytest.approx(loop_colours(plain).mean(), rel=0.05) and lit > 0.01
+
+
+def test_odd_meshes_bake_with_messages():
+    scene = plane_scene()
+    bpy.ops.mesh.primitive_plane_add(size=4)
+    floor = bpy.context.object
+    # a mesh with no faces, one with a zero-area face and a dangling edge, one with a shape key
+    empty = bpy.data.meshes.new("points")
+    empty.from_pydata([(0, 0, 0.5), (1, 0, 0.5)], [(0, 1)], [])
+    scene.collection.objects.link(bpy.data.objects.new("points", empty))
+    odd = bpy.data.meshes.new("odd")
+    odd.from_pydata([(2, 2, 0.1), (3, 2, 0.1), (2.5, 2, 0.1), (2, 3, 0.1), (4, 4, 0.1)],
+                    [(0, 4)], [(0, 1, 2), (0, 1, 3)])
+    odd_ob = bpy.data.objects.new("odd", odd)
+    scene.collection.objects.link(odd_ob)
+    keyed = bpy.data.meshes.new("keyed")
+    keyed.from_pydata([(-1, -1, 0.2), (-0.5, -1, 0.2), (-0.5, -0.5, 0.2)], [], [(0, 1, 2)])
+    keyed_ob = bpy.data.objects.new("keyed", keyed)
+    scene.collection.objects.link(keyed_ob)
+    keyed_ob.shape_key_add(name="Basis")
+    k = keyed_ob.shape_key_add(name="Up")
+    for p in k.data:
+        p.co.z = 0.4
+    k.value = 1.0
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    texts = " | ".join(t for _, t in job.messages)
+    assert "'points' has no faces" in texts and "shape keys" in texts
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert np.all(np.isfinite(loop_colours(odd_ob)))
+    assert loop_colours(floor).mean() > 0
+    # the shape key's shape is what was baked: with the key on, the triangle sits 0.2 m
+    # nearer the lamp than its basis and comes out brighter
+    up = loop_colours(keyed_ob).mean()
+    k.value = 0.0
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert up > 1.2 * loop_colours(keyed_ob).mean()
