@@ -261,13 +261,13 @@ def test_odd_meshes_bake_with_messages():
     odd_ob = bpy.data.objects.new("odd", odd)
     scene.collection.objects.link(odd_ob)
     keyed = bpy.data.meshes.new("keyed")
-    keyed.from_pydata([(-1, -1, 0.2), (-0.5, -1, 0.2), (-0.5, -0.5, 0.2)], [], [(0, 1, 2)])
+    keyed.from_pydata([(-0.2, -0.2, 0.2), (0.2, -0.2, 0.2), (0.0, 0.2, 0.2)], [], [(0, 1, 2)])
     keyed_ob = bpy.data.objects.new("keyed", keyed)
     scene.collection.objects.link(keyed_ob)
     keyed_ob.shape_key_add(name="Basis")
     k = keyed_ob.shape_key_add(name="Up")
     for p in k.data:
-        p.co.z = 0.4
+        p.co.z = 0.6
     k.value = 1.0
     job = job_mod.BakeJob(bpy.context, scene.radiosity)
     texts = " | ".join(t for _, t in job.messages)
@@ -275,9 +275,9 @@ def test_odd_meshes_bake_with_messages():
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     assert np.all(np.isfinite(loop_colours(odd_ob)))
     assert loop_colours(floor).mean() > 0
-    # the shape key's shape is what was baked: with the key on, the triangle sits 0.2 m
-    # nearer the lamp than its basis and comes out brighter
+    # the shape key's shape is what was baked: with the key on, the triangle sits 0.4 m under
+    # the lamp instead of 0.8 m, so it gets about four times the light
     up = loop_colours(keyed_ob).mean()
     k.value = 0.0
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    assert up > 1.2 * loop_colours(keyed_ob).mean()
+    assert up > 3.0 * loop_colours(keyed_ob).mean()
