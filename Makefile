@@ -26,10 +26,10 @@ $(LTS)/.installed: requirements-lts.txt
 	$(LTS)/bin/python -m pip install --quiet -r requirements-lts.txt
 	touch $@
 
-# the whole suite on Blender 5.0, then the extension's loading, bake and CLI tests on 4.2 LTS
+# the whole suite on Blender 5.0, then the extension and package tests on 4.2 LTS
 test: venv build $(LTS)/.installed
 	$(VPY) -m pytest -q
-	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py
+	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_package.py
 
 bench: venv
 	$(VPY) -m bench.core_bench

@@ -17,9 +17,21 @@ name = "bl_ext.user_default.radiosity_baker"
 assert addon_utils.check(name)[1], "the extension is not enabled after install"
 mod = sys.modules[name]
 print("installed at", mod.__file__)
+if bpy.app.version < (5, 0, 0):
+    # Blender 5.0's .blend files do not open in 4.x: rebuild the sample with this version
+    import os
+    import tempfile
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sys.path.insert(0, root)
+    from sample_blends import make_samples
+    blend = os.path.join(tempfile.mkdtemp(), "cornell_box.blend")
+    make_samples.cornell(blend)
 bpy.ops.wm.open_mainfile(filepath=blend, load_ui=False)
 bpy.context.scene.radiosity.quality = "draft"
 assert bpy.ops.radiosity.bake() == {"FINISHED"}
 floor = bpy.context.scene.objects["floor"].data
 assert floor.color_attributes.get("Radiosity") is not None
 print("BAKED-WITH-ZIP")
+sys.stdout.flush()
+import os  # noqa: E402
+os._exit(0)  # bpy 4.2 can crash in its teardown; everything is checked by now
