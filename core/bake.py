@@ -76,7 +76,7 @@ class BakeResult:
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         self.corner_irradiance, self.corner_radiance = reconstruct.corners(
-            tr, scene, H, D, R, Le_g, emission, corner_albedo, light_scale)
+            tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
         area_side = np.repeat(patches.area, 2)

@@ -21,7 +21,7 @@ def per_triangle(patches, values_side, T):
     return out
 
 
-def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, light_scale):
+def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, patch_albedo, light_scale):
     """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each.
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
     Le_gather: emission not sampled as direct light); the others interpolate the patches'."""
@@ -31,9 +31,23 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         Hc += tr.light_corner[l][:, None] * (light.scale * light_scale[l])[None, :]
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
     indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
-    if len(tr.cg_w) or tr.cedge.any():
-        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, R_side + Le_gather, C)
+    if tr.cedge.any():
+        # what a hit patch sends on: its reflected light, but for unevenly lit patches with
+        # the direct part taken at the hit point (the cX records) instead of the patch mean
+        rho_side = R_side / np.maximum(H_side, 1e-300)
+        sent = R_side - rho_side * D_side * tr.uneven[:, None]
+        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, sent + Le_gather, C)
         gathered += tr.csky[:, None] * scene.sky[None, :]
+        if len(tr.cX_w):
+            L = len(scene.lights)
+            amount = np.zeros((len(tr.cX_w), 3))
+            light = tr.cX_src < L
+            if light.any():
+                scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
+                amount[light] = scales[tr.cX_src[light]]
+            amount[~light] = emission[tr.cX_src[~light] - L]
+            x = tr.cX_w[:, None] * patch_albedo[tr.cX_patch] * amount
+            gathered += np.stack([np.bincount(tr.cX_rows, weights=x[:, k], minlength=C) for k in range(3)], 1)
         indirect[tr.cedge] = gathered[tr.cedge]
     Hc += indirect
     T = len(scene.triangles)

@@ -124,6 +124,7 @@ class _Sources:
         uu = u[:, 1:]
         eps = caster.eps
         origin = x + eps * n
+        x = origin  # directions from the shadow ray's own origin (see direct())
         reach = np.zeros(m)
         dirs = np.zeros((m, 3))
         for k in range(len(self.prob)):
@@ -134,7 +135,7 @@ class _Sources:
                 g, tgt, dr, dist = self.scene.lights[k].sample(x[sel], n[sel], uu[sel, :2])
                 src[sel] = k
                 val[sel] = g / self.prob[k]
-                reach[sel] = dist - 2 * eps if tgt is not None else np.inf
+                reach[sel] = dist - eps if tgt is not None else np.inf
             else:
                 tri, y = self.emitters.sample(self.scene, uu[sel])
                 dv = y - x[sel]
@@ -149,7 +150,7 @@ class _Sources:
                     g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), 0.0)
                 src[sel] = self.L + tri
                 val[sel] = g
-                reach[sel] = dist * (1 - 1e-4) - 2 * eps
+                reach[sel] = dist * (1 - 1e-4) - eps
             dirs[sel] = dr
         live = np.flatnonzero(val > 0)
         if len(live):
@@ -385,7 +386,9 @@ def build(scene, patches, caster, settings, rng, tracker):
     # on the steep fall-off where two faces meet
     edge = np.flatnonzero(tr.cedge)
     K = N
-    eseq = ShiftedLattice(len(tr.cpoint), 2, rng)
+
+    eseq = ShiftedLattice(len(tr.cpoint), 8, rng)
+    L_T = len(scene.lights) + len(scene.triangles)
 
     def edge_gather(groups):
         g = np.repeat(groups, K)
@@ -397,21 +400,43 @@ def build(scene, patches, caster, settings, rng, tracker):
         phi = 2 * np.pi * u[:, 1]
         cz = np.sqrt(1 - u[:, 0])
         d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
-        tri, hu, hv, dist = caster.intersect(tr.cpoint[g] + eps * n, d)
-        hit = tri >= 0
+        o = tr.cpoint[g] + eps * n
+        tri, hu, hv, dist = caster.intersect(o, d)
+        hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
-        dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (np.einsum("ij,ij->i", d[hit], scene.normal[th]) > 0)
+        facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
+        dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
         key = g[hit].astype(np.int64) * S + dst
         uk, cnt = np.unique(key, return_counts=True)
-        sky = np.bincount(np.searchsorted(groups, g[~hit]), minlength=len(groups))
-        return uk // S, uk % S, cnt / K, sky / K
+        sky = np.bincount(np.searchsorted(groups, g[~(tri >= 0)]), minlength=len(groups))
+        # hits on unevenly lit patches take the direct light of the hit point itself, as the
+        # patches' own gather does (a floor patch half under a block would darken the corner)
+        sel = np.flatnonzero(uneven[dst])
+        y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
+        ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+        src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
+        live = val > 0
+        rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
+        extra = len(sel)
+        if len(emitters) and len(sel):
+            k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
+            extra += len(sel)
+            rows_x = np.concatenate([rows_x, g[hit[sel]][k_ok]])
+            src_x = np.concatenate([src_x, len(scene.lights) + t_ok])
+            w_x = np.concatenate([w_x, w_ok])
+            pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
+        return uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra
 
     res = run_chunks(_chunks_of(edge, K), edge_gather, settings.threads, tracker, "corners",
                      span=(0.5, 1.0)) if len(edge) else []
-    ray_count[0] += len(edge) * K
+    ray_count[0] += len(edge) * K + sum(r[8] for r in res)
     tr.cg_rows = np.concatenate([r[0] for r in res]) if res else np.zeros(0, np.int64)
     tr.cg_cols = np.concatenate([r[1] for r in res]) if res else np.zeros(0, np.int64)
     tr.cg_w = np.concatenate([r[2] for r in res]) if res else np.zeros(0)
+    tr.cX_rows = np.concatenate([r[4] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cX_src = np.concatenate([r[5] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cX_w = np.concatenate([r[6] for r in res]) if res else np.zeros(0)
+    tr.cX_patch = np.concatenate([r[7] for r in res]) if res else np.zeros(0, np.int64)
     tr.csky = np.zeros(len(tr.cpoint))
     for groups, r in zip(_chunks_of(edge, K), res):
         tr.csky[groups] = r[3]
@@ -534,11 +559,14 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         rays = 0
         blocked = np.zeros(len(g), bool)
         lit = np.zeros(len(g), bool)
+        # directions are taken from the shadow ray's own (lifted) origin: at a grazing angle
+        # a ray parallel to the true one but lifted would hit the emitter's plane short of
+        # its target and count as blocked
         for light in lights:
-            val, tgt, dirs, dist = light.sample(x, n, u[:, :2])
+            val, tgt, dirs, dist = light.sample(origin, n, u[:, :2])
             live = val > 0
             if live.any():
-                reach = dist[live] - 2 * eps if tgt is not None else np.full(live.sum(), np.inf)
+                reach = dist[live] - eps if tgt is not None else np.full(live.sum(), np.inf)
                 vis = caster.visible(origin[live], dirs[live], np.maximum(reach, 0))
                 rays += int(live.sum())
                 val = val.copy()
@@ -549,7 +577,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         rec = None
         if len(emitters):
             tri, y = emitters.sample(scene, u[:, :3])
-            d = y - x
+            d = y - origin
             dist = np.linalg.norm(d, axis=1)
             dirs = d / np.maximum(dist, 1e-30)[:, None]
             cos_x = np.einsum("ij,ij->i", n, dirs)
@@ -563,7 +591,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                              _power_heuristic(M * pl, nb * pb) * pb / np.maximum(M * pl, 1e-300), 0.0)
             live = w > 0
             if live.any():
-                vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - 2 * eps, 0))
+                vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - eps, 0))
                 rays += int(live.sum())
                 w[np.flatnonzero(live)[~vis]] = 0
                 blocked[np.flatnonzero(live)[~vis]] = True
