@@ -173,3 +173,27 @@ def test_two_parallel_plates():
     B1 = (1.0 + 0.5 * 2.0) / (1 - 0.5 * 0.3)
     got = r.triangle_radiance[:n1][middle[:n1], 0]
     np.testing.assert_allclose(got, B1, rtol=0.01)
+
+
+def test_corner_beside_a_close_emitter():
+    # A ceiling 0.8 mm above an emitter whose edge is 4.5 mm away, as the Cornell lamp sits
+    # under its ceiling: the corner sees the emitter's top at grazing angles. (Shadow rays
+    # once took their direction from the unlifted point and missed this light entirely.)
+    ceil = quad((-0.0045, -0.05, 0.0008), (-0.2, 0, 0), (0, 0.1, 0))  # faces down
+    em = quad((0, -0.05, 0), (0.13, 0, 0), (0, 0.1, 0))
+    v, t = merge(ceil, em)
+    n = len(ceil[1])
+    albedo = np.zeros((len(t), 3)); albedo[:n] = 0.5
+    emission = np.zeros((len(t), 3)); emission[n:] = 17.0
+    scene = core.Scene(v, t, albedo, emission)
+    assert scene.normal[0, 2] < 0
+    r = core.bake(scene, "medium", corner_light_samples=4096)
+    i = int(np.argmin(np.linalg.norm(v - [-0.0045, 0.0, 0.0008], axis=1) + 10 * (np.arange(len(v)) >= len(ceil[0]))))
+    # E/pi = L/pi * integral of cos cos / d^2 over the emitter, on a fine grid
+    xs, ys = np.linspace(0, 0.13, 1500), np.linspace(-0.05, 0.05, 1500)
+    X, Y = np.meshgrid(xs, ys)
+    p = v[i]
+    d2 = (X - p[0]) ** 2 + (Y - p[1]) ** 2 + p[2] ** 2
+    expect = 17.0 / np.pi * (p[2] ** 2 / d2 ** 2).sum() * (xs[1] - xs[0]) * (ys[1] - ys[0])
+    # the corner is evaluated a hair inside and above its vertex, which at 0.8 mm costs a few %
+    assert r.vertex_irradiance[i, 0] == pytest.approx(expect, rel=0.15)
