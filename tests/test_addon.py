@@ -202,9 +202,9 @@ def corner_agreement(name, content, key):
 # Measured at "medium" (README): issue 3 asks for every object within 2 % and a corner mean
 # error of 3 %; these bounds guard what is reached so far and name where it falls short.
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
-    "cornell_box": (0.03, 0.05),    # ceiling 2.4 %, corners 4.7 %
-    "lamp_room": (0.035, 0.03),     # box side 3.3 %, corners 2.6 %
-    "window_room": (0.02, 0.04),    # walls 1.4 %, corners 3.7 %
+    "cornell_box": (0.02, 0.035),   # objects within 1.2 %, corners 3.35 %
+    "lamp_room": (0.035, 0.03),     # one box side 3.4 % (the rest within 1.6 %), corners 2.5 %
+    "window_room": (0.02, 0.03),    # objects within 1.2 %, corners 2.8 %
 }
 
 
