@@ -32,8 +32,8 @@ def write_results(targets, corner_values, attribute_name):
     written = []
     for t in targets:
         ob = bpy.data.objects.get(t.object_name)
-        if ob is None or ob.type != "MESH" or ob.data.name != t.mesh_name:
-            continue
+        if ob is None or ob.type != "MESH" or ob.data.name != t.mesh_name or len(ob.data.loops) != t.n_loops:
+            continue  # deleted or edited while the bake ran: nothing to write it onto
         vals = corner_values[t.first:t.first + t.count]
         write_attribute(ob.data, attribute_name, corner_to_loops(vals, t.loops, t.n_loops))
         written.append(ob.name)
