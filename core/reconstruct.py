@@ -32,10 +32,10 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
     indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
     if tr.cedge.any():
-        # what a hit patch sends on: its reflected light, but for unevenly lit patches with
-        # the direct part taken at the hit point (the cX records) instead of the patch mean
+        # what a hit patch sends on: its reflected indirect light; the reflected direct light
+        # is taken at each hit point (the cX records) instead of the patch mean
         rho_side = R_side / np.maximum(H_side, 1e-300)
-        sent = R_side - rho_side * D_side * tr.uneven[:, None]
+        sent = R_side - rho_side * D_side
         gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, sent + Le_gather, C)
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(tr.cX_w):

@@ -48,6 +48,11 @@ class Texture:
         return self.sample(uv)
 
 
+# 16 points evenly spread over a triangle (barycentric a, b of its second and third corner)
+_PATCH_POINTS = [((i + 1 / 3) / 4, (j + 1 / 3) / 4) for i in range(4) for j in range(4 - i)] + \
+                [((i + 2 / 3) / 4, (j + 2 / 3) / 4) for i in range(3) for j in range(3 - i)]
+
+
 def patch_and_corner_albedo(scene, patches):
     """(P, 3) albedo per patch and (T, 3, 3) per triangle corner, textures applied."""
     pa = scene.albedo[patches.tri].copy()
@@ -57,8 +62,14 @@ def patch_and_corner_albedo(scene, patches):
         local[tex.triangles] = np.arange(len(tex.triangles))
         sel = np.flatnonzero(local[patches.tri] >= 0)
         if len(sel):
-            centre = patches.uv[sel].mean(1)
-            pa[sel] = tex.at(local[patches.tri[sel]], centre)
+            # a patch's albedo is the texture's mean over it (a patch can straddle texels of
+            # different colours), from a fixed lattice of points inside it
+            acc = np.zeros((len(sel), 3))
+            for a, b in _PATCH_POINTS:
+                c = patches.uv[sel]
+                p_uv = c[:, 0] + a * (c[:, 1] - c[:, 0]) + b * (c[:, 2] - c[:, 0])
+                acc += tex.at(local[patches.tri[sel]], p_uv)
+            pa[sel] = acc / len(_PATCH_POINTS)
         corners_uv = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
         for k in range(3):
             ca[tex.triangles, k] = tex.at(np.arange(len(tex.triangles)), np.repeat(corners_uv[k:k + 1], len(tex.triangles), 0))

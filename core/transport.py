@@ -409,9 +409,10 @@ def build(scene, patches, caster, settings, rng, tracker):
         key = g[hit].astype(np.int64) * S + dst
         uk, cnt = np.unique(key, return_counts=True)
         sky = np.bincount(np.searchsorted(groups, g[~(tri >= 0)]), minlength=len(groups))
-        # hits on unevenly lit patches take the direct light of the hit point itself, as the
-        # patches' own gather does (a floor patch half under a block would darken the corner)
-        sel = np.flatnonzero(uneven[dst])
+        # every hit takes the direct light of the hit point itself: a corner at a border sees
+        # the far end of the patches beside it, where their light is not their mean (a floor
+        # patch half under a block, or a wall patch whose lamp falls off across it)
+        sel = np.arange(len(hit))
         y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
         ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
         src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])

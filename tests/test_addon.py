@@ -202,8 +202,8 @@ def corner_agreement(name, content, key):
 # Measured at "medium" (README): issue 3 asks for every object within 2 % and a corner mean
 # error of 3 %; these bounds guard what is reached so far and name where it falls short.
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
-    "cornell_box": (0.02, 0.035),   # objects within 1.2 %, corners 3.35 %
-    "lamp_room": (0.035, 0.03),     # one box side 3.4 % (the rest within 1.6 %), corners 2.5 %
+    "cornell_box": (0.02, 0.033),   # objects within 1.3 %, corners 3.2 %
+    "lamp_room": (0.035, 0.025),    # one box side 3.3 % (the rest within 1.6 %), corners 2.3 %
     "window_room": (0.02, 0.03),    # objects within 1.2 %, corners 2.8 %
 }
 

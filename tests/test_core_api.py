@@ -221,8 +221,10 @@ def test_texture_albedo_is_sampled_per_patch_and_corner():
     r = core.bake(scene, "draft", patch_size=0.1)
     centre_x = r._patches.corners.mean(1)[:, 0]
     L = r.patch_radiance[:, 0, 0]  # radiance = albedo x S / pi = albedo
-    np.testing.assert_allclose(L[centre_x < 0.45], 0.2, rtol=1e-6)
-    np.testing.assert_allclose(L[centre_x > 0.55], 0.8, rtol=1e-6)
+    # each patch takes the texture's mean over it: away from the colour border and from the
+    # edges (where repeat blends in the other side) that is the plain colour
+    np.testing.assert_allclose(L[(centre_x > 0.1) & (centre_x < 0.4)], 0.2, rtol=1e-6)
+    np.testing.assert_allclose(L[(centre_x > 0.6) & (centre_x < 0.9)], 0.8, rtol=1e-6)
     # corners take the texture where they sit (x = 0: dark, x = 1: bright; repeat wraps the rest)
     cx = v[t][..., 0]
     np.testing.assert_allclose(r.corner_radiance[..., 0][cx == 0.0], 0.5, rtol=1e-6)  # edge texel blend
