@@ -3,6 +3,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
@@ -28,9 +30,15 @@ def main(quality="medium"):
           f"{s['iterations']} iterations, residual {s['residual']:.1e}")
     print(f"  {s['seconds']:.2f} s ({s['rays_per_second'] / 1e6:.2f} M rays/s), peak {s['peak_bytes'] / 2**20:.0f} MiB")
     print("  reflected power (W, RGB): " + ", ".join(f"{x:.4f}" for x in s["reflected_power"]))
+    # the OBJ's walls are single quads, whose corners alone would show little of the light:
+    # the file holds the solution itself, every patch a triangle in its radiance
+    patches = result._patches
+    pv = patches.corners.reshape(-1, 3)
+    pt = np.arange(len(pv)).reshape(-1, 3)
+    colours = np.repeat(result.patch_radiance[:, 0][:, None, :], 3, axis=1)
     out = os.path.join(ROOT, "out", "cornell_box.ply")
-    write_ply(out, v, t, result.corner_radiance)
-    print(f"  wrote {os.path.relpath(out, ROOT)} (corner colours, 8-bit sRGB)")
+    write_ply(out, pv, pt, colours)
+    print(f"  wrote {os.path.relpath(out, ROOT)} ({len(pt)} patches, vertex colours in 8-bit sRGB)")
 
 
 if __name__ == "__main__":
