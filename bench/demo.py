@@ -32,8 +32,7 @@ def main(quality="medium"):
     print("  reflected power (W, RGB): " + ", ".join(f"{x:.4f}" for x in s["reflected_power"]))
     # the OBJ's walls are single quads, whose corners alone would show little of the light:
     # the file holds the solution itself, every patch a triangle in its radiance
-    patches = result._patches
-    pv = patches.corners.reshape(-1, 3)
+    pv = result.patch_corners.reshape(-1, 3)
     pt = np.arange(len(pv)).reshape(-1, 3)
     colours = np.repeat(result.patch_radiance[:, 0][:, None, :], 3, axis=1)
     out = os.path.join(ROOT, "out", "cornell_box.ply")

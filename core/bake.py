@@ -51,7 +51,8 @@ class BakeResult:
     triangle_irradiance, triangle_irradiance_back  (T, 3) E/pi, per triangle side
     corner_radiance, corner_irradiance             (T, 3, 3) front side, at each corner
     vertex_radiance, vertex_irradiance             (V, 3) front side, corners averaged
-    patch_radiance                                 (P, 2, 3) front and back per patch
+    patch_radiance, patch_irradiance               (P, 2, 3) front and back per patch
+    patch_corners, patch_triangle                  (P, 3, 3) positions, (P,) input triangle
     stats                                          dict
     """
 
@@ -69,6 +70,8 @@ class BakeResult:
         tri_side = np.repeat(patches.tri, 2)
         L = emission[tri_side] + R
         T = len(scene.triangles)
+        self.patch_corners = patches.corners  # (P, 3, 3) where each patch lies
+        self.patch_triangle = patches.tri     # (P,) the input triangle it belongs to
         self.patch_radiance = L.reshape(-1, 2, 3)
         self.patch_irradiance = H.reshape(-1, 2, 3)
         self.triangle_radiance, self.triangle_radiance_back = reconstruct.per_triangle(patches, L, T)
