@@ -6,7 +6,6 @@ hidden from rendering are left out, as Cycles leaves them out. Nothing bpy leave
 """
 from dataclasses import dataclass, field
 
-import bpy
 import numpy as np
 
 from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture

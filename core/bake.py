@@ -6,6 +6,7 @@ import tracemalloc
 import numpy as np
 
 from . import reconstruct, transport
+from .direct import CHUNK_RAYS
 from .patches import Patches, patch_size_for, split_counts
 from .progress import Tracker
 from .rays import RayCaster
@@ -38,7 +39,7 @@ def estimate_bytes(n_patches, n_triangles, n_lights, settings):
     S = 2 * n_patches
     gather = S * settings.rays_per_patch * 20       # form-factor triples, before merging
     per_side = S * (n_lights + 12) * 8 * 3          # side arrays, direct light, solve vectors
-    chunk = transport.CHUNK_RAYS * 400 * max(1, settings.threads)
+    chunk = CHUNK_RAYS * 400 * max(1, settings.threads)
     corners = 3 * n_triangles * (n_lights + 40) * 8
     bvh = n_triangles * 200
     return int(gather + per_side + chunk + corners + bvh + n_patches * 300)

@@ -41,7 +41,6 @@ def interior_backs(scene):
     # in each direction
     src = t.reshape(-1)
     dst = np.roll(t, -1, axis=1).reshape(-1)
-    ecomp = np.repeat(comp, 3)
     V = np.int64(len(scene.vertices))
     fwd = src * V + dst
     rev = dst * V + src

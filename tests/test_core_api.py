@@ -1,6 +1,5 @@
 """The core's contract: relight, reproducibility, progress and cancel, bad input."""
 import time
-import warnings
 
 import numpy as np
 import pytest

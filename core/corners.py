@@ -1,0 +1,171 @@
+"""Corners: every triangle corner's light, as Cycles bakes colour attributes. Direct light
+is point-sampled where the corner sits (so shadow edges stay sharp); indirect light is
+interpolated from the patches around the vertex on the same smooth surface, or gathered at
+the corner itself on creases and open borders, where surfaces meet."""
+import numpy as np
+
+from .direct import chunks_of, direct
+from .rays import run_chunks
+from .sampling import near_points, tangents
+from .sequences import ShiftedLattice
+
+# corners near an emitter take this many times the corner samples
+NEAR_CORNER_FACTOR = 16
+# gather at corners on open borders too (where separate objects meet), not only at creases
+OPEN_BORDER_GATHER = True
+
+
+def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources):
+    """Fill tr's corner arrays; returns the number of rays cast."""
+    eps = caster.eps
+    N = int(settings.rays_per_patch)
+    S = 2 * patches.count
+    rays = 0
+    corner_geometry(tr, scene, patches, settings, 8 * eps)
+    Mc = int(settings.corner_samples)
+    cseq = ShiftedLattice(len(tr.cpoint), 5, rng)
+
+    def corner_points(groups, m):
+        return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], cseq(groups, m)
+
+    light_c, (cr, ct, cw), nrays, _ = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
+                                          len(tr.cpoint), Mc, corner_points, None, True, settings,
+                                          tracker, "corners")
+    rays += nrays
+    # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
+    # need many more samples: what they see of it is a thin, grazing sliver
+    near = np.flatnonzero(near_points(scene, tr.cpoint, np.full(len(tr.cpoint), patches.patch_size),
+                                tr.cnormal, emitters)) if len(emitters) else np.zeros(0, np.int64)
+    if len(near):
+        Mn = NEAR_CORNER_FACTOR * Mc
+        nseq = ShiftedLattice(len(tr.cpoint), 5, rng)
+
+        def close_points(groups, m):
+            return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], nseq(groups, m)
+
+        light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(tr.cpoint), Mn,
+                                                 close_points, None, True, settings, tracker, "corners")
+        rays += nrays
+        light_c[:, near] = light_n[:, near]
+        keep = ~np.isin(cr, near)
+        cr, ct, cw = np.concatenate([cr[keep], nr]), np.concatenate([ct[keep], nt]), np.concatenate([cw[keep], nw])
+    tr.light_corner = light_c
+    tr.cemit_rows, tr.cemit_tri, tr.cemit_w = cr, ct, cw
+    # final gather at crease corners: interpolating patches there is off by the patch's size
+    # on the steep fall-off where two faces meet
+    edge = np.flatnonzero(tr.cedge)
+    K = N
+
+    eseq = ShiftedLattice(len(tr.cpoint), 8, rng)
+
+    def edge_gather(groups):
+        g = np.repeat(groups, K)
+        m = np.tile(np.arange(K), len(groups))
+        u = eseq(g, m)
+        n = tr.cnormal[g]
+        t, b = tangents(n)
+        r = np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        cz = np.sqrt(1 - u[:, 0])
+        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+        o = tr.cpoint[g] + eps * n
+        tri, hu, hv, dist = caster.intersect(o, d)
+        hit = np.flatnonzero(tri >= 0)
+        th = tri[hit]
+        facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
+        dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
+        key = g[hit].astype(np.int64) * S + dst
+        uk, cnt = np.unique(key, return_counts=True)
+        sky = np.bincount(np.searchsorted(groups, g[~(tri >= 0)]), minlength=len(groups))
+        # every hit takes the direct light of the hit point itself: a corner at a border sees
+        # the far end of the patches beside it, where their light is not their mean (a floor
+        # patch half under a block, or a wall patch whose lamp falls off across it)
+        sel = np.arange(len(hit))
+        y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
+        ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+        src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
+        live = val > 0
+        rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
+        extra = len(sel)
+        if len(emitters) and len(sel):
+            k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
+            extra += len(sel)
+            rows_x = np.concatenate([rows_x, g[hit[sel]][k_ok]])
+            src_x = np.concatenate([src_x, len(scene.lights) + t_ok])
+            w_x = np.concatenate([w_x, w_ok])
+            pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
+        return uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra
+
+    res = run_chunks(chunks_of(edge, K), edge_gather, settings.threads, tracker, "corners",
+                     span=(0.5, 1.0)) if len(edge) else []
+    rays += len(edge) * K + sum(r[8] for r in res)
+    tr.cg_rows = np.concatenate([r[0] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cg_cols = np.concatenate([r[1] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cg_w = np.concatenate([r[2] for r in res]) if res else np.zeros(0)
+    tr.cX_rows = np.concatenate([r[4] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cX_src = np.concatenate([r[5] for r in res]) if res else np.zeros(0, np.int64)
+    tr.cX_w = np.concatenate([r[6] for r in res]) if res else np.zeros(0)
+    tr.cX_patch = np.concatenate([r[7] for r in res]) if res else np.zeros(0, np.int64)
+    tr.csky = np.zeros(len(tr.cpoint))
+    for groups, r in zip(chunks_of(edge, K), res):
+        tr.csky[groups] = r[3]
+    return rays
+
+
+def corner_geometry(tr, scene, patches, settings, inset):
+    """Unique corner points (vertex, plane) and the sides whose indirect light they average.
+
+    A corner averages the corner patches of all triangles around its vertex whose normal is
+    within hard_edge_degrees of its own (either side, to allow flipped winding): lighting
+    stays continuous across smooth surfaces and material borders, and breaks at hard edges."""
+    tris = scene.triangles
+    valid = np.flatnonzero(scene.valid)
+    T = len(tris)
+    ct = np.repeat(valid, 3)
+    ck = np.tile(np.arange(3), len(valid))
+    cv = tris[ct, ck]
+    cn = scene.normal[ct]
+    # corners at one vertex on one plane share one sample point
+    q = np.round(cn * 1e4).astype(np.int64)
+    key = np.stack([cv, q[:, 0], q[:, 1], q[:, 2]], 1)
+    ukey, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    tr.corner_of = np.full((T, 3), -1, np.int64)
+    tr.corner_of[ct, ck] = inv
+    # a hair inside the corner's triangle, as Cycles bakes it: a corner where walls meet would
+    # otherwise sit on the other wall's plane and shadow itself
+    p = scene.vertices[cv[first]]
+    towards = scene.vertices[tris[ct[first]]].mean(1) - p
+    length = np.linalg.norm(towards, axis=1, keepdims=True)
+    tr.cpoint = p + towards / np.maximum(length, 1e-300) * np.minimum(inset, 0.25 * length)
+    tr.cnormal = cn[first]
+    tr.cvertex = cv[first]
+    # pairs (unique corner, triangle corner) at the same vertex
+    order = np.argsort(cv, kind="stable")
+    sv = cv[order]
+    starts = np.searchsorted(sv, tr.cvertex, side="left")
+    ends = np.searchsorted(sv, tr.cvertex, side="right")
+    size = ends - starts
+    rows = np.repeat(np.arange(len(tr.cvertex)), size)
+    offs = np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
+    other = order[np.repeat(starts, size) + offs]
+    cosang = np.einsum("ij,ij->i", tr.cnormal[rows], cn[other])
+    lim = np.cos(np.radians(settings.hard_edge_degrees))
+    keep = np.abs(cosang) >= lim
+    # corners on a crease see the other face up close; their indirect light is gathered there
+    tr.cedge = np.bincount(rows[~keep], minlength=len(tr.cvertex)) > 0
+    # ... and so do corners on an open border, where another object often meets this one
+    vt = tris[valid]
+    e = np.sort(np.stack([vt, np.roll(vt, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    ue, cnt = np.unique(e, axis=0, return_counts=True)
+    border = np.zeros(len(scene.vertices), bool)
+    border[ue[cnt == 1].reshape(-1)] = True
+    tr.cedge |= border[tr.cvertex] & OPEN_BORDER_GATHER
+    rows, other, cosang = rows[keep], other[keep], cosang[keep]
+    patch = patches.corner_patch[ct[other], ck[other]]
+    side = 2 * patch + (cosang < 0)
+    w = patches.area[patch] * (tr.active[side])
+    tot = np.bincount(rows, weights=w, minlength=len(tr.cvertex))
+    tr.interp_rows = rows
+    tr.interp_cols = side
+    tr.interp_w = w / np.maximum(tot[rows], 1e-300)

@@ -1,0 +1,127 @@
+"""Direct light at sets of points (patch sides, corners): light objects and emitters
+sampled with shadow rays, per unit of each source's power or emission."""
+import numpy as np
+
+from .rays import run_chunks
+from .sampling import emit_records, power_heuristic, tangents
+
+CHUNK_RAYS = 1 << 17
+
+
+def chunks_of(groups, rays_each):
+    """Consecutive runs of groups holding about CHUNK_RAYS rays each."""
+    per = max(1, CHUNK_RAYS // max(rays_each, 1))
+    return [groups[i:i + per] for i in range(0, len(groups), per)]
+
+
+def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, own_rays,
+           settings, tracker, stage):
+    """H per unit power of each light object, and emitter records, averaged over M samples
+    per group. Emitter samples are weighted against the gather rays (rays_used per group)
+    or, with own_rays, against M cosine rays shot here from the same points (for corners,
+    which have no gather: an emitter a hair away, like the Cornell lamp under its ceiling,
+    is found by those rays, not by area samples)."""
+    lights = scene.lights
+    L = len(lights)
+    eps = caster.eps
+    n_src = L + (1 if len(emitters) else 0)
+    out = np.zeros((L, n_groups))
+    if n_src == 0 or len(groups_all) == 0:
+        z = np.zeros(0, np.int64)
+        return out, (z, z, np.zeros(0)), 0, np.zeros(n_groups, bool)
+
+    def work(groups):
+        g = np.repeat(groups, M)
+        m = np.tile(np.arange(M), len(groups))
+        x, n, u = points(g, m)
+        origin = x + eps * n
+        per_light = []
+        rays = 0
+        blocked = np.zeros(len(g), bool)
+        lit = np.zeros(len(g), bool)
+        # directions are taken from the shadow ray's own (lifted) origin: at a grazing angle
+        # a ray parallel to the true one but lifted would hit the emitter's plane short of
+        # its target and count as blocked
+        for light in lights:
+            val, tgt, dirs, dist = light.sample(origin, n, u[:, :2])
+            live = val > 0
+            if live.any():
+                reach = dist[live] - eps if tgt is not None else np.full(live.sum(), np.inf)
+                vis = caster.visible(origin[live], dirs[live], np.maximum(reach, 0))
+                rays += int(live.sum())
+                val = val.copy()
+                val[np.flatnonzero(live)[~vis]] = 0
+                blocked[np.flatnonzero(live)[~vis]] = True
+                lit[np.flatnonzero(live)[vis]] = True
+            per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
+        rec = None
+        if len(emitters):
+            tri, y = emitters.sample(scene, u[:, :3])
+            d = y - origin
+            dist = np.linalg.norm(d, axis=1)
+            dirs = d / np.maximum(dist, 1e-30)[:, None]
+            cos_x = np.einsum("ij,ij->i", n, dirs)
+            cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
+            pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
+            pb = np.maximum(cos_x, 0) / np.pi
+            nb = rays_used[g] if rays_used is not None else (float(M) if own_rays else 0.0)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                # light sample value pb / pl per unit emission, over M samples, times its weight
+                w = np.where((pb > 0) & (cos_e > 1e-12),
+                             power_heuristic(M * pl, nb * pb) * pb / np.maximum(M * pl, 1e-300), 0.0)
+            live = w > 0
+            if live.any():
+                vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - eps, 0))
+                rays += int(live.sum())
+                w[np.flatnonzero(live)[~vis]] = 0
+                blocked[np.flatnonzero(live)[~vis]] = True
+                lit[np.flatnonzero(live)[vis]] = True
+            if own_rays:
+                t, b = tangents(n)
+                r = np.sqrt(u[:, 3])
+                phi = 2 * np.pi * u[:, 4]
+                cz = np.sqrt(1 - u[:, 3])
+                d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+                htri, _, _, hdist = caster.intersect(origin, d)
+                rays += len(htri)
+                ok = np.flatnonzero(htri >= 0)
+                ok = ok[emitters.prob[htri[ok]] > 0]
+                th = htri[ok]
+                dd = hdist[ok].astype(np.float64)
+                ce = np.abs(np.einsum("ij,ij->i", d[ok], scene.normal[th]))
+                plh = emitters.area_pdf[th] * dd * dd / np.maximum(ce, 1e-12)
+                pbh = cz[ok] / np.pi
+                wb = power_heuristic(M * pbh, M * plh) / M
+                g2 = np.concatenate([g, g[ok]])
+                tri2 = np.concatenate([tri, th])
+                w = np.concatenate([w, wb])
+                rec = emit_records(g2, tri2, w, n_groups)
+            else:
+                rec = emit_records(g, tri, w, n_groups)
+        # a group is partly shadowed when some of its samples are blocked and others not
+        k = np.searchsorted(groups, g)
+        part = (np.bincount(k, weights=blocked, minlength=len(groups)) > 0) & \
+               (np.bincount(k, weights=lit, minlength=len(groups)) > 0)
+        uneven = part
+        return per_light, rec, rays, uneven
+
+    chunks = chunks_of(groups_all, M * n_src)
+    res = run_chunks(chunks, work, settings.threads, tracker, stage, weight_of=len)
+    rays = 0
+    recs = []
+    uneven = np.zeros(n_groups, bool)
+    for groups, (per_light, rec, r, un) in zip(chunks, res):
+        uneven[groups] = un
+        for l in range(L):
+            out[l, groups] = per_light[l]
+        if rec is not None:
+            recs.append(rec)
+        rays += r
+    if recs:
+        er = np.concatenate([r[0] for r in recs])
+        et = np.concatenate([r[1] for r in recs])
+        ew = np.concatenate([r[2] for r in recs])
+    else:
+        er = et = np.zeros(0, np.int64)
+        ew = np.zeros(0)
+    return out, (er, et, ew), rays, uneven

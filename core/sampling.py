@@ -1,0 +1,215 @@
+"""Sampling the light sources: emissive triangles and light objects for next-event
+estimation, the multiple-importance weights that balance them against cosine-sampled rays,
+and which patches and points have a source so close that its light varies across them."""
+import numpy as np
+
+# a light or emitter closer than this many patch radii makes the patch's direct light uneven
+NEAR_RADII = 4.0
+# emitter triangles tested for nearness, brightest first
+NEAR_EMITTERS = 512
+
+
+class Emitters:
+    """Emissive triangles, chosen by area x brightest channel, uniform within a triangle."""
+
+    def __init__(self, scene):
+        power = scene.area * scene.emission.max(axis=1) * scene.valid
+        self.tris = np.flatnonzero(power > 0)
+        self.prob = np.zeros(len(scene.triangles))
+        if len(self.tris):
+            q = power[self.tris] / power[self.tris].sum()
+            self.prob[self.tris] = q
+            self.cdf = np.cumsum(q)
+            self.cdf[-1] = 1.0
+        self.area_pdf = np.where(scene.area > 0, self.prob / np.maximum(scene.area, 1e-300), 0.0)
+
+    def __len__(self):
+        return len(self.tris)
+
+    def sample(self, scene, u):
+        if not hasattr(self, "_edges"):
+            p = scene.vertices[scene.triangles[self.tris]]
+            self._edges = (p[:, 0], p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+        k = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.tris) - 1)
+        r1, r2 = u[:, 1], u[:, 2]
+        fold = r1 + r2 > 1
+        r1, r2 = np.where(fold, 1 - r1, r1)[:, None], np.where(fold, 1 - r2, r2)[:, None]
+        o, e1, e2 = self._edges
+        return self.tris[k], o[k] + r1 * e1[k] + r2 * e2[k]
+
+
+class Sources:
+    """Every light object plus the emissive triangles as one source, for one-sample
+    next-event estimation: a source is picked in proportion to a rough estimate of its power."""
+
+    def __init__(self, scene, emitters):
+        self.scene, self.emitters = scene, emitters
+        L = len(scene.lights)
+        est = []
+        for light in scene.lights:
+            if hasattr(light, "strength"):
+                est.append(light.strength * scene.total_area / 4)
+            else:
+                est.append(light.power)
+        if len(emitters):
+            e = scene.emission.max(1) * scene.area
+            est.append(2 * np.pi * e.sum())
+        est = np.asarray(est, float)
+        if len(est):
+            colour = [max(l.color.max(), 1e-6) for l in scene.lights] + ([1.0] if len(emitters) else [])
+            est = est * np.asarray(colour)
+            floor = 0.05 * est.mean() if est.mean() > 0 else 1.0
+            est = np.maximum(est, floor)
+            self.prob = est / est.sum()
+            self.cdf = np.cumsum(self.prob)
+            self.cdf[-1] = 1.0
+        self.L = L
+
+    def sample_one(self, caster, x, n, u):
+        """(source index, weighted value) for one sample per point; value is H per unit of
+        the source's power (lights) or emission (source L + triangle), already divided by
+        the selection probability and shadowed."""
+        m = len(x)
+        src = np.zeros(m, np.int64)
+        val = np.zeros(m)
+        if not hasattr(self, "prob") or m == 0:
+            return src, val
+        pick = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.prob) - 1)
+        uu = u[:, 1:]
+        eps = caster.eps
+        origin = x + eps * n
+        x = origin  # directions from the shadow ray's own origin (see direct())
+        reach = np.zeros(m)
+        dirs = np.zeros((m, 3))
+        for k in range(len(self.prob)):
+            sel = np.flatnonzero(pick == k)
+            if len(sel) == 0:
+                continue
+            if k < self.L:
+                g, tgt, dr, dist = self.scene.lights[k].sample(x[sel], n[sel], uu[sel, :2])
+                src[sel] = k
+                val[sel] = g / self.prob[k]
+                reach[sel] = dist - eps if tgt is not None else np.inf
+            else:
+                tri, y = self.emitters.sample(self.scene, uu[sel])
+                dv = y - x[sel]
+                dist = np.linalg.norm(dv, axis=1)
+                dr = dv / np.maximum(dist, 1e-30)[:, None]
+                cos_x = np.maximum(np.einsum("ij,ij->i", n[sel], dr), 0)
+                cos_e = np.abs(np.einsum("ij,ij->i", self.scene.normal[tri], dr))
+                # balanced against one cosine-sampled continuation ray from the same point
+                pl = self.prob[k] * self.emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
+                pb = cos_x / np.pi
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), 0.0)
+                src[sel] = self.L + tri
+                val[sel] = g
+                reach[sel] = dist * (1 - 1e-4) - eps
+            dirs[sel] = dr
+        live = np.flatnonzero(val > 0)
+        if len(live):
+            vis = caster.visible(origin[live], dirs[live], np.maximum(reach[live], 0))
+            val[live[~vis]] = 0
+        return src, val
+
+    def continuation(self, caster, x, n, u):
+        """One cosine-sampled ray per point: (triangle, weight) where it reaches a sampled
+        emitter, weighted by the balance heuristic against sample_one's emitter sample."""
+        if not len(self.emitters):
+            return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
+        t, b = tangents(n)
+        r = np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        cz = np.sqrt(1 - u[:, 0])
+        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+        tri, _, _, dist = caster.intersect(x + caster.eps * n, d)
+        ok = np.flatnonzero(tri >= 0)
+        ok = ok[self.emitters.prob[tri[ok]] > 0]
+        tri_h = tri[ok]
+        dd = dist[ok].astype(np.float64)
+        cos_e = np.abs(np.einsum("ij,ij->i", d[ok], self.scene.normal[tri_h]))
+        pl = self.prob[self.L] * self.emitters.area_pdf[tri_h] * dd * dd / np.maximum(cos_e, 1e-12)
+        pb = cz[ok] / np.pi
+        return ok, pb / (pb + pl), tri_h
+
+
+def tangents(n):
+    a = np.where(np.abs(n[:, :1]) > 0.9, [[0.0, 1.0, 0.0]], [[1.0, 0.0, 0.0]])
+    t = np.cross(n, a)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return t, np.cross(n, t)
+
+
+def point_triangle_distance(x, a, b, c):
+    """Distance from points x (N,3) to one triangle (a, b, c), by clamping to its plane and edges."""
+    def seg(p, q):
+        d = q - p
+        t = np.clip(((x - p) @ d) / max(d @ d, 1e-300), 0, 1)
+        return np.linalg.norm(x - (p + t[:, None] * d), axis=1)
+    n = np.cross(b - a, c - a)
+    nn = np.linalg.norm(n)
+    if nn == 0:
+        return np.minimum(seg(a, b), seg(b, c))
+    n = n / nn
+    h = (x - a) @ n
+    proj = x - h[:, None] * n
+    inside = np.ones(len(x), bool)
+    for p, q in ((a, b), (b, c), (c, a)):
+        inside &= (np.cross(q - p, proj - p) @ n) >= 0
+    edge = np.minimum(np.minimum(seg(a, b), seg(b, c)), seg(c, a))
+    return np.where(inside, np.abs(h), edge)
+
+
+def near_patches(scene, patches, emitters):
+    """Patches with a light or emitter so close that their direct light varies strongly
+    across them: their hit points get samples of their own in the gather."""
+    centre = patches.corners.mean(1)
+    radius = np.linalg.norm(patches.corners - centre[:, None], axis=2).max(1)
+    return near_points(scene, centre, radius, patches.normal, emitters)
+
+
+def near_points(scene, centre, radius, normal, emitters):
+    """Points (with a size `radius` and a normal) that have a light or a facing emitter
+    within NEAR_RADII x radius."""
+    near = np.zeros(len(centre), bool)
+    for light in scene.lights:
+        pos = getattr(light, "position", None)
+        if pos is None:
+            pos = getattr(light, "center", None)
+        if pos is None:
+            continue
+        extra = 0.0
+        if hasattr(light, "u_axis"):
+            extra = 0.5 * (np.linalg.norm(light.u_axis) + np.linalg.norm(light.v_axis))
+        near |= np.linalg.norm(centre - pos, axis=1) - extra < NEAR_RADII * radius
+    if len(emitters):
+        power = emitters.prob[emitters.tris]
+        top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
+        V, T = scene.vertices, scene.triangles
+        for t in top:
+            a, b, c = V[T[t]]
+            d = point_triangle_distance(centre, a, b, c)
+            # what leaks is a bright part of a patch hidden behind an emitter facing it; an
+            # emitter in the patch's own plane cannot light it, one across a corner hides nothing
+            facing = np.abs(normal @ scene.normal[t]) > 0.5
+            off_plane = np.abs((centre - a) @ scene.normal[t]) > 1e-3 * radius
+            near |= (d < NEAR_RADII * radius) & facing & off_plane
+    return near
+
+
+def power_heuristic(a, b):
+    """MIS weight of the technique with (count x pdf) a against one with b (Veach's power
+    heuristic, beta = 2): it leans harder than the balance heuristic on the better one."""
+    a2, b2 = a * a, b * b
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(a2 + b2 > 0, a2 / (a2 + b2), 0.0)
+
+
+def emit_records(groups, tri, w, n_groups):
+    keep = w > 0
+    key = groups[keep] * np.int64(1 << 32) + tri[keep]
+    if key.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    uk, inv = np.unique(key, return_inverse=True)
+    ws = np.bincount(inv, weights=w[keep])
+    return (uk >> 32).astype(np.int32), (uk & ((1 << 32) - 1)).astype(np.int32), ws.astype(np.float32)
