@@ -230,7 +230,7 @@ def plane_scene():
 
 
 def test_mirrored_object_is_lit_on_its_visible_side():
-    scene = plane_scene()
+    plane_scene()
     bpy.ops.mesh.primitive_plane_add(size=2, location=(0, 0, 0))
     plain = bpy.context.object
     bpy.ops.mesh.primitive_plane_add(size=2, location=(0, 0, 0))
