@@ -69,6 +69,15 @@ def _towards(x, n, p, r, u):
     return w, dist0, dirs, dist, tgt, cos
 
 
+def _point_fields(light, position, power, color, radius, soft_falloff):
+    """The checked fields point and spot lights share (they are frozen dataclasses)."""
+    object.__setattr__(light, "position", _vec(position, "position"))
+    object.__setattr__(light, "power", _nonneg(power, "power"))
+    object.__setattr__(light, "color", _colour(color))
+    object.__setattr__(light, "radius", _nonneg(radius, "radius"))
+    object.__setattr__(light, "soft_falloff", bool(soft_falloff))
+
+
 @dataclass(frozen=True, init=False)
 class PointLight:
     """Blender point light: intensity P/(4 pi) W/sr; radius softens shadows (and, with
@@ -80,11 +89,7 @@ class PointLight:
     soft_falloff: bool
 
     def __init__(self, position, power, color=(1, 1, 1), radius=0.0, soft_falloff=True):
-        object.__setattr__(self, "position", _vec(position, "position"))
-        object.__setattr__(self, "power", _nonneg(power, "power"))
-        object.__setattr__(self, "color", _colour(color))
-        object.__setattr__(self, "radius", _nonneg(radius, "radius"))
-        object.__setattr__(self, "soft_falloff", bool(soft_falloff))
+        _point_fields(self, position, power, color, radius, soft_falloff)
 
     @property
     def scale(self):
@@ -112,9 +117,8 @@ class SpotLight:
 
     def __init__(self, position, direction, power, spot_size, spot_blend=0.0, color=(1, 1, 1),
                  radius=0.0, soft_falloff=True):
-        object.__setattr__(self, "position", _vec(position, "position"))
+        _point_fields(self, position, power, color, radius, soft_falloff)
         object.__setattr__(self, "direction", _unit(direction, "direction"))
-        object.__setattr__(self, "power", _nonneg(power, "power"))
         size = float(spot_size)
         if not (0 < size <= np.pi):
             raise ValueError(f"spot_size is the cone's full angle in radians, in (0, pi]; got {spot_size!r}")
@@ -123,9 +127,6 @@ class SpotLight:
         if not (0 <= blend <= 1):
             raise ValueError(f"spot_blend must lie in [0, 1], got {spot_blend!r}")
         object.__setattr__(self, "spot_blend", blend)
-        object.__setattr__(self, "color", _colour(color))
-        object.__setattr__(self, "radius", _nonneg(radius, "radius"))
-        object.__setattr__(self, "soft_falloff", bool(soft_falloff))
 
     @property
     def scale(self):
