@@ -281,3 +281,11 @@ def test_odd_meshes_bake_with_messages():
     k.value = 0.0
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     assert up > 2.0 * loop_colours(keyed_ob).mean()
+
+
+def test_cli_refuses_a_bake_too_big_for_memory(tmp_path, capsys):
+    out = tmp_path / "never.blend"
+    assert cli.command(["bake", CORNELL, "-o", str(out), "--patch-size", "0.0002"]) == 1
+    err = capsys.readouterr().err
+    assert "needs about" in err and "GiB" in err
+    assert not out.exists()
