@@ -7,7 +7,7 @@ emission of the corner's own triangle are applied last, so material borders stay
 """
 import numpy as np
 
-from .solve import spmv
+from .solve import first_bounce, spmv
 
 
 def per_triangle(patches, values_side, T):
@@ -39,15 +39,8 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, sent + Le_gather, C)
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(tr.cX_w):
-            L = len(scene.lights)
-            amount = np.zeros((len(tr.cX_w), 3))
-            light = tr.cX_src < L
-            if light.any():
-                scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
-                amount[light] = scales[tr.cX_src[light]]
-            amount[~light] = emission[tr.cX_src[~light] - L]
-            x = tr.cX_w[:, None] * patch_albedo[tr.cX_patch] * amount
-            gathered += np.stack([np.bincount(tr.cX_rows, weights=x[:, k], minlength=C) for k in range(3)], 1)
+            gathered += first_bounce(tr.cX_rows, tr.cX_src, tr.cX_w, tr.cX_patch, patch_albedo, scene,
+                                     emission, light_scale, C)
         indirect[tr.cedge] = gathered[tr.cedge]
     Hc += indirect
     T = len(scene.triangles)

@@ -25,19 +25,25 @@ class CSR:
     runs over blocks of rows on two threads (NumPy releases the GIL), small enough that the
     per-block temporaries stay a fraction of the matrix."""
 
-    BLOCK = 1 << 22  # entries per block
+    BLOCK = 1 << 20  # entries per block
 
     def __init__(self, triples, n, threads=2):
-        """triples: a list [rows, cols, w]; emptied as the arrays are consumed."""
+        """triples: a list [rows, cols, w]; emptied as the arrays are consumed. Rows that
+        arrive sorted are taken as they are."""
         rows = triples.pop(0)
-        order = np.argsort(rows.astype(np.int32, copy=False), kind="stable")
-        r = rows[order]
+        if len(rows) > 1 and np.any(rows[1:] < rows[:-1]):
+            order = np.argsort(rows.astype(np.int32, copy=False), kind="stable")
+            rows = rows[order]
+            self.cols = triples.pop(0)[order].astype(np.int32, copy=False)
+            self.w = triples.pop(0)[order].astype(np.float32, copy=False)
+            del order
+        else:
+            self.cols = triples.pop(0).astype(np.int32, copy=False)
+            self.w = triples.pop(0).astype(np.float32, copy=False)
+        # rows are sorted now: each run of equal rows starts where the row changes
+        self.starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]) if len(rows) else np.zeros(0, np.int64)
+        self.rows_present = rows[self.starts]
         del rows
-        self.rows_present, self.starts = np.unique(r, return_index=True)
-        del r
-        self.cols = triples.pop(0)[order].astype(np.int32, copy=False)
-        self.w = triples.pop(0)[order].astype(np.float32, copy=False)
-        del order
         self.n = n
         self.threads = max(1, threads)
         k = len(self.starts)
@@ -66,6 +72,50 @@ class CSR:
         return y
 
 
+class RunsCSR:
+    """A sparse matrix kept as the sorted runs its rows arrived in (the gather's passes each
+    come out sorted by row), so building it sorts nothing; products add up the runs."""
+
+    def __init__(self, triples, n, threads=2):
+        rows, cols, w = triples
+        triples.clear()
+        breaks = np.flatnonzero(rows[1:] < rows[:-1]) + 1 if len(rows) > 1 else np.zeros(0, np.int64)
+        if len(breaks) > 16:  # no useful run structure: sort once
+            self.runs = [CSR([rows, cols, w], n, threads)]
+            return
+        edges = np.concatenate([[0], breaks, [len(rows)]])
+        self.runs = [CSR([rows[a:b], cols[a:b], w[a:b]], n, threads) for a, b in zip(edges[:-1], edges[1:])]
+
+    def __matmul__(self, x):
+        y = self.runs[0] @ x
+        for run in self.runs[1:]:
+            y += run @ x
+        return y
+
+
+def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n):
+    """Sum over first-bounce records of weight x albedo of the hit patch x the source's
+    power (a light) or emission (a triangle), into n rows. One channel at a time, in float32,
+    since the records are as many as the gather's hits."""
+    L = len(scene.lights)
+    light = src < L
+    scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
+    out = np.zeros((n, 3))
+    step = 1 << 21
+    for a in range(0, len(w), step):
+        b = min(a + step, len(w))
+        lt, sr = light[a:b], src[a:b]
+        for k in range(3):
+            amount = np.empty(b - a, np.float32)
+            if lt.any():
+                amount[lt] = scales[sr[lt], k]
+            amount[~lt] = emission[sr[~lt] - L, k]
+            amount *= w[a:b]
+            amount *= patch_albedo[patch[a:b], k]
+            out[:, k] += np.bincount(rows[a:b], weights=amount, minlength=n)
+    return out
+
+
 def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, max_iterations, tracker=None):
     S = 2 * patches.count
     F = tr.F_csr
@@ -89,16 +139,8 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
         c = c + F @ Le_g
     L = len(scene.lights)
     if len(tr.X_w):
-        rho_hit = patch_albedo[tr.X_patch]
-        is_light = tr.X_src < L
-        amount = np.zeros((len(tr.X_w), 3))
-        if is_light.any():
-            scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
-            amount[is_light] = scales[tr.X_src[is_light]]
-        amount[~is_light] = emission[tr.X_src[~is_light] - L]
-        x = tr.X_w[:, None] * rho_hit * amount
-        rows = tr.X_rows
-        c = c + np.stack([np.bincount(rows, weights=x[:, k], minlength=S) for k in range(3)], 1)
+        c = c + first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission,
+                             light_scale, S)
     # evenly lit hit patches pass on their mean direct light
     even_D = D * (~tr.uneven)[:, None]
     c = c + F @ (side_albedo * even_D)

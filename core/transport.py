@@ -106,23 +106,36 @@ def build(scene, patches, caster, settings, rng, tracker):
     for (sides, m0, m1), r in zip(tasks2, res_rest):
         sky_count[sides] += r[3]
     ray_count[0] += len(rest) * (N - probe)
-    results = res_probe + res_rest
-    rows = np.concatenate([r[0] for r in results]) if results else np.zeros(0, np.int64)
-    cols = np.concatenate([r[1] for r in results]) if results else np.zeros(0, np.int64)
-    cnt = np.concatenate([r[2] for r in results]) if results else np.zeros(0)
-    tr.F_rows = rows.astype(np.int32)
-    tr.F_cols = cols.astype(np.int32)
-    tr.F_w = (cnt / np.maximum(rays_used[rows], 1)).astype(np.float32)
-    del rows, cols, cnt
-    # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
-    offsets = np.concatenate([[0], np.cumsum([len(r[0]) for r in results])[:-1]]).astype(np.int64)
-    tr.X_entry = np.concatenate([r[7] + o for r, o in zip(results, offsets)]) if results else np.zeros(0, np.int64)
-    tr.X_src = np.concatenate([r[8] for r in results]) if results else np.zeros(0, np.int64)
-    tr.X_w = np.concatenate([r[9] for r in results]) if results else np.zeros(0)
-    tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    eparts = [r[4:7] for r in results if r[4] is not None]
+    # merge the chunks field by field, dropping each chunk's copy as it goes, so the peak is
+    # one field's worth above the records rather than twice all of them
+    results = [list(r) for r in res_probe + res_rest]
+    del res_probe, res_rest
     ray_count[0] += sum(r[10] for r in results)
-    del results, res_probe, res_rest  # the chunks' arrays now live in the merged ones
+    lengths = [len(r[0]) for r in results]
+    eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
+
+    def take(k, empty):
+        parts = [r[k] for r in results]
+        for r in results:
+            r[k] = None
+        return np.concatenate(parts) if parts else empty
+
+    for r in results:
+        r[4] = r[5] = r[6] = None
+    tr.F_rows = take(0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+    tr.F_cols = take(1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+    w = take(2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
+    w /= np.maximum(rays_used, 1).astype(np.float32)[tr.F_rows]
+    tr.F_w = w
+    # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
+    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+    for r, o in zip(results, offsets):
+        r[7] = r[7].astype(np.int64) + o
+    tr.X_entry = take(7, np.zeros(0, np.int64))
+    tr.X_src = take(8, np.zeros(0, np.int32))
+    tr.X_w = take(9, np.zeros(0, np.float32))
+    del results
+    tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
     tr.rays_used = rays_used
     tracker.check("form factors")
     allr = [er] + [e[0] for e in eparts]
@@ -139,11 +152,11 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
     tr.X_patch = tr.F_cols[tr.X_entry] >> 1
     del tr.X_entry
-    from .solve import CSR
+    from .solve import RunsCSR
     tr.nnz = len(tr.F_w)
     triples = [tr.F_rows, tr.F_cols, tr.F_w]
     del tr.F_rows, tr.F_cols, tr.F_w
-    tr.F_csr = CSR(triples, S, settings.threads)
+    tr.F_csr = RunsCSR(triples, S, settings.threads)
     return tr
 
 
