@@ -19,7 +19,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                description="Use the advanced settings below instead of the preset's")
     patch_size: FloatProperty(name="Patch Size", default=0.0, min=0.0, soft_max=2.0, unit="LENGTH",
                               description="Largest patch edge; 0 picks it from the preset's patch count")
-    rays_per_patch: IntProperty(name="Rays per Patch", default=384, min=8, max=65536)
+    rays_per_patch: IntProperty(name="Rays per Patch", default=768, min=8, max=65536)
     light_samples: IntProperty(name="Light Samples", default=64, min=1, max=65536)
     tolerance: FloatProperty(name="Tolerance", default=1e-4, min=1e-7, max=0.1, precision=6,
                              description="Relative change at which the solver stops")

@@ -4,7 +4,7 @@ from dataclasses import dataclass, replace, fields
 QUALITY_PRESETS = {
     # target patch count, gather rays per patch side, light samples per patch side, tolerance
     "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3),
-    "medium": dict(target_patches=4000, rays_per_patch=384, light_samples=64, tolerance=1e-4),
+    "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4),
     "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5),
 }
 
@@ -13,7 +13,7 @@ QUALITY_PRESETS = {
 class BakeSettings:
     target_patches: int = 4000
     patch_size: float | None = None  # world units; overrides target_patches when given
-    rays_per_patch: int = 384
+    rays_per_patch: int = 768
     light_samples: int = 64
     corner_light_samples: int | None = None  # per corner; default 4 x light_samples
     tolerance: float = 1e-4

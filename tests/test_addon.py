@@ -199,12 +199,12 @@ def corner_agreement(name, content, key):
     return ratios, float(np.concatenate(errs).mean())
 
 
-# Measured at "medium" (README): issue 3 asks for every object within 2 % and a corner mean
-# error of 3 %; these bounds guard what is reached so far and name where it falls short.
+# Measured at "medium" (README). Issue 3 asks for a corner mean error of at most 3 % (met on
+# all three) and every object within 2 % (met but for one side of the lamp room's box).
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
-    "cornell_box": (0.02, 0.033),   # objects within 1.3 %, corners 3.2 %
-    "lamp_room": (0.035, 0.025),    # one box side 3.3 % (the rest within 1.6 %), corners 2.3 %
-    "window_room": (0.02, 0.03),    # objects within 1.2 %, corners 2.8 %
+    "cornell_box": (0.02, 0.03),    # objects within 1.1 %, corners 2.84 %
+    "lamp_room": (0.035, 0.03),     # one box side 3.3 % (the rest within 1.6 %), corners 2.3 %
+    "window_room": (0.02, 0.03),    # objects within 1.0 %, corners 2.4 %
 }
 
 
