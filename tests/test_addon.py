@@ -200,10 +200,10 @@ def corner_agreement(name, content, key):
 
 
 # Measured at "medium" (README). Issue 3 asks for a corner mean error of at most 3 % (met on
-# all three) and every object within 2 % (met but for one side of the lamp room's box).
+# all three) and every object within 2 % (met on two; the lamp room's objects are 1.5-3.3 %).
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
     "cornell_box": (0.02, 0.03),    # objects within 1.1 %, corners 2.84 %
-    "lamp_room": (0.035, 0.03),     # one box side 3.3 % (the rest within 1.6 %), corners 2.3 %
+    "lamp_room": (0.035, 0.03),     # objects 1.5-3.3 % (4 of 11 over 2 %), corners 2.3 %
     "window_room": (0.02, 0.03),    # objects within 1.0 %, corners 2.4 %
 }
 
