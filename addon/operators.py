@@ -94,7 +94,7 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
 
     def modal(self, context, event):
         job = self._job
-        if event.type == "ESC" or (getattr(context.window_manager, "radiosity_cancel", False)):
+        if event.type == "ESC" or context.window_manager.radiosity_cancel:
             job.cancel()
         if event.type == "ESC":
             return {"RUNNING_MODAL"}

@@ -7,7 +7,7 @@ emission of the corner's own triangle are applied last, so material borders stay
 """
 import numpy as np
 
-from .solve import first_bounce, spmv
+from .solve import first_bounce, light_scales, spmv
 
 
 def per_triangle(patches, values_side, T):
@@ -26,9 +26,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
     Le_gather: emission not sampled as direct light); the others interpolate the patches'."""
     C = len(tr.cpoint)
-    Hc = np.zeros((C, 3))
-    for l, light in enumerate(scene.lights):
-        Hc += tr.light_corner[l][:, None] * (light.scale * light_scale[l])[None, :]
+    Hc = tr.light_corner.T @ light_scales(scene, light_scale)
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
     indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
     if tr.cedge.any():

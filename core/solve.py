@@ -93,13 +93,18 @@ class RunsCSR:
         return y
 
 
+def light_scales(scene, light_scale):
+    """(L, 3) power (or strength) x colour x relight factor of every light."""
+    return np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
+
+
 def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n):
     """Sum over first-bounce records of weight x albedo of the hit patch x the source's
     power (a light) or emission (a triangle), into n rows. One channel at a time, in float32,
     since the records are as many as the gather's hits."""
     L = len(scene.lights)
     light = src < L
-    scales = np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
+    scales = light_scales(scene, light_scale)
     out = np.zeros((n, 3))
     step = 1 << 21
     for a in range(0, len(w), step):
@@ -124,9 +129,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     side_albedo = np.repeat(patch_albedo, 2, axis=0)
     rho = side_albedo * tr.active[:, None]
     # direct light at the sides
-    D = np.zeros((S, 3))
-    for l, light in enumerate(scene.lights):
-        D += tr.light_side[l][:, None] * (light.scale * light_scale[l])[None, :]
+    D = tr.light_side.T @ light_scales(scene, light_scale)
     D += spmv(tr.emit_rows, tr.emit_tri, tr.emit_w, emission, S)
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
@@ -137,7 +140,6 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     c = tr.sky[:, None] * scene.sky[None, :]
     if np.any(Le_g > 0):
         c = c + F @ Le_g
-    L = len(scene.lights)
     if len(tr.X_w):
         c = c + first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission,
                              light_scale, S)

@@ -114,29 +114,22 @@ def build(scene, patches, caster, settings, rng, tracker):
     lengths = [len(r[0]) for r in results]
     eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
 
-    def take(k, empty):
-        parts = [r[k] for r in results]
-        for r in results:
-            r[k] = None
-        return np.concatenate(parts) if parts else empty
-
     for r in results:
         r[4] = r[5] = r[6] = None
-    tr.F_rows = take(0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-    tr.F_cols = take(1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-    w = take(2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
+    tr.F_rows = _take(results, 0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+    tr.F_cols = _take(results, 1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+    w = _take(results, 2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
     w /= np.maximum(rays_used, 1).astype(np.float32)[tr.F_rows]
     tr.F_w = w
     # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
     offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
     for r, o in zip(results, offsets):
         r[7] = r[7].astype(np.int64) + o
-    tr.X_entry = take(7, np.zeros(0, np.int64))
-    tr.X_src = take(8, np.zeros(0, np.int32))
-    tr.X_w = take(9, np.zeros(0, np.float32))
+    tr.X_entry = _take(results, 7, np.zeros(0, np.int64))
+    tr.X_src = _take(results, 8, np.zeros(0, np.int32))
+    tr.X_w = _take(results, 9, np.zeros(0, np.float32))
     del results
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    tr.rays_used = rays_used
     tracker.check("form factors")
     allr = [er] + [e[0] for e in eparts]
     allt = [et] + [e[1] for e in eparts]
@@ -158,6 +151,14 @@ def build(scene, patches, caster, settings, rng, tracker):
     del tr.F_rows, tr.F_cols, tr.F_w
     tr.F_csr = RunsCSR(triples, S, settings.threads)
     return tr
+
+
+def _take(results, k, empty):
+    """Concatenate field k of every chunk's result, dropping the chunks' copies."""
+    parts = [r[k] for r in results]
+    for r in results:
+        r[k] = None
+    return np.concatenate(parts) if parts else empty
 
 
 def _gather(ctx, task):

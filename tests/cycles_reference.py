@@ -108,11 +108,8 @@ def patch_reference(corners, albedo, emission, lights_fn=None, sky=(0, 0, 0), sa
     a, b = (X - m) / L, (Y - m) / L
     d = 0.6 / L
     inside = (a > d) & (b > d) & (a + b < 1 - d)
-    xs, ys = X[inside] - 0.5, Y[inside] - 0.5
-    out = np.empty((P, 3))
-    for p in range(P):
-        out[p] = px[(cy[p] + ys).astype(int), (cx[p] + xs).astype(int)].mean(0)
-    return out
+    xs, ys = (X[inside] - 0.5).astype(int), (Y[inside] - 0.5).astype(int)
+    return px[cy[:, None] + ys[None, :], cx[:, None] + xs[None, :]].mean(1)
 
 
 def vertex_bake(blend_path, samples, bake_type="COMBINED"):

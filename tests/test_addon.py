@@ -14,6 +14,7 @@ VREF = os.path.join(ROOT, "tests", "data", "cornell_box_vertex.npz")
 bpy = pytest.importorskip("bpy")
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
+from agreement import corner_agreement, loop_colours  # noqa: E402
 
 LTS = bpy.app.version < (5, 0, 0)
 if LTS:
@@ -38,13 +39,6 @@ def mesh_state(ob):
     m = ob.data
     return (len(m.vertices), len(m.loops), sorted(a.name for a in m.attributes),
             m.color_attributes.active_color_name)
-
-
-def loop_colours(ob, name="Radiosity"):
-    a = ob.data.color_attributes[name]
-    px = np.empty(len(ob.data.loops) * 4, np.float32)
-    a.data.foreach_get("color", px)
-    return px.reshape(-1, 4)[:, :3].astype(np.float64)
 
 
 def test_loads_as_an_extension():
@@ -175,28 +169,6 @@ def test_console_script_runs_the_same_command(tmp_path):
                         "-o", str(out), "--quality", "draft"], capture_output=True, text=True, env=env, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert out.exists() and "wrote 8 mesh(es)" in p.stderr
-
-
-def corner_agreement(name, content, key):
-    """Bake sample_blends/<name>.blend at medium and compare every mesh's corners with the
-    Cycles bake in tests/data: (per-object mean ratios, mean relative error over corners).
-    Corners darker than 2 % of the scene's mean reference are left out of the relative error
-    (they sit under the blocks, where any absolute error is a large relative one)."""
-    ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
-    scene = bpy.context.scene
-    scene.radiosity.content = content
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    meshes = [ob for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
-    allref = np.concatenate([ref[f"{key}/{ob.name}"] for ob in meshes])
-    dark = 0.02 * allref.mean()
-    errs, ratios = [], {}
-    for ob in meshes:
-        ours, cyc = loop_colours(ob), ref[f"{key}/{ob.name}"]
-        lit = cyc.mean(1) > dark
-        errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
-        ratios[ob.name] = ours.mean(0) / cyc.mean(0)
-    return ratios, float(np.concatenate(errs).mean())
 
 
 # Measured at "medium" (README). Issue 3 asks for a corner mean error of at most 3 % (met on
