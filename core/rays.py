@@ -13,21 +13,29 @@ class RayCaster:
     def __init__(self, scene):
         self._embree = rtcore_scene.EmbreeScene()
         keep = np.flatnonzero(scene.valid)
-        self._tri_of_prim = keep
+        # None when every triangle is in the BVH: primitive ids are then triangle ids
+        self._tri_of_prim = None if len(keep) == len(scene.valid) else keep
         verts = scene.vertices.astype(np.float32)
         mesh_construction.TriangleMesh(self._embree, verts, scene.triangles[keep].astype(np.int32))
         # offset that lifts ray origins off their surface: relative to the scene's size
         self.eps = 2e-5 * max(scene.extent, 1e-12)
 
-    def intersect(self, origins, dirs):
-        """Nearest hits: (triangle or -1, u, v, distance)."""
-        out = self._embree.run(np.ascontiguousarray(origins, np.float32),
-                               np.ascontiguousarray(dirs, np.float32), output=1)
+    def intersect(self, origins, dirs, facing=False):
+        """Nearest hits: (triangle or -1, u, v, distance), and with facing=True also
+        dirs . (unnormalised front normal of the hit): its sign says which side was hit."""
+        dirs = np.ascontiguousarray(dirs, np.float32)
+        out = self._embree.run(np.ascontiguousarray(origins, np.float32), dirs, output=1)
         prim = out["primID"]
-        hit = prim >= 0
-        tri = np.full(len(prim), -1, np.int64)
-        tri[hit] = self._tri_of_prim[prim[hit]]
-        return tri, out["u"], out["v"], out["tfar"]
+        if self._tri_of_prim is None:
+            tri = prim.astype(np.int64)
+        else:
+            hit = prim >= 0
+            tri = np.full(len(prim), -1, np.int64)
+            tri[hit] = self._tri_of_prim[prim[hit]]
+        if not facing:
+            return tri, out["u"], out["v"], out["tfar"]
+        # embree's Ng points the way of the right-hand-rule normal (checked in the tests)
+        return tri, out["u"], out["v"], out["tfar"], np.einsum("ij,ij->i", dirs, out["Ng"])
 
     def visible(self, origins, dirs, dists):
         """True where nothing blocks the ray within dists."""

@@ -161,6 +161,19 @@ def _take(results, k, empty):
     return np.concatenate(parts) if parts else empty
 
 
+def _count_keys(key):
+    """np.unique(key, return_inverse=True, return_counts=True), from one sort."""
+    order = np.argsort(key)
+    sk = key[order]
+    first = np.empty(len(sk), bool)
+    first[:1] = True
+    np.not_equal(sk[1:], sk[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    inv = np.empty(len(sk), np.int64)
+    inv[order] = np.cumsum(first) - 1
+    return sk[starts], inv, np.diff(np.append(starts, len(sk)))
+
+
 def _gather(ctx, task):
     """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
     emitter hits (MIS records) and first-bounce records for one chunk."""
@@ -189,16 +202,20 @@ def _gather(ctx, task):
     d += (r * np.sin(phi))[..., None] * side_b[sides][:, None]
     d += cos_o[..., None] * n_s
     origin, d, cos_o = origin.reshape(-1, 3), d.reshape(-1, 3), cos_o.reshape(-1)
-    tri, hu, hv, dist = caster.intersect(origin, d)
+    tri, hu, hv, dist, facing = caster.intersect(origin, d, facing=True)
     hit = tri >= 0
-    sky = np.bincount(np.searchsorted(sides, s[~hit]), minlength=len(sides))
+    # rays are laid out (side, ray), so a ray's local side number is its index // k
+    local = np.arange(len(tri)) // k
+    sky = k - np.bincount(local[hit], minlength=len(sides))
     th = tri[hit]
-    dst_p = patches.locate(th, hu[hit], hv[hit])
-    facing = np.einsum("ij,ij->i", d[hit], normal32[th])
-    dst = 2 * dst_p + (facing > 0)
+    facing = facing[hit]
+    dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
     src = s[hit]
-    key = np.searchsorted(sides, src).astype(np.int64) * np.int64(S) + dst
-    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    key = local[hit] * np.int64(S) + dst
+    if len(sides) * np.int64(S) < 2**31:
+        key = key.astype(np.int32)  # sorts faster
+    uk, inv, cnt = _count_keys(key)
+    uk = uk.astype(np.int64, copy=False)
     rows = sides[uk // S].astype(np.int32)
     cols = (uk % S).astype(np.int32)
     cnt = cnt.astype(np.float32)
@@ -233,10 +250,11 @@ def _gather(ctx, task):
         on = emitters.prob[th] > 0
         if on.any():
             t2 = th[on]
-            dd = dist[hit][on].astype(np.float64)
-            cos_e = np.abs(facing[on]).astype(np.float64)
+            ray = np.flatnonzero(hit)[on]
+            dd = dist[ray].astype(np.float64)
+            cos_e = np.abs(np.einsum("ij,ij->i", d[ray], normal32[t2])).astype(np.float64)
             pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
-            pb = cos_o[hit][on].astype(np.float64) / np.pi
+            pb = cos_o[ray].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(src[on], t2, w, S)
     return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra

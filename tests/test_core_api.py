@@ -231,3 +231,23 @@ def test_texture_albedo_is_sampled_per_patch_and_corner():
     assert mean == pytest.approx(0.5, rel=0.02)
     # a relight with a plain albedo drops the texture
     np.testing.assert_allclose(r.relight(albedo=np.full((len(t), 3), 0.3)).patch_radiance[:, 0], 0.3, rtol=1e-6)
+
+
+def test_ray_hits_report_the_side_they_land_on():
+    """The gather tells front from back hits by embree's geometric normal: it must point the
+    way of the right-hand-rule normal, for every triangle of a mesh with mixed windings."""
+    from core.rays import RayCaster
+    v, t = box((0, 0, 0), (1, 1, 1), n=2)
+    t = t.copy()
+    t[::3] = t[::3, ::-1]  # flip some windings
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0)
+    centre = v[t].mean(1)
+    origin = np.full_like(centre, 0.5) + 0.01 * np.random.default_rng(0).normal(size=centre.shape)
+    d = centre - origin
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    tri, _, _, _, facing = RayCaster(scene).intersect(origin, d, facing=True)
+    hit = tri >= 0
+    assert hit.mean() > 0.9
+    expect = np.einsum("ij,ij->i", d[hit], scene.normal[tri[hit]])
+    assert (expect > 0).any() and (expect < 0).any()
+    assert np.all(np.sign(facing[hit]) == np.sign(expect))
