@@ -3,7 +3,8 @@
 Patch means come from an image bake: every patch gets its own square cell in a UV atlas,
 mapped affinely, so the texels inside a cell are evenly spread over the patch and their
 mean is the patch's mean radiance. Settings follow GUIDE section 1 (bounces 128, no clamp,
-no light threshold, no denoising, a black world unless a sky is asked for).
+no light threshold, no denoising, a black world unless a sky is asked for), and transparent
+bounces 128 so that rays pass through light objects instead of ending on them.
 """
 import numpy as np
 
@@ -16,7 +17,12 @@ def converged_cycles(scene, samples):
     c.use_denoising = False
     c.use_adaptive_sampling = False
     c.max_bounces = c.diffuse_bounces = 128
-    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = c.transparent_max_bounces = 0
+    c.glossy_bounces = c.transmission_bounces = c.volume_bounces = 0
+    # Cycles counts every hit on a light object (a point or spot light's sphere, an area
+    # light's quad) as a transparent bounce and ends the path once transparent_max_bounces is
+    # reached: at 0 each light becomes an opaque black card to indirect rays, and the lamp
+    # room came out 1.3-2.3 % dark on every object. Lights let light through (GUIDE 1).
+    c.transparent_max_bounces = 128
     c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
     c.light_sampling_threshold = 0.0
     c.caustics_reflective = c.caustics_refractive = False
@@ -137,3 +143,38 @@ def vertex_bake(blend_path, samples, bake_type="COMBINED"):
         ob.data.color_attributes["CyclesRef"].data.foreach_get("color", px)
         out[ob.name] = px.reshape(-1, 4)[:, :3].astype(np.float64)
     return out
+
+
+def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0):
+    """Cycles' DIFFUSE bake (direct + indirect, no colour: E/pi) into one size x size float
+    image, through a "Lightmap" UV map set from loop_uvs {object: (loops, 2)}. Returns the
+    (size, size, 4) pixels, row 0 at the bottom; alpha 0 where Cycles wrote nothing."""
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
+    scene = bpy.context.scene
+    converged_cycles(scene, samples)
+    image = bpy.data.images.new("CyclesLightmap", size, size, alpha=True, float_buffer=True)
+    image.generated_color = (0, 0, 0, 0)
+    meshes = [bpy.data.objects[name] for name in loop_uvs]
+    for ob in scene.objects:
+        ob.select_set(ob in meshes)
+    bpy.context.view_layer.objects.active = meshes[0]
+    for ob in meshes:
+        layer = ob.data.uv_layers.get("Lightmap") or ob.data.uv_layers.new(name="Lightmap")
+        layer.uv.foreach_set("vector", np.asarray(loop_uvs[ob.name], np.float32).reshape(-1))
+        ob.data.uv_layers.active = layer
+        for slot in ob.material_slots:
+            nt = slot.material.node_tree
+            node = nt.nodes.get("CyclesLightmap") or nt.nodes.new("ShaderNodeTexImage")
+            node.name = "CyclesLightmap"
+            node.image = image
+            nt.nodes.active = node
+    bake = scene.render.bake
+    bake.use_pass_direct = bake.use_pass_indirect = True
+    bake.use_pass_color = False
+    bake.margin = margin
+    bake.use_clear = True
+    bpy.ops.object.bake(type="DIFFUSE", target="IMAGE_TEXTURES", uv_layer="Lightmap", margin=margin)
+    px = np.empty(size * size * 4, np.float32)
+    image.pixels.foreach_get(px)
+    return px.reshape(size, size, 4)
