@@ -8,6 +8,7 @@ from .direct import chunks_of, direct
 from .rays import run_chunks
 from .sampling import near_points, tangents
 from .sequences import ShiftedLattice
+from .textures import point_albedo
 
 # corners near an emitter take this many times the corner samples
 NEAR_CORNER_FACTOR = 16
@@ -56,7 +57,8 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     edge = np.flatnonzero(tr.cedge)
     K = N
 
-    eseq = ShiftedLattice(len(tr.cpoint), 8, rng)
+    eseq = ShiftedLattice(len(tr.cpoint), 10, rng)
+    uneven = tr.uneven
 
     def edge_gather(groups):
         g = np.repeat(groups, K)
@@ -75,7 +77,22 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
         dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
         key = g[hit].astype(np.int64) * S + dst
-        uk, cnt = np.unique(key, return_counts=True)
+        uk, kinv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        # a crease corner sees the floor beside it from a hair away: the texture where each
+        # ray lands, not its patch's mean (a patch straddling two checker squares), is what
+        # it reflects, for the first bounce and the later ones alike
+        kinv = kinv.reshape(-1)
+        alb = point_albedo(scene, th, np.stack([hu[hit], hv[hit]], 1))
+        # hits close by on unevenly lit sides (a floor patch half under a box, a shadow edge)
+        # take their indirect light from one more cosine ray at the hit point instead of the
+        # side's mean, which averages in the part under the box that the corner does not see
+        close = uneven[dst] & (dist[hit] < patches.patch_size)
+        n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
+        if alb is not None:
+            alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
+            alb_k = (alb_k / np.maximum(n_far, 1)[:, None]).astype(np.float32)
+        else:
+            alb_k = None
         sky = np.bincount(np.searchsorted(groups, g[~(tri >= 0)]), minlength=len(groups))
         # every hit takes the direct light of the hit point itself: a corner at a border sees
         # the far end of the patches beside it, where their light is not their mean (a floor
@@ -86,6 +103,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
         live = val > 0
         rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
+        alb_x = alb[sel][live] if alb is not None else None
         extra = len(sel)
         if len(emitters) and len(sel):
             k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
@@ -94,7 +112,22 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
             src_x = np.concatenate([src_x, len(scene.lights) + t_ok])
             w_x = np.concatenate([w_x, w_ok])
             pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
-        return uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra
+            if alb is not None:
+                alb_x = np.concatenate([alb_x, alb[sel][k_ok]])
+        near = np.flatnonzero(close)
+        yn, nn = y[near], ny[near]
+        t2, b2 = tangents(nn)
+        u2 = u[hit[near], 8:10]
+        r2 = np.sqrt(u2[:, 0])
+        phi2 = 2 * np.pi * u2[:, 1]
+        d2 = (r2 * np.cos(phi2))[:, None] * t2 + (r2 * np.sin(phi2))[:, None] * b2 + np.sqrt(1 - u2[:, 0])[:, None] * nn
+        tri2, hu2, hv2, _, facing2 = caster.intersect(yn + eps * nn, d2, facing=True)
+        ok2 = tri2 >= 0
+        side2 = np.full(len(near), -1, np.int64)
+        side2[ok2] = 2 * patches.locate(tri2[ok2], hu2[ok2], hv2[ok2]) + (facing2[ok2] > 0)
+        second = (g[hit[near]], dst[near], side2, alb[near] if alb is not None else None)
+        return (uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra + len(near), alb_k, alb_x,
+                second, n_far / K)
 
     res = run_chunks(chunks_of(edge, K), edge_gather, settings.threads, tracker, "corners",
                      span=(0.5, 1.0)) if len(edge) else []
@@ -106,6 +139,18 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     tr.cX_src = np.concatenate([r[5] for r in res]) if res else np.zeros(0, np.int64)
     tr.cX_w = np.concatenate([r[6] for r in res]) if res else np.zeros(0)
     tr.cX_patch = np.concatenate([r[7] for r in res]) if res else np.zeros(0, np.int64)
+    # albedo where the gather rays landed, per cg and cX record (None: the patches' albedo)
+    textured = bool(res) and res[0][9] is not None
+    tr.cg_albedo = np.concatenate([r[9] for r in res]) if textured else None
+    tr.cX_albedo = np.concatenate([r[10] for r in res]) if textured else None
+    # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
+    # light; c2_*: the close hits on uneven sides that took it from a second ray instead
+    tr.cg_ind_w = np.concatenate([r[12] for r in res]) if res else np.zeros(0)
+    tr.c2_rows = np.concatenate([r[11][0] for r in res]) if res else np.zeros(0, np.int64)
+    tr.c2_first = np.concatenate([r[11][1] for r in res]) if res else np.zeros(0, np.int64)
+    tr.c2_side = np.concatenate([r[11][2] for r in res]) if res else np.zeros(0, np.int64)
+    tr.c2_albedo = np.concatenate([r[11][3] for r in res]) if textured else None
+    tr.c2_w = 1.0 / K
     tr.csky = np.zeros(len(tr.cpoint))
     for groups, r in zip(chunks_of(edge, K), res):
         tr.csky[groups] = r[3]

@@ -21,10 +21,14 @@ def per_triangle(patches, values_side, T):
     return out
 
 
-def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, patch_albedo, light_scale):
+def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, patch_albedo, light_scale,
+            textured=True):
     """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each.
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
-    Le_gather: emission not sampled as direct light); the others interpolate the patches'."""
+    Le_gather: emission not sampled as direct light); the others interpolate the patches'.
+    With textured, a gather hit reflects with the texture's albedo where it landed (when
+    the bake recorded it); off, as after a relight with a new per-triangle albedo, with its
+    patch's."""
     C = len(tr.cpoint)
     Hc = tr.light_corner.T @ light_scales(scene, light_scale)
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
@@ -33,12 +37,27 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # what a hit patch sends on: its reflected indirect light; the reflected direct light
         # is taken at each hit point (the cX records) instead of the patch mean
         rho_side = R_side / np.maximum(H_side, 1e-300)
-        sent = R_side - rho_side * D_side
-        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, sent + Le_gather, C)
+        hit_albedo = textured and getattr(tr, "cg_albedo", None) is not None
+        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, Le_gather, C)
+        # the indirect light the hit sides reflect on (R - rho D = rho I), except where the
+        # second rays took it at the hit points themselves
+        w_ind = tr.cg_ind_w
+        ind = (H_side - D_side) * (rho_side > 0)
+        for c in range(3):
+            a = tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
+            gathered[:, c] += np.bincount(tr.cg_rows, weights=w_ind * a * ind[tr.cg_cols, c], minlength=C)
+        if len(tr.c2_rows):
+            # what the second ray met: a side's reflected light and unsampled emission, or the sky
+            far = np.vstack([R_side + Le_gather, scene.sky[None, :]])
+            seen = far[np.where(tr.c2_side >= 0, tr.c2_side, len(R_side))]
+            on = rho_side[tr.c2_first] > 0
+            for c in range(3):
+                a = tr.c2_albedo[:, c] if hit_albedo else rho_side[tr.c2_first, c]
+                gathered[:, c] += np.bincount(tr.c2_rows, weights=tr.c2_w * a * on[:, c] * seen[:, c], minlength=C)
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(tr.cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, tr.cX_w, tr.cX_patch, patch_albedo, scene,
-                                     emission, light_scale, C)
+                                     emission, light_scale, C, tr.cX_albedo if hit_albedo else None)
         indirect[tr.cedge] = gathered[tr.cedge]
     Hc += indirect
     T = len(scene.triangles)

@@ -98,10 +98,10 @@ def light_scales(scene, light_scale):
     return np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
 
 
-def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n):
-    """Sum over first-bounce records of weight x albedo of the hit patch x the source's
-    power (a light) or emission (a triangle), into n rows. One channel at a time, in float32,
-    since the records are as many as the gather's hits."""
+def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None):
+    """Sum over first-bounce records of weight x albedo of the hit patch (or each record's
+    own, record_albedo) x the source's power (a light) or emission (a triangle), into n rows.
+    One channel at a time, in float32, since the records are as many as the gather's hits."""
     L = len(scene.lights)
     light = src < L
     scales = light_scales(scene, light_scale)
@@ -116,7 +116,7 @@ def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale
                 amount[lt] = scales[sr[lt], k]
             amount[~lt] = emission[sr[~lt] - L, k]
             amount *= w[a:b]
-            amount *= patch_albedo[patch[a:b], k]
+            amount *= patch_albedo[patch[a:b], k] if record_albedo is None else record_albedo[a:b, k]
             out[:, k] += np.bincount(rows[a:b], weights=amount, minlength=n)
     return out
 

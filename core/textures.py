@@ -74,3 +74,19 @@ def patch_and_corner_albedo(scene, patches):
         for k in range(3):
             ca[tex.triangles, k] = tex.at(np.arange(len(tex.triangles)), np.repeat(corners_uv[k:k + 1], len(tex.triangles), 0))
     return pa, ca
+
+
+def point_albedo(scene, tri, bary_uv):
+    """(n, 3) float32 albedo at points (triangle tri, barycentric u, v of its second and third
+    corner), textures applied; None when the scene has no textures (the triangle's albedo,
+    as its patches', is then the whole story)."""
+    if not scene.textures:
+        return None
+    out = scene.albedo[tri].astype(np.float32)
+    for tex in scene.textures:
+        local = np.full(len(scene.triangles), -1, np.int64)
+        local[tex.triangles] = np.arange(len(tex.triangles))
+        sel = np.flatnonzero(local[tri] >= 0)
+        if len(sel):
+            out[sel] = tex.at(local[tri[sel]], bary_uv[sel])
+    return out
