@@ -61,6 +61,8 @@ class BakeResult:
                  patch_albedo=None, corner_albedo=None):
         self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
         self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
+        # the bake's textures apply unless a relight replaced the albedo
+        self._textured = patch_albedo is not None
         if patch_albedo is None:
             patch_albedo = albedo[patches.tri]
             corner_albedo = np.repeat(albedo[:, None, :], 3, axis=1)
@@ -68,6 +70,7 @@ class BakeResult:
         t0 = time.perf_counter()
         R, H, D, Le_g, it, residual = solve(tr, patches, scene, patch_albedo, emission, light_scale,
                                       settings.tolerance, settings.max_iterations, tracker)
+        self._side_direct, self._side_unsampled_emission = D, Le_g  # for lightmaps' final gather
         tri_side = np.repeat(patches.tri, 2)
         L = emission[tri_side] + R
         T = len(scene.triangles)
@@ -80,7 +83,7 @@ class BakeResult:
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         self.corner_irradiance, self.corner_radiance = reconstruct.corners(
-            tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale)
+            tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale, self._textured)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
         area_side = np.repeat(patches.area, 2)
