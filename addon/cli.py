@@ -3,6 +3,9 @@
     radiosity bake scene.blend -o baked.blend [--quality draft|medium|high] [--content
               COMBINED|LIGHT] [--attribute NAME] [--patch-size M] [--rays N]
               [--light-samples N] [--tolerance T] [--seed S] [--json]
+              [--target attribute|lightmap] [--texel-density T | --resolution N]
+              [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv]
+    radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--json]
 """
 import argparse
 import json
@@ -28,6 +31,20 @@ def _parser():
     b.add_argument("--tolerance", type=float)
     b.add_argument("--seed", type=int)
     b.add_argument("--json", action="store_true", help="one JSON progress line per update on stdout")
+    b.add_argument("--target", choices=["attribute", "lightmap"])
+    size = b.add_mutually_exclusive_group()
+    size.add_argument("--texel-density", type=float, help="lightmap texels per metre")
+    size.add_argument("--resolution", type=int, help="lightmap size in texels (square)")
+    b.add_argument("--padding", type=int, help="lightmap texels between charts")
+    b.add_argument("--atlas", choices=["shared", "object"], help="one lightmap for all, or one per object")
+    b.add_argument("--atlas-name")
+    b.add_argument("--reuse-uv", action="store_true", help="keep existing Lightmap UV maps")
+    e = sub.add_parser("export", help="write the lightmaps of a baked .blend for game engines")
+    e.add_argument("input", help="a .blend baked with --target lightmap")
+    e.add_argument("--dir", required=True, help="folder for the EXR/HDR/PNG files, lightmaps.json and scene.glb")
+    e.add_argument("--png", choices=["rgbm", "srgb"], help="8-bit PNG encoding (default: the file's setting)")
+    e.add_argument("--exposure", type=float, help="scale before the sRGB tone map")
+    e.add_argument("--json", action="store_true", help="print the result as one JSON line")
     return p
 
 
@@ -82,6 +99,24 @@ def bake_command(args):
             setattr(s, name, getattr(args, name))
     if args.attribute:
         s.attribute_name = args.attribute
+    if args.target:
+        s.target = args.target.upper()
+        if args.content and s.target == "LIGHTMAP":
+            s.lightmap_content = args.content
+    if args.texel_density is not None:
+        s.lightmap_size, s.texel_density = "DENSITY", args.texel_density
+    if args.resolution is not None:
+        if not 16 <= args.resolution <= 16384:
+            return _fail(f"--resolution must be 16 to 16384 texels, got {args.resolution}", args.json)
+        s.lightmap_size, s.lightmap_resolution = "RESOLUTION", args.resolution
+    if args.padding is not None:
+        s.padding = args.padding
+    if args.atlas:
+        s.atlas = "OBJECT" if args.atlas == "object" else "SHARED"
+    if args.atlas_name:
+        s.atlas_name = args.atlas_name
+    if args.reuse_uv:
+        s.reuse_uv = True
     if any(getattr(args, n) is not None for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance")):
         s.use_advanced = True
         for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance"):
@@ -93,6 +128,7 @@ def bake_command(args):
         return _fail(str(exc), args.json)
     for level, text in job.messages:
         print(f"{level.lower()}: {text}", file=sys.stderr)
+    reported = len(job.messages)
     job._progress = _Progress(args.json)  # the job's progress hook, on this thread
     job.run()
     if not args.json:
@@ -100,6 +136,8 @@ def bake_command(args):
     if job.error is not None:
         return _fail(f"bake failed: {job.error}", args.json)
     written = job.finish()
+    for level, text in job.messages[reported:]:
+        print(f"{level.lower()}: {text}", file=sys.stderr)
     tmp = os.path.abspath(args.output) + ".tmp.blend"
     bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, compress=True)
     os.replace(tmp, os.path.abspath(args.output))
@@ -121,4 +159,27 @@ def command(argv):
         return int(exc.code or 0)
     if args.command == "bake":
         return bake_command(args)
+    if args.command == "export":
+        return export_command(args)
     return 1
+
+
+def export_command(args):
+    from .export import export_lightmaps
+    if not os.path.isfile(args.input):
+        return _fail(f"input file {args.input} does not exist", args.json)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
+    except RuntimeError as exc:
+        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
+    s = bpy.context.scene.radiosity
+    try:
+        report = export_lightmaps(bpy.context, args.dir, (args.png or s.png_encoding).upper(),
+                                  args.exposure if args.exposure is not None else s.png_exposure)
+    except (ValueError, OSError) as exc:
+        return _fail(str(exc), args.json)
+    if args.json:
+        print(json.dumps({"done": True, **report}), flush=True)
+    else:
+        print(f"wrote {len(report['files'])} files to {args.dir}", file=sys.stderr)
+    return 0

@@ -11,6 +11,7 @@ import numpy as np
 from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
 from .materials import base_image, image_pixels, read_material
 
+LIGHTMAP_UV = "Lightmap"
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
 
 
@@ -23,6 +24,7 @@ class Target:
     count: int
     loops: np.ndarray  # (count, 3) loop index of every triangle corner
     n_loops: int
+    lightmap_uv: np.ndarray = None  # (n_loops, 2) of an existing "Lightmap" UV map
 
 
 @dataclass
@@ -50,6 +52,15 @@ def _mesh_arrays(mesh):
     mats = np.empty(n, np.int32)
     mesh.loop_triangles.foreach_get("material_index", mats)
     return pos.reshape(-1, 3).astype(np.float64), verts.reshape(-1, 3), loops.reshape(-1, 3), mats
+
+
+def _uv_layer(mesh, name):
+    layer = mesh.uv_layers.get(name)
+    if layer is None:
+        return None
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    layer.uv.foreach_get("vector", uv)
+    return uv.reshape(-1, 2).astype(np.float64)
 
 
 def _writable(inst, ob_eval, mesh, messages):
@@ -149,7 +160,7 @@ def extract(depsgraph, warnings=None):
             target = _writable(inst, ob, mesh, messages)
             if target is not None:
                 targets.append(Target(target.name, target.data.name, tri_count, len(vt), loops.copy(),
-                                      len(mesh.loops)))
+                                      len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV)))
             verts.append(world)
             tris.append(vt.astype(np.int64) + offset)
             albedo.append(a[mi])

@@ -1,23 +1,32 @@
 """One bake, shared by the operator (UI and headless) and the command line.
 
 prepare() reads the scene on the main thread, run() calls the core (any thread, no bpy),
-finish() writes the attributes on the main thread. Nothing is written unless run() succeeded,
-so a failed or cancelled bake leaves the scene as it was.
+finish() writes the attributes or lightmaps on the main thread. Nothing is written unless
+run() succeeded, so a failed or cancelled bake leaves the scene as it was.
 """
 import threading
 import time
 
+import numpy as np
+
 from .. import core
+from . import lightmap_uv
 from .extract import extract
 from .writeback import write_results
+
+# share of the progress bar the radiosity solve takes when lightmaps follow it
+SOLVE_SHARE = 0.35
 
 
 class BakeJob:
     def __init__(self, context, settings):
         self.settings = settings
         self.attribute_name = settings.attribute_name or "Radiosity"
-        self.content = settings.content
+        self.target = settings.target
+        self.lightmap_opts = settings.lightmap_settings() if self.target == "LIGHTMAP" else None
+        self.content = settings.content if self.target == "ATTRIBUTE" else settings.lightmap_content
         self.core_kw = settings.core_settings()
+        self.atlases, self.lightmaps = [], []
         self.result = None
         self.error = None
         self.cancelled = False
@@ -36,21 +45,71 @@ class BakeJob:
                                 self.data.emission, self.data.lights, self.data.sky, self.data.textures)
         if not self.scene.has_light():
             raise ValueError("the scene has no light: add a lamp, an emissive material or a world colour")
+        if self.target == "LIGHTMAP":
+            self._check_lightmaps(context)
         self.read_seconds = time.perf_counter() - t0
         self.write_seconds = 0.0
+
+    def _check_lightmaps(self, context):
+        """Refuse, before any work, what the lightmap pass could not write or fit."""
+        import bpy
+        from .lightmap_write import foreign_uv_maps
+        opts = self.lightmap_opts
+        obs = [bpy.data.objects[t.object_name] for t in self.data.targets]
+        if not opts["reuse_uv"]:
+            foreign = foreign_uv_maps(obs)
+            if foreign:
+                raise ValueError(f"{', '.join(foreign[:5])} already ha{'s' if len(foreign) == 1 else 've'} a UV map "
+                                 "named Lightmap that Radiosity Baker did not make: turn on Reuse Lightmap UVs, "
+                                 "or rename that map")
+        self.atlases = lightmap_uv.plan(self.data.targets, opts)
+        rays = core.BakeSettings.from_quality(**{k: v for k, v in self.core_kw.items() if k != "seed"}).texel_rays
+        for atlas in self.atlases:
+            meshes = [lightmap_uv.target_mesh(self.scene, self.data.targets[k]) for k in atlas.targets]
+            core.atlas.check_request(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"])
+            if opts["resolution"]:
+                side = opts["resolution"]
+                texels = 0.8 * side * side
+            else:
+                texels = core.atlas.surface_area(meshes) * opts["texels_per_metre"] ** 2
+                side = int(np.sqrt(texels / 0.7)) + 1
+            core.lightmap.check_memory(int(texels), side, side, rays)
 
     # ---- core, off the main thread ----
     def _progress(self, fraction, stage):
         self.progress, self.stage = fraction, stage
 
+    def _span(self, a, b):
+        return lambda f, stage: self._progress(a + (b - a) * f, stage)
+
     def run(self):
         try:
-            self.result = core.bake(self.scene, progress=self._progress, cancel=self._cancel.is_set,
+            share = SOLVE_SHARE if self.target == "LIGHTMAP" else 1.0
+            self.result = core.bake(self.scene, progress=self._span(0.0, share), cancel=self._cancel.is_set,
                                     **self.core_kw)
-        except core.Cancelled:
+            if self.target == "LIGHTMAP":
+                self._bake_lightmaps(share)
+        except (core.Cancelled, InterruptedError):
             self.cancelled = True
         except Exception as exc:  # reported to the user by whoever started the job
             self.error = exc
+
+    def _bake_lightmaps(self, start):
+        opts, targets = self.lightmap_opts, self.data.targets
+        n = len(self.atlases)
+        for i, atlas in enumerate(self.atlases):
+            a = start + (1 - start) * i / n
+            b = start + (1 - start) * (i + 1) / n
+            self._progress(a, "unwrap")
+            lightmap_uv.make_uvs(self.scene, targets, atlas, opts, self.messages, cancel=self._cancel.is_set)
+            tris = np.concatenate([np.arange(targets[k].first, targets[k].first + targets[k].count)
+                                   for k in atlas.targets])
+            uv = np.concatenate([atlas.corner_uv[k] for k in atlas.targets])
+            chart = np.concatenate([atlas.chart[k] for k in atlas.targets])
+            lm = core.bake_lightmap(self.result, tris, uv, chart, atlas.width, atlas.height,
+                                    padding=opts["padding"], seed=self.core_kw.get("seed", 0),
+                                    progress=self._span(a, b), cancel=self._cancel.is_set)
+            self.lightmaps.append(lm)
 
     def start(self):
         self._thread = threading.Thread(target=self.run, name="radiosity-bake", daemon=True)
@@ -66,13 +125,35 @@ class BakeJob:
     # ---- back on the main thread ----
     def finish(self):
         t0 = time.perf_counter()
-        values = self.result.corner_radiance if self.content == "COMBINED" else self.result.corner_irradiance
-        written = write_results(self.data.targets, values, self.attribute_name)
+        if self.target == "LIGHTMAP":
+            written = self._write_lightmaps()
+        else:
+            values = self.result.corner_radiance if self.content == "COMBINED" else self.result.corner_irradiance
+            written = write_results(self.data.targets, values, self.attribute_name)
         self.write_seconds = time.perf_counter() - t0
+        return written
+
+    def _write_lightmaps(self):
+        from .lightmap_write import write_atlas
+        written = []
+        for atlas, lm in zip(self.atlases, self.lightmaps):
+            pixels = lm.radiance if self.content == "COMBINED" else lm.irradiance
+            info = dict(content=self.content, width=atlas.width, height=atlas.height,
+                        units="W m^-2 sr^-1" if self.content == "COMBINED" else "W m^-2 sr^-1 (E/pi)",
+                        texels_per_metre=atlas.texels_per_metre, padding=self.lightmap_opts["padding"],
+                        reused_uv=atlas.reused, objects=[self.data.targets[k].object_name for k in atlas.targets],
+                        valid_texels=lm.stats["valid_texels"])
+            written += write_atlas(atlas, self.data.targets, pixels, info)
         return written
 
     def summary(self):
         s = self.result.stats
-        return (f"Radiosity baked in {s['seconds'] + self.read_seconds + self.write_seconds:.1f} s: "
-                f"{s['patches']} patches, {s['rays']:,} rays, {s['iterations']} iterations, "
+        seconds = s["seconds"] + sum(lm.stats["seconds"] for lm in self.lightmaps)
+        rays = s["rays"] + sum(lm.stats["rays"] for lm in self.lightmaps)
+        text = (f"Radiosity baked in {seconds + self.read_seconds + self.write_seconds:.1f} s: "
+                f"{s['patches']} patches, {rays:,} rays, {s['iterations']} iterations, "
                 f"residual {s['residual']:.1e}")
+        if self.lightmaps:
+            sizes = ", ".join(f"{a.image_name} {a.width}x{a.height}" for a in self.atlases)
+            text += f"; lightmaps {sizes}"
+        return text

@@ -4,6 +4,8 @@ and Esc to cancel."""
 import bpy
 
 from .job import BakeJob
+from .lightmap_write import clear_lightmaps
+from .properties import PNG_ITEMS
 from .writeback import clear_attribute
 
 
@@ -42,6 +44,7 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             self.report({"ERROR"}, f"Radiosity: {exc}")
             return None
         _report_messages(self, job.messages)
+        job.reported = len(job.messages)
         return job
 
     def _complete(self, context, job):
@@ -52,9 +55,11 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             self.report({"ERROR"}, f"Radiosity bake failed: {job.error}")
             return {"CANCELLED"}
         written = job.finish()
+        _report_messages(self, job.messages[job.reported:])
         for w in job.result.stats.get("warnings", []):
             self.report({"WARNING"}, w)
-        self.report({"INFO"}, f"{job.summary()}; wrote '{job.attribute_name}' on {len(written)} mesh(es)")
+        what = "lightmaps" if job.target == "LIGHTMAP" else f"'{job.attribute_name}'"
+        self.report({"INFO"}, f"{job.summary()}; wrote {what} on {len(written)} mesh(es)")
         return {"FINISHED"}
 
     def execute(self, context):
@@ -129,7 +134,8 @@ class RADIOSITY_OT_cancel(bpy.types.Operator):
 
 
 class RADIOSITY_OT_clear(bpy.types.Operator):
-    """Remove the radiosity colour attribute from every mesh in the scene"""
+    """Remove what Radiosity Baker wrote: the colour attribute, and the lightmap images, UV
+    maps and material hooks it made"""
     bl_idname = "radiosity.clear"
     bl_label = "Clear Radiosity"
     bl_options = {"REGISTER", "UNDO"}
@@ -141,11 +147,55 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
     def execute(self, context):
         name = context.scene.radiosity.attribute_name or "Radiosity"
         cleared = clear_attribute(context.scene.objects, name)
-        self.report({"INFO"}, f"Removed '{name}' from {len(cleared)} mesh(es)")
+        counts = clear_lightmaps(context.scene.objects)
+        text = f"Removed '{name}' from {len(cleared)} mesh(es)"
+        if any(counts.values()):
+            text += (f"; {counts['images']} lightmap image(s), {counts['uv_maps']} Lightmap UV map(s) and "
+                     f"{counts['hooks']} material hook(s)")
+        self.report({"INFO"}, text)
         return {"FINISHED"}
 
 
-CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_cancel, RADIOSITY_OT_clear)
+class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
+    """Write the baked lightmaps (EXR, HDR, PNG), lightmaps.json and a glTF binary of the
+    scene with the lightmaps attached (MOZ_lightmap, UV set 1) into a folder"""
+    bl_idname = "radiosity.export_lightmaps"
+    bl_label = "Export Lightmaps"
+
+    directory: bpy.props.StringProperty(name="Folder", subtype="DIR_PATH")
+    png_encoding: bpy.props.EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM")
+    exposure: bpy.props.FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0)
+
+    @classmethod
+    def poll(cls, context):
+        from .export import baked_lightmaps
+        if not baked_lightmaps():
+            cls.poll_message_set("Bake with Target = Lightmap first")
+            return False
+        return not context.window_manager.radiosity_runtime.running
+
+    def invoke(self, context, event):
+        s = context.scene.radiosity
+        self.png_encoding, self.exposure = s.png_encoding, s.png_exposure
+        context.window_manager.fileselect_add(self)
+        return {"RUNNING_MODAL"}
+
+    def execute(self, context):
+        from .export import export_lightmaps
+        if not self.directory:
+            self.report({"ERROR"}, "Radiosity: choose a folder to export the lightmaps into")
+            return {"CANCELLED"}
+        try:
+            report = export_lightmaps(context, self.directory, self.png_encoding, self.exposure)
+        except (ValueError, OSError) as exc:
+            self.report({"ERROR"}, f"Radiosity: {exc}")
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"Wrote {len(report['files'])} files for {len(report['objects'])} object(s) "
+                              f"to {report['directory']}")
+        return {"FINISHED"}
+
+
+CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_cancel, RADIOSITY_OT_clear, RADIOSITY_OT_export_lightmaps)
 
 
 def register():

@@ -14,7 +14,25 @@ class RENDER_PT_radiosity(bpy.types.Panel):
         settings = context.scene.radiosity
         rt = context.window_manager.radiosity_runtime
         layout.prop(settings, "quality")
-        layout.prop(settings, "content")
+        layout.prop(settings, "target")
+        if settings.target == "LIGHTMAP":
+            layout.prop(settings, "lightmap_content")
+            layout.prop(settings, "lightmap_size")
+            if settings.lightmap_size == "DENSITY":
+                layout.prop(settings, "texel_density")
+            else:
+                layout.prop(settings, "lightmap_resolution")
+            layout.prop(settings, "padding")
+            layout.prop(settings, "atlas")
+            if settings.atlas == "SHARED":
+                layout.prop(settings, "atlas_name")
+            row = layout.row(heading="UVs")
+            row.prop(settings, "reuse_uv")
+            sub = row.row()
+            sub.active = settings.reuse_uv
+            sub.prop(settings, "reunwrap_invalid", text="Re-unwrap Invalid")
+        else:
+            layout.prop(settings, "content")
         if rt.running:
             row = layout.row(align=True)
             row.progress(factor=rt.progress, text=f"{rt.stage} {100 * rt.progress:.0f} %")
@@ -23,6 +41,12 @@ class RENDER_PT_radiosity(bpy.types.Panel):
             row = layout.row(align=True)
             row.operator("radiosity.bake", icon="LIGHT_SUN")
             row.operator("radiosity.clear", icon="X")
+            if settings.target == "LIGHTMAP":
+                col = layout.column(align=True)
+                col.prop(settings, "png_encoding")
+                if settings.png_encoding == "SRGB":
+                    col.prop(settings, "png_exposure")
+                col.operator("radiosity.export_lightmaps", icon="EXPORT")
 
 
 class RENDER_PT_radiosity_advanced(bpy.types.Panel):

@@ -12,6 +12,23 @@ CONTENT_ITEMS = [
     ("LIGHT", "Light Only", "Incident light E/pi, as Cycles' Diffuse bake with Direct + Indirect and no Color"),
 ]
 
+TARGET_ITEMS = [
+    ("ATTRIBUTE", "Colour Attribute", "Per-corner colours on each mesh (Solid view: Attribute colour)"),
+    ("LIGHTMAP", "Lightmap", "Float images on a second UV map \"Lightmap\" made by xatlas, for game engines"),
+]
+SIZE_ITEMS = [
+    ("DENSITY", "Texel Density", "Texels per metre: the atlas grows with the scene"),
+    ("RESOLUTION", "Resolution", "A fixed square image: the density is what fits"),
+]
+ATLAS_ITEMS = [
+    ("SHARED", "One Atlas", "All objects packed into one image"),
+    ("OBJECT", "Per Object", "One image per object"),
+]
+PNG_ITEMS = [
+    ("RGBM", "RGBM", "8-bit RGBM: colour x alpha x range, gamma 2.2 (the range goes into lightmaps.json)"),
+    ("SRGB", "sRGB", "8-bit sRGB, tone-mapped by the exposure and clipped at 1"),
+]
+
 
 class RadiositySettings(bpy.types.PropertyGroup):
     quality: EnumProperty(name="Quality", items=QUALITY_ITEMS, default="medium")
@@ -27,6 +44,23 @@ class RadiositySettings(bpy.types.PropertyGroup):
     attribute_name: StringProperty(name="Attribute", default="Radiosity",
                                    description="Colour attribute (face corner, float) the bake writes")
     seed: IntProperty(name="Seed", default=0, min=0)
+    target: EnumProperty(name="Target", items=TARGET_ITEMS, default="ATTRIBUTE")
+    lightmap_content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="LIGHT",
+                                   description="Light only is what engines multiply by their albedo textures")
+    lightmap_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="DENSITY")
+    texel_density: FloatProperty(name="Texels per Metre", default=64.0, min=0.1, soft_max=2048.0)
+    lightmap_resolution: IntProperty(name="Resolution", default=1024, min=16, max=16384)
+    padding: IntProperty(name="Padding", default=2, min=0, max=64, description="Texels between charts")
+    atlas: EnumProperty(name="Atlas", items=ATLAS_ITEMS, default="SHARED")
+    atlas_name: StringProperty(name="Atlas Name", default="Radiosity",
+                               description="The shared image is called <name>_lightmap")
+    reuse_uv: BoolProperty(name="Reuse Lightmap UVs", default=False,
+                           description="Keep an existing \"Lightmap\" UV map instead of unwrapping anew")
+    reunwrap_invalid: BoolProperty(name="Re-unwrap Invalid", default=True,
+                                   description="When a reused \"Lightmap\" map overlaps or is degenerate, unwrap anew")
+    png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM")
+    png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
+                                description="Scale before the sRGB tone map of the exported PNG")
 
     def core_settings(self):
         """Keyword arguments for core.bake."""
@@ -37,6 +71,14 @@ class RadiositySettings(bpy.types.PropertyGroup):
             if self.patch_size > 0:
                 kw["patch_size"] = self.patch_size
         return kw
+
+    def lightmap_settings(self):
+        """What the lightmap pass needs (plain values, safe to read from the worker)."""
+        return dict(texels_per_metre=self.texel_density if self.lightmap_size == "DENSITY" else None,
+                    resolution=self.lightmap_resolution if self.lightmap_size == "RESOLUTION" else None,
+                    padding=self.padding, per_object=self.atlas == "OBJECT",
+                    atlas_name=self.atlas_name or "Radiosity", content=self.lightmap_content,
+                    reuse_uv=self.reuse_uv, reunwrap_invalid=self.reunwrap_invalid)
 
 
 class RadiosityRuntime(bpy.types.PropertyGroup):

@@ -5,8 +5,11 @@ from .textures import Texture
 from .settings import QUALITY_PRESETS, BakeSettings
 from .progress import Cancelled
 from .bake import BakeResult, MemoryEstimateError, bake, estimate_bytes
+from .atlas import unwrap, unwrap_isolated
+from .lightmap import bake_lightmap
 
 __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate_bytes",
+    "unwrap", "unwrap_isolated", "bake_lightmap",
 ]

@@ -2,10 +2,14 @@
 from dataclasses import dataclass, replace, fields
 
 QUALITY_PRESETS = {
-    # target patch count, gather rays per patch side, light samples per patch side, tolerance
-    "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3),
-    "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4),
-    "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5),
+    # target patch count, gather rays per patch side, light samples per patch side, tolerance;
+    # per lightmap texel: final-gather rays and light samples
+    "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3,
+                  texel_rays=32, texel_light_samples=16),
+    "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4,
+                   texel_rays=64, texel_light_samples=32),
+    "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5,
+                 texel_rays=256, texel_light_samples=128),
 }
 
 
@@ -17,6 +21,8 @@ class BakeSettings:
     light_samples: int = 64
     corner_light_samples: int | None = None  # per corner; default 4 x light_samples
     tolerance: float = 1e-4
+    texel_rays: int = 64
+    texel_light_samples: int = 32
     max_iterations: int = 1000
     threads: int = 2
     hard_edge_degrees: float = 30.0  # corners average indirect light only across smoother edges
@@ -38,7 +44,8 @@ class BakeSettings:
     def check(self):
         if self.patch_size is not None and not (self.patch_size > 0):
             raise ValueError("patch_size must be a positive length in scene units")
-        for name in ("target_patches", "rays_per_patch", "light_samples", "max_iterations", "threads"):
+        for name in ("target_patches", "rays_per_patch", "light_samples", "max_iterations", "threads",
+                     "texel_rays", "texel_light_samples"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1")
         if not (0 < self.tolerance < 1):

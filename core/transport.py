@@ -28,6 +28,7 @@ class Transport:
     corner_*              the same for corner points (light_corner, cemit_*), plus
     interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
     uneven                (S,) sides whose hit points get their own direct-light samples
+    shadow_edge           (S,) the uneven sides that are partly shadowed
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     """
@@ -75,6 +76,7 @@ def build(scene, patches, caster, settings, rng, tracker):
                                                      np.full(S, float(N)), False, settings, tracker, "direct light")
     ray_count[0] += nrays
     tr.light_side = light_side
+    tr.shadow_edge = uneven  # partly shadowed sides (their samples disagree)
     uneven = tr.uneven = uneven | np.repeat(near_patches(scene, patches, emitters), 2)
 
 

@@ -36,3 +36,40 @@ def corner_agreement(name, content, key):
         errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
         ratios[ob.name] = ours.mean(0) / cyc.mean(0)
     return ratios, float(np.concatenate(errs).mean())
+
+
+def lightmap_agreement(quality="medium"):
+    """Bake the Cornell box lightmap (light only) onto the UVs stored with its Cycles
+    reference (tests/data/cornell_lightmap.npz) and compare texel by texel where Cycles
+    wrote a value. The reference is the mean of two independent Cycles bakes a and b; its
+    own noise, ((a - b) / 2)^2 per texel, is taken out of the mean squared error, so what is
+    left estimates our error against the converged limit. Texels darker than 2 % of the
+    reference's mean are left out. Returns dict(rms, raw_rms, reference_noise, texels,
+    ours (H, W, 3), reference (H, W, 3), compared (H, W))."""
+    import bpy
+    ref = np.load(os.path.join(ROOT, "tests", "data", "cornell_lightmap.npz"))
+    size = int(ref["size"])
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", "cornell_box.blend"), load_ui=False)
+    for key in ref.files:
+        if key.startswith("uv/"):
+            mesh = bpy.data.objects[key[3:]].data
+            layer = mesh.uv_layers.get("Lightmap") or mesh.uv_layers.new(name="Lightmap")
+            layer.uv.foreach_set("vector", ref[key].astype(np.float32).reshape(-1))
+    s = bpy.context.scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", size, quality
+    s.lightmap_content, s.reuse_uv, s.reunwrap_invalid = "LIGHT", True, False
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = bpy.data.images["Radiosity_lightmap"]
+    px = np.empty(size * size * 4, np.float32)
+    image.pixels.foreach_get(px)
+    ours = px.reshape(size, size, 4)[..., :3].astype(np.float64)
+    a, b = ref["image_a"].astype(np.float64), ref["image_b"].astype(np.float64)
+    cyc = 0.5 * (a[..., :3] + b[..., :3])
+    written = (a[..., 3] > 0) & (b[..., 3] > 0)
+    lit = written & (cyc.mean(-1) > 0.02 * cyc[written].mean())
+    r = np.maximum(cyc[lit], 1e-12)
+    err2 = ((ours[lit] - cyc[lit]) / r) ** 2
+    noise2 = ((a[lit, :3] - b[lit, :3]) / (2 * r)) ** 2
+    return dict(rms=float(np.sqrt(max(err2.mean() - noise2.mean(), 0.0))), raw_rms=float(np.sqrt(err2.mean())),
+                reference_noise=float(np.sqrt(noise2.mean())), texels=int(lit.sum()), ours=ours, reference=cyc,
+                compared=lit)

@@ -145,7 +145,7 @@ def vertex_bake(blend_path, samples, bake_type="COMBINED"):
     return out
 
 
-def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0):
+def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0, seed=0):
     """Cycles' DIFFUSE bake (direct + indirect, no colour: E/pi) into one size x size float
     image, through a "Lightmap" UV map set from loop_uvs {object: (loops, 2)}. Returns the
     (size, size, 4) pixels, row 0 at the bottom; alpha 0 where Cycles wrote nothing."""
@@ -153,6 +153,7 @@ def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0):
     bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
     scene = bpy.context.scene
     converged_cycles(scene, samples)
+    scene.cycles.seed = seed
     image = bpy.data.images.new("CyclesLightmap", size, size, alpha=True, float_buffer=True)
     image.generated_color = (0, 0, 0, 0)
     meshes = [bpy.data.objects[name] for name in loop_uvs]

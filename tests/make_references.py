@@ -1,6 +1,7 @@
 """Rebuild the converged Cycles references under tests/data (slow: about 10 minutes).
 
     .venv/bin/python tests/make_references.py [--samples 2048]
+    .venv/bin/python tests/make_references.py --lightmap --samples 8192   (about 30 minutes)
 
 cornell_patches.npz: the Cornell box (sample_blends/cornell_box.obj, metres, GUIDE albedos)
 split with core's own patch split at 0.06 m; for each patch its corners and the mean of
@@ -19,7 +20,7 @@ sys.path[:0] = [os.path.dirname(HERE), HERE]
 import core  # noqa: E402
 from core.patches import Patches  # noqa: E402
 from sample_blends.scenes import cornell_box  # noqa: E402
-from cycles_reference import patch_reference, vertex_bake  # noqa: E402
+from cycles_reference import lightmap_bake, patch_reference, vertex_bake  # noqa: E402
 
 CORNELL_PATCH_SIZE = 0.06
 
@@ -55,15 +56,48 @@ def vertex_reference(name, samples):
                         seconds=time.time() - t0, **arrays)
 
 
+def lightmap_reference(samples, size=256):
+    """tests/data/cornell_lightmap.npz: the extension's own xatlas UVs for the Cornell box at
+    size x size (stored per object and loop, so the test bakes onto the very same UVs), and
+    two independent Cycles DIFFUSE bakes (direct + indirect, no colour) of that atlas, seeds
+    0 and 1: their difference measures the reference's own noise, which the test takes out
+    of the error (a converged 512^2 bake would take hours on two cores)."""
+    import bpy
+    sys.path.insert(0, os.path.join(os.path.dirname(HERE), "addon"))
+    import standalone
+    standalone.load_extension()
+    blend = os.path.join(os.path.dirname(HERE), "sample_blends", "cornell_box.blend")
+    bpy.ops.wm.open_mainfile(filepath=blend, load_ui=False)
+    s = bpy.context.scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", size, "draft"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    uvs = {}
+    for ob in bpy.context.scene.objects:
+        if ob.type == "MESH" and ob.data.uv_layers.get("Lightmap") is not None:
+            uv = np.empty(len(ob.data.loops) * 2, np.float32)
+            ob.data.uv_layers["Lightmap"].uv.foreach_get("vector", uv)
+            uvs[ob.name] = uv.reshape(-1, 2)
+    t0 = time.time()
+    a = lightmap_bake(blend, uvs, size, samples, seed=0)
+    b = lightmap_bake(blend, uvs, size, samples, seed=1)
+    np.savez_compressed(os.path.join(HERE, "data", "cornell_lightmap.npz"), samples=samples, size=size,
+                        seconds=time.time() - t0, image_a=a.astype(np.float16), image_b=b.astype(np.float16),
+                        **{f"uv/{k}": v for k, v in uvs.items()})
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--vertex", nargs="*", help="sample scenes to make vertex references for")
     ap.add_argument("--samples", type=int, default=2048)
     ap.add_argument("--from-npy", help="store an already computed patch_reference array")
     ap.add_argument("--seconds", type=float, default=0.0)
+    ap.add_argument("--lightmap", action="store_true", help="the Cornell box lightmap reference")
     args = ap.parse_args()
     out = os.path.join(HERE, "data", "cornell_patches.npz")
-    if args.vertex is not None:
+    if args.lightmap:
+        lightmap_reference(args.samples)
+        print("wrote the Cornell lightmap reference")
+    elif args.vertex is not None:
         for name in args.vertex or ["cornell_box"]:
             vertex_reference(name, args.samples)
             print("wrote vertex reference for", name)

@@ -74,3 +74,12 @@ def uv_sphere(radius=1.0, rings=24, segments=48, inward=True):
     t = np.array(tris)
     # as built the winding faces outward
     return v, (t[:, ::-1] if inward else t)
+
+
+def solid_box(lo, hi):
+    """Closed, welded box (8 vertices, 12 triangles) facing outward: a solid."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    v = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])])
+    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
+    t = [(a, b, c) for a, b, c, d in quads] + [(a, c, d) for a, b, c, d in quads]
+    return v, np.array(t)

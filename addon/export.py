@@ -1,0 +1,112 @@
+"""Export the baked lightmaps for game engines: per atlas an OpenEXR (float, linear), a
+Radiance HDR and an 8-bit PNG (RGBM or tone-mapped sRGB), lightmaps.json saying which
+object reads which image through which UV channel, and a glTF binary of the scene written
+by Blender's own exporter, whose materials reference the lightmap through MOZ_lightmap.
+
+Every file is first written into a temporary folder beside the target; only when all of
+them are complete are they moved in, so a failure leaves no half-written set.
+"""
+import json
+import os
+import shutil
+import tempfile
+
+import bpy
+import numpy as np
+
+from ..core import imagefiles
+from . import gltf_lightmap
+from .extract import LIGHTMAP_UV
+from .lightmap_write import MARK
+
+
+def baked_lightmaps():
+    """[(image, info dict)] of the lightmaps this extension made."""
+    out = []
+    for image in bpy.data.images:
+        if image.get(MARK):
+            out.append((image, json.loads(image.get("radiosity_info", "{}"))))
+    return out
+
+
+def _pixels(image):
+    w, h = image.size
+    px = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(px)
+    return px.reshape(h, w, 4)[..., :3]
+
+
+def _uv_rect(mesh):
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers[LIGHTMAP_UV].uv.foreach_get("vector", uv)
+    uv = uv.reshape(-1, 2)
+    return uv.min(0).tolist(), uv.max(0).tolist()
+
+
+def check_directory(directory):
+    directory = os.path.abspath(bpy.path.abspath(directory))
+    if not os.path.isdir(directory):
+        try:
+            os.makedirs(directory)
+        except OSError as exc:
+            raise OSError(f"cannot make the export folder {directory}: {exc.strerror}") from None
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise OSError(f"cannot write to {directory}: choose a folder you can write to")
+    return directory
+
+
+def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
+    """Write the set into directory; returns a report dict (files, objects, lightmaps)."""
+    maps = baked_lightmaps()
+    if not maps:
+        raise ValueError("there are no baked lightmaps: bake with Target = Lightmap first")
+    directory = check_directory(directory)
+    tmp = tempfile.mkdtemp(prefix=".radiosity-export-", dir=directory)
+    try:
+        entries, objects, pngs = [], {}, {}
+        for image, info in maps:
+            rgb = _pixels(image)
+            base = bpy.path.clean_name(image.name)
+            files = dict(exr=f"{base}.exr", hdr=f"{base}.hdr", png=f"{base}.png")
+            imagefiles.write_exr(os.path.join(tmp, files["exr"]), rgb)
+            imagefiles.write_hdr(os.path.join(tmp, files["hdr"]), rgb)
+            if png == "RGBM":
+                px8, rng = imagefiles.rgbm(rgb)
+                encoding = dict(png="RGBM", rgbm_range=rng, decode="rgb * a * range, then ^2.2 to linear")
+            else:
+                px8 = imagefiles.srgb8(rgb, exposure)
+                encoding = dict(png="sRGB", exposure=exposure, decode="sRGB to linear, then / exposure")
+            imagefiles.write_png(os.path.join(tmp, files["png"]), px8)
+            # the glTF's copy: light over one scale (the MOZ_lightmap intensity), sRGB-encoded
+            # so the 8 bits keep the dark end; the scale leaves out the brightest 0.1 % (a
+            # lamp's rim would otherwise take the range from everything else)
+            peak = rgb.max(-1)
+            scale = float(max(np.percentile(peak[peak > 0], 99.9) if np.any(peak > 0) else 0.0, 1e-6))
+            pngs[image.name] = (imagefiles.png_bytes(imagefiles.srgb8(rgb, 1.0 / scale)), scale)
+            entries.append(dict(image=image.name, files=files, width=image.size[0], height=image.size[1],
+                                content=info.get("content", "LIGHT"), units=info.get("units"),
+                                texels_per_metre=info.get("texels_per_metre"), padding=info.get("padding"),
+                                encoding=encoding))
+            for name in info.get("objects", []):
+                ob = bpy.data.objects.get(name)
+                if ob is None or ob.type != "MESH" or ob.data.uv_layers.get(LIGHTMAP_UV) is None:
+                    continue
+                lo, hi = _uv_rect(ob.data)
+                names = [l.name for l in ob.data.uv_layers]
+                objects[name] = dict(image=image.name, uv_map=LIGHTMAP_UV, uv_channel=gltf_lightmap.uv_channel(ob),
+                                     blender_uv_index=names.index(LIGHTMAP_UV),
+                                     # the Lightmap UVs are already atlas coordinates
+                                     scale=[1.0, 1.0], offset=[0.0, 0.0], atlas_rect=[lo, hi])
+        manifest = dict(generator="Radiosity Baker", version=1, lightmaps=entries, objects=objects,
+                        gltf=dict(file="scene.glb", extension="MOZ_lightmap", uv_set=1,
+                                  texture="8-bit PNG, sRGB-encoded: linear = decoded x intensity / pi is E/pi"),
+                        units="linear, W m^-2 sr^-1 (LIGHT: incident E/pi, COMBINED: outgoing)")
+        with open(os.path.join(tmp, "lightmaps.json"), "w") as f:
+            json.dump(manifest, f, indent=1)
+        gltf_lightmap.write_glb(context, os.path.join(tmp, "scene.glb"), maps, pngs)
+        written = sorted(os.listdir(tmp))
+        for name in written:
+            os.replace(os.path.join(tmp, name), os.path.join(directory, name))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return dict(directory=directory, files=written, objects=sorted(objects), lightmaps=[e["image"] for e in entries])

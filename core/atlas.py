@@ -1,0 +1,160 @@
+"""Lightmap UVs from xatlas: charts cut and packed so that every texel belongs to one chart.
+
+xatlas holds the GIL for the whole unwrap (seconds on a big scene), so front ends with a UI
+run it through unwrap_isolated(), which runs this file as a script in a child process. That
+is why this module imports nothing but numpy and xatlas.
+"""
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+MAX_RESOLUTION = 16384
+
+
+class Unwrapped:
+    """One atlas: uv[k] (T_k, 3, 2) in [0, 1] for mesh k, chart[k] (T_k,) chart number (unique
+    across the atlas), width x height texels, texels_per_metre as packed."""
+
+    def __init__(self, uv, chart, width, height, texels_per_metre):
+        self.uv, self.chart = uv, chart
+        self.width, self.height = int(width), int(height)
+        self.texels_per_metre = float(texels_per_metre)
+
+
+def surface_area(meshes):
+    return float(sum(0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+                     for v, t in meshes))
+
+
+def check_request(meshes, texels_per_metre=None, resolution=None, padding=2):
+    """Refuse, before any work, what cannot fit in MAX_RESOLUTION^2 (with the estimate)."""
+    if resolution is not None:
+        if not 16 <= int(resolution) <= MAX_RESOLUTION:
+            raise ValueError(f"a lightmap resolution must be 16 to {MAX_RESOLUTION} texels, got {resolution}")
+        return
+    if texels_per_metre is None or not texels_per_metre > 0:
+        raise ValueError("give a texel density (texels per metre) above 0, or a resolution")
+    # packed charts fill about 70 % of an atlas
+    need = np.sqrt(surface_area(meshes) * texels_per_metre ** 2 / 0.7)
+    if need > MAX_RESOLUTION:
+        raise ValueError(f"{texels_per_metre:g} texels per metre needs an atlas of about {need:.0f} x {need:.0f} "
+                         f"texels, above the {MAX_RESOLUTION} limit: lower the density or bake one image per object")
+
+
+def unwrap(meshes, texels_per_metre=None, resolution=None, padding=2):
+    """meshes: list of (vertices (V, 3), triangles (T, 3)) in world units, all packed into one
+    atlas. Give texels_per_metre (the atlas grows to fit) or resolution (the density is what
+    fits in resolution x resolution)."""
+    import xatlas
+    check_request(meshes, texels_per_metre, resolution, padding)
+    res = int(resolution or 0)
+
+    def pack(tpu, size):
+        atlas = xatlas.Atlas()
+        for v, t in meshes:
+            atlas.add_mesh(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(t, np.uint32))
+        opts = xatlas.PackOptions()
+        opts.padding = int(padding)
+        opts.bilinear = True
+        opts.rotate_charts = True
+        opts.texels_per_unit = float(tpu)
+        opts.resolution = int(size)
+        atlas.generate(pack_options=opts)
+        return atlas
+
+    if res:
+        # xatlas's own estimate of the density for this size can overflow it: shrink to fit
+        first = pack(0.0, res)
+        tpu = first.texels_per_unit * min(1.0, 0.98 * res / max(first.width, first.height))
+    else:
+        tpu = float(texels_per_metre)
+    for _ in range(20):
+        atlas = pack(tpu, res)
+        if atlas.atlas_count <= 1 and (not res or max(atlas.width, atlas.height) <= res):
+            break
+        tpu *= 0.95  # charts spilled into a second page: pack a little smaller
+    else:
+        raise ValueError("xatlas could not pack the charts into one atlas")
+    if max(atlas.width, atlas.height) > MAX_RESOLUTION:
+        raise ValueError(f"the packed atlas is {atlas.width} x {atlas.height} texels, above the "
+                         f"{MAX_RESOLUTION} limit: lower the texel density")
+    width, height = (res, res) if res else (atlas.width, atlas.height)
+    scale = np.array([atlas.width / width, atlas.height / height])
+    uvs, charts = [], []
+    first_chart = 0
+    for k in range(len(meshes)):
+        vmap, idx, uv = atlas.get_mesh(k)
+        uvs.append(uv.astype(np.float64)[idx.astype(np.int64)] * scale)
+        chart = np.full(len(idx), -1, np.int64)
+        count = atlas.get_mesh_chart_count(k)
+        for c in range(count):
+            chart[np.asarray(atlas.get_mesh_chart(k, c).faces, np.int64)] = first_chart + c
+        first_chart += count
+        charts.append(chart)
+    return Unwrapped(uvs, charts, width, height, atlas.texels_per_unit)
+
+
+def unwrap_isolated(meshes, texels_per_metre=None, resolution=None, padding=2, cancel=None, poll=0.05):
+    """unwrap() in a child process, so the caller's threads keep running; cancel() returning
+    True kills it (raises InterruptedError)."""
+    check_request(meshes, texels_per_metre, resolution, padding)
+    with tempfile.TemporaryDirectory(prefix="radiosity-atlas-") as tmp:
+        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+        arrays = {f"v{k}": np.asarray(v, np.float32) for k, (v, _) in enumerate(meshes)}
+        arrays.update({f"t{k}": np.asarray(t, np.int64) for k, (_, t) in enumerate(meshes)})
+        np.savez(src, n=len(meshes), tpm=float(texels_per_metre or 0), res=int(resolution or 0),
+                 pad=int(padding), **arrays)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        proc = subprocess.Popen([_python(), os.path.abspath(__file__), src, dst], env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        try:
+            while proc.poll() is None:
+                if cancel is not None and cancel():
+                    proc.kill()
+                    proc.wait()
+                    raise InterruptedError("unwrap cancelled")
+                time.sleep(poll)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        err = proc.stderr.read().decode(errors="replace").strip()
+        proc.stderr.close()
+        if proc.returncode != 0 or not os.path.exists(dst):
+            last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
+            raise ValueError(last.split(": ", 1)[-1] if last.startswith("ValueError") else f"xatlas failed: {last}")
+        with np.load(dst) as out:
+            n = len(meshes)
+            return Unwrapped([out[f"uv{k}"] for k in range(n)], [out[f"chart{k}"] for k in range(n)],
+                             int(out["w"]), int(out["h"]), float(out["tpu"]))
+
+
+def _python():
+    """The interpreter to run the child: Blender's sys.executable is its bundled Python."""
+    exe = sys.executable
+    if exe and os.path.basename(exe).lower().startswith("python"):
+        return exe
+    # inside a Blender binary sys.executable can be Blender itself: find its Python beside it
+    import glob
+    found = sorted(glob.glob(os.path.join(sys.prefix, "bin", "python3*")))
+    return found[0] if found else exe
+
+
+def _main(src, dst):
+    with np.load(src) as d:
+        n = int(d["n"])
+        meshes = [(d[f"v{k}"], d[f"t{k}"]) for k in range(n)]
+        tpm, res, pad = float(d["tpm"]), int(d["res"]), int(d["pad"])
+    u = unwrap(meshes, tpm or None, res or None, pad)
+    out = {f"uv{k}": u.uv[k] for k in range(n)}
+    out.update({f"chart{k}": u.chart[k] for k in range(n)})
+    np.savez(dst + ".tmp.npz", w=u.width, h=u.height, tpu=u.texels_per_metre, **out)
+    os.replace(dst + ".tmp.npz", dst)
+
+
+if __name__ == "__main__":
+    _main(sys.argv[1], sys.argv[2])

@@ -1,0 +1,199 @@
+"""Read, write and post-process binary glTF (.glb) files with the standard library only.
+Format code, no bpy: the exporter writes the scene, this adds what it cannot say.
+
+The main entry point is :func:`add_moz_lightmap`, which embeds one PNG lightmap per
+material into an exported .glb and references it from the material through the
+``MOZ_lightmap`` extension::
+
+    "materials": [{ ..., "extensions": {"MOZ_lightmap":
+        {"index": <texture index>, "texCoord": 1, "intensity": <float>}}}]
+
+GLB layout (glTF 2.0 spec, "Binary glTF Layout"): a 12-byte header
+(magic ``glTF``, version 2, total length), then chunks of (uint32 length, uint32 type,
+payload). The first chunk is JSON (type ``JSON``, padded with spaces to a multiple of
+4 bytes), the optional second one is the binary buffer 0 (type ``BIN\\0``, padded with
+zeros to a multiple of 4 bytes). ``buffers[0]`` has no ``uri`` and its ``byteLength``
+is the unpadded-or-padded BIN length (the spec allows up to 3 bytes of padding).
+"""
+import json
+import struct
+
+GLB_MAGIC = 0x46546C67  # b"glTF"
+CHUNK_JSON = 0x4E4F534A  # b"JSON"
+CHUNK_BIN = 0x004E4942  # b"BIN\0"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+# glTF sampler enums (WebGL constants)
+LINEAR = 9729
+LINEAR_MIPMAP_LINEAR = 9987
+CLAMP_TO_EDGE = 33071
+
+EXTENSION = "MOZ_lightmap"
+
+
+def _pad4(n):
+    return (-n) % 4
+
+
+def read_glb(path_or_bytes):
+    """Return (gltf_json: dict, bin_chunk: bytes) of a .glb (bin is b"" when absent)."""
+    if isinstance(path_or_bytes, (bytes, bytearray)):
+        data = bytes(path_or_bytes)
+    else:
+        with open(path_or_bytes, "rb") as f:
+            data = f.read()
+    if len(data) < 20:
+        raise ValueError("not a GLB: too short")
+    magic, version, length = struct.unpack_from("<III", data, 0)
+    if magic != GLB_MAGIC:
+        raise ValueError("not a GLB: bad magic")
+    if version != 2:
+        raise ValueError(f"unsupported GLB version {version}")
+    if length != len(data):
+        raise ValueError(f"GLB header says {length} bytes, file has {len(data)}")
+    offset = 12
+    gltf, bin_chunk = None, b""
+    while offset < length:
+        chunk_len, chunk_type = struct.unpack_from("<II", data, offset)
+        payload = data[offset + 8: offset + 8 + chunk_len]
+        if len(payload) != chunk_len:
+            raise ValueError("GLB chunk runs past the end of the file")
+        if gltf is None:
+            if chunk_type != CHUNK_JSON:
+                raise ValueError("first GLB chunk is not JSON")
+            gltf = json.loads(payload.decode("utf-8"))
+        elif chunk_type == CHUNK_BIN and not bin_chunk:
+            bin_chunk = payload
+        # other chunk types must be ignored (spec)
+        offset += 8 + chunk_len
+    if gltf is None:
+        raise ValueError("GLB has no JSON chunk")
+    return gltf, bin_chunk
+
+
+def glb_bytes(gltf, bin_chunk=b""):
+    """Serialise (json, bin) into GLB bytes with both chunks 4-byte aligned."""
+    js = json.dumps(gltf, separators=(",", ":"), ensure_ascii=False).encode("utf-8")
+    js += b" " * _pad4(len(js))
+    parts = [struct.pack("<II", len(js), CHUNK_JSON), js]
+    if bin_chunk:
+        b = bytes(bin_chunk) + b"\0" * _pad4(len(bin_chunk))
+        parts += [struct.pack("<II", len(b), CHUNK_BIN), b]
+    body = b"".join(parts)
+    return struct.pack("<III", GLB_MAGIC, 2, 12 + len(body)) + body
+
+
+def write_glb(path, gltf, bin_chunk=b""):
+    with open(path, "wb") as f:
+        f.write(glb_bytes(gltf, bin_chunk))
+
+
+def _png_bytes(src):
+    if isinstance(src, (bytes, bytearray)):
+        data = bytes(src)
+    else:
+        with open(src, "rb") as f:
+            data = f.read()
+    if not data.startswith(PNG_SIGNATURE):
+        raise ValueError(f"lightmap for {src!r:.60} is not a PNG")
+    return data
+
+
+def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
+                     mipmaps=False, require_texcoord=True):
+    """Embed lightmap PNGs into a .glb and attach them with ``MOZ_lightmap``.
+
+    glb_in, glb_out: paths (may be the same path).
+    material_to_png: {material name or index: PNG path or PNG bytes}. A name applies to
+        every glTF material of that name (Blender's exporter can emit several variants of
+        one Blender material). Identical PNGs are stored once.
+    intensity: the factor the viewer multiplies the texture by (the scale the linear
+        values were divided by before 8-bit quantisation). A float, or a dict with the
+        same keys as material_to_png.
+    tex_coord: the TEXCOORD_n set the lightmap uses (1 = second UV map).
+    mipmaps: sampler minFilter LINEAR_MIPMAP_LINEAR instead of LINEAR.
+    require_texcoord: raise if a primitive using a lightmapped material lacks
+        TEXCOORD_<tex_coord>.
+    Returns {glTF material index: texture index}.
+    """
+    gltf, bin_chunk = read_glb(glb_in)
+    materials = gltf.get("materials", [])
+
+    # resolve keys -> material indices
+    targets = {}  # material index -> (png bytes, intensity)
+    for key, src in material_to_png.items():
+        scale = intensity[key] if isinstance(intensity, dict) else intensity
+        if isinstance(key, int):
+            if not 0 <= key < len(materials):
+                raise KeyError(f"material index {key} out of range ({len(materials)} materials)")
+            hits = [key]
+        else:
+            hits = [i for i, m in enumerate(materials) if m.get("name") == key]
+            if not hits:
+                names = [m.get("name") for m in materials]
+                raise KeyError(f"no glTF material named {key!r}; the file has {names}")
+        png = _png_bytes(src)
+        for i in hits:
+            targets[i] = (png, float(scale))
+
+    if require_texcoord:
+        attr = f"TEXCOORD_{tex_coord}"
+        for mesh in gltf.get("meshes", []):
+            for prim in mesh.get("primitives", []):
+                if prim.get("material") in targets and attr not in prim.get("attributes", {}):
+                    raise ValueError(
+                        f"mesh {mesh.get('name')!r} uses material "
+                        f"{materials[prim['material']].get('name')!r} but has no {attr}")
+
+    buffers = gltf.setdefault("buffers", [])
+    if not buffers:
+        buffers.append({"byteLength": 0})
+    if "uri" in buffers[0]:
+        raise ValueError("buffer 0 has a uri: not a self-contained .glb")
+    blob = bytearray(bin_chunk[: buffers[0].get("byteLength", len(bin_chunk))])
+
+    views = gltf.setdefault("bufferViews", [])
+    images = gltf.setdefault("images", [])
+    textures = gltf.setdefault("textures", [])
+    samplers = gltf.setdefault("samplers", [])
+    samplers.append({
+        "magFilter": LINEAR,
+        "minFilter": LINEAR_MIPMAP_LINEAR if mipmaps else LINEAR,
+        "wrapS": CLAMP_TO_EDGE,
+        "wrapT": CLAMP_TO_EDGE,
+    })
+    sampler_index = len(samplers) - 1
+
+    texture_of_png = {}
+    result = {}
+    for mat_index in sorted(targets):
+        png, scale = targets[mat_index]
+        tex_index = texture_of_png.get(png)
+        if tex_index is None:
+            blob += b"\0" * _pad4(len(blob))  # bufferView offsets 4-byte aligned
+            views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+            blob += png
+            images.append({"mimeType": "image/png", "bufferView": len(views) - 1,
+                           "name": f"lightmap_{materials[mat_index].get('name', mat_index)}"})
+            textures.append({"sampler": sampler_index, "source": len(images) - 1})
+            tex_index = texture_of_png[png] = len(textures) - 1
+        ext = materials[mat_index].setdefault("extensions", {})
+        ext[EXTENSION] = {"index": tex_index, "texCoord": tex_coord, "intensity": scale}
+        result[mat_index] = tex_index
+
+    if not targets:  # nothing added: drop the unused sampler
+        samplers.pop()
+    for name in ("images", "textures", "samplers", "bufferViews"):
+        if not gltf[name]:
+            del gltf[name]
+    if targets:
+        used = gltf.setdefault("extensionsUsed", [])
+        if EXTENSION not in used:
+            used.append(EXTENSION)
+
+    blob += b"\0" * _pad4(len(blob))
+    buffers[0]["byteLength"] = len(blob)
+    if not blob:
+        del gltf["buffers"]
+    write_glb(glb_out, gltf, bytes(blob))
+    return result

@@ -1,0 +1,259 @@
+"""Lightmaps: the radiosity solution resampled per texel.
+
+Each texel's direct light is sampled at the texel's own point with shadow rays, so shadows
+are as sharp as the texel density allows; its indirect light is a final gather: cosine rays
+from the texel that pick up the light the solved patches send back. Because every ray
+starts at the texel's own point, light cannot leak through a wall thinner than a patch, and
+texels on both sides of a UV seam sample the same surface the same way.
+Like the bake, the rays only make geometry records; colours and intensities come in when
+they are evaluated against a solution.
+"""
+import time
+
+import numpy as np
+
+from .bake import MemoryEstimateError, available_memory
+from .direct import CHUNK_RAYS, chunks_of, direct
+from .progress import Tracker
+from .rays import RayCaster, run_chunks
+from .sampling import Emitters, Sources, emit_records, near_points, power_heuristic, tangents
+from .sequences import ShiftedLattice
+from .solve import first_bounce, light_scales, spmv
+from .texels import Texels, dilate, smooth
+from .topology import interior_backs
+
+STAGES = (("texels", 5), ("lightmap gather", 60), ("lightmap direct", 35))
+# the indirect light is shared over this fraction of the harmonic mean distance to what a
+# texel sees (the split-sphere bound of irradiance caching: it changes on that scale)
+SHARE = 0.15
+# ... but always with the next texel or two: beside a crease that distance is tiny, yet the
+# light changes slowly along it (steps, as across a thin wall, are kept by smooth())
+MIN_SHARE = 1.0
+# texels beside an emitter take this many times the light samples
+NEAR_FACTOR = 8
+
+
+class Lightmap:
+    """irradiance (H, W, 3) E/pi and radiance (H, W, 3) outgoing, float32, linear, row 0 at
+    the bottom; valid (H, W) texels sampled on the surface (the rest are filled from their
+    neighbours); direct, indirect (H, W, 3) the two parts of the irradiance; texels
+    (core.texels.Texels) with points, normals (n, 3) where each was sampled; stats."""
+
+
+def estimate_bytes(n_texels, width, height, gather_rays):
+    """Upper estimate of bake_lightmap's peak memory, from counts alone."""
+    return int(n_texels * (gather_rays * 24 + 600) + width * height * 160 + CHUNK_RAYS * 400)
+
+
+def check_memory(n_texels, width, height, gather_rays, limit=None):
+    need = estimate_bytes(n_texels, width, height, gather_rays)
+    limit = available_memory() if limit is None else limit
+    if need > limit:
+        raise MemoryEstimateError(
+            f"this lightmap needs about {need / 2**30:.2f} GiB ({width} x {height} texels, {gather_rays} rays "
+            f"each) but only {limit / 2**30:.2f} GiB is available: lower the resolution or texel density")
+
+
+def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_samples=None,
+                  gather_rays=None, seed=0, progress=None, cancel=None, memory_limit=None):
+    """Lightmap of the scene triangles `triangles` (k,) whose lightmap UVs are uv (k, 3, 2) in
+    [0, 1] (chart (k,) per triangle, from core.atlas), from a core.bake result."""
+    t0 = time.perf_counter()
+    scene, patches, tr, settings = result._scene, result._patches, result._transport, result._settings
+    tracker = Tracker(progress, cancel, STAGES)
+    tracker.update("texels", 0.0, force=True)
+    triangles = np.asarray(triangles, np.int64)
+    M = int(light_samples or settings.texel_light_samples)
+    K = int(gather_rays or settings.texel_rays)
+    check_memory(int(0.8 * width * height), width, height, K, memory_limit)
+    tex = Texels(uv, chart, width, height)
+    tracker.check("texels")
+    if len(tex) == 0:  # nothing covers a texel (degenerate UVs): a black map, said in stats
+        out = Lightmap()
+        out.irradiance = np.zeros((height, width, 3), np.float32)
+        out.radiance, out.direct, out.indirect = (out.irradiance.copy() for _ in range(3))
+        out.valid, out.texels = np.zeros((height, width), bool), tex
+        out.points = out.normals = np.zeros((0, 3))
+        out.stats = dict(texels=0, valid_texels=0, inside_geometry=0, rays=0, light_samples=M, gather_rays=K,
+                         seconds=time.perf_counter() - t0)
+        return out
+    st = triangles[tex.tri]
+    p = scene.vertices[scene.triangles[st]]
+    x = p[:, 0] + tex.u[:, None] * (p[:, 1] - p[:, 0]) + tex.v[:, None] * (p[:, 2] - p[:, 0])
+    n = scene.normal[st]
+    caster = RayCaster(scene)
+    eps = caster.eps
+    # a hair towards the triangle's middle: a texel on an edge where two walls meet would
+    # start its rays on the other wall's plane and see through the crease
+    towards = p.mean(1) - x
+    length = np.linalg.norm(towards, axis=1, keepdims=True)
+    x += towards / np.maximum(length, 1e-300) * np.minimum(8 * eps, 0.25 * length)
+    # a texel's world size: its triangle's area over its UV area in texels
+    uvp = np.asarray(uv, np.float64) * [width, height]
+    e1, e2 = uvp[:, 1] - uvp[:, 0], uvp[:, 2] - uvp[:, 0]
+    uv_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    texel_size = np.sqrt(scene.area[triangles] / np.maximum(uv_area, 1e-12))[tex.tri]
+    rng = np.random.default_rng(seed + 0x11A7)
+    tracker.update("texels", 1.0, force=True)
+    m = len(tex)
+    emitters = Emitters(scene)
+    sources = Sources(scene, emitters)
+    gseq = ShiftedLattice(m, 8, rng)
+    S = 2 * patches.count
+    normal = scene.normal
+    L = len(scene.lights)
+    interior = interior_backs(scene)
+    # texels with an emitter or light close by see it at a steep, grazing angle: their
+    # direct light takes many more samples (as corners do)
+    near_all = near_points(scene, x, np.full(m, patches.patch_size), n, emitters)
+    m_of = np.where(near_all, NEAR_FACTOR * M, M).astype(np.float64)
+
+    def gather(groups):
+        g = np.repeat(groups, K)
+        u = gseq(g, np.tile(np.arange(K), len(groups)))
+        nn = n[g]
+        t, b = tangents(nn)
+        r = np.sqrt(u[:, 0])
+        phi = 2 * np.pi * u[:, 1]
+        cz = np.sqrt(1 - u[:, 0])
+        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * nn
+        o = x[g] + eps * nn
+        tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
+        hit = np.flatnonzero(tri >= 0)
+        th = tri[hit]
+        local = np.searchsorted(groups, g)
+        dh = dist[hit].astype(np.float64)
+        # inside or under a solid (a floor under a wall or a box): most rays hit the inner
+        # side of a closed mesh within a texel or two
+        back = interior[th] & (facing[hit] > 0) & (dh < 2 * texel_size[g[hit]])
+        inside = np.bincount(local[hit], weights=back, minlength=len(groups)) >= K / 2
+        # harmonic mean distance to what the texel sees: how far its light can be shared
+        inv_d = np.bincount(local[hit], weights=1 / np.maximum(dh, 1e-9), minlength=len(groups))
+        dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing[hit] > 0)
+        key = g[hit].astype(np.int64) * S + dst
+        uk, cnt = np.unique(key, return_counts=True)
+        sky = np.bincount(local[tri < 0], minlength=len(groups))
+        # hits on unevenly lit patches take the direct light of the hit point itself: a
+        # patch reaching under a wall must not carry the lit side's light to the other, and
+        # one beside a lamp keeps its bright rim where it is
+        sel = np.flatnonzero(tr.uneven[dst])
+        y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
+        ny = -np.sign(facing[hit[sel]])[:, None] * normal[th[sel]]
+        src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
+        live = val > 0
+        rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
+        extra = len(sel)
+        e_rec = None
+        if len(emitters):
+            if len(sel):
+                k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
+                extra += len(sel)
+                rows_x = np.concatenate([rows_x, g[hit[sel]][k_ok]])
+                src_x = np.concatenate([src_x, L + t_ok])
+                w_x = np.concatenate([w_x, w_ok])
+                pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
+            # emitters hit by the gather, balanced against the direct pass's M area samples
+            on = np.flatnonzero(emitters.prob[th] > 0)
+            if len(on):
+                t2 = th[on]
+                cos_e = np.abs(np.einsum("ij,ij->i", d[hit[on]], normal[t2]))
+                pl = emitters.area_pdf[t2] * dh[on] ** 2 / np.maximum(cos_e, 1e-12)
+                pb = cz[hit[on]] / np.pi
+                e_rec = emit_records(g[hit[on]], t2, power_heuristic(K * pb, m_of[g[hit[on]]] * pl) / K, m)
+        return (uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, len(g) + extra,
+                inside, inv_d, e_rec)
+
+    chunks = chunks_of(np.arange(m), K)
+    res = run_chunks(chunks, gather, settings.threads, tracker, "lightmap gather")
+    rays = sum(r[8] for r in res)
+
+    def cat(k, dtype):
+        return np.concatenate([r[k] for r in res]) if res else np.zeros(0, dtype)
+
+    sky, inside, inv_d = np.zeros(m), np.zeros(m, bool), np.zeros(m)
+    for groups, r in zip(chunks, res):
+        sky[groups], inside[groups], inv_d[groups] = r[3], r[9], r[10]
+    ok = scene.valid[st] & ~inside
+    idx = np.flatnonzero(ok)
+    xs, ns = x[idx], n[idx]
+    dseq = ShiftedLattice(len(idx), 5, rng)
+
+    def points(groups, mm):
+        return xs[groups] + eps * ns[groups], ns[groups], dseq(groups, mm)
+
+    light, (er, et, ew), nrays, _ = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
+                                          np.full(len(idx), float(K)), False, settings, tracker, "lightmap direct")
+    rays += nrays
+    near = np.flatnonzero(near_all[idx])
+    if len(near):
+        nseq = ShiftedLattice(len(idx), 5, rng)
+
+        def close_points(groups, mm):
+            return xs[groups] + eps * ns[groups], ns[groups], nseq(groups, mm)
+
+        Mn = NEAR_FACTOR * M
+        light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(idx), Mn, close_points,
+                                                 np.full(len(idx), float(K)), False, settings, tracker,
+                                                 "lightmap direct")
+        rays += nrays
+        light[:, near] = light_n[:, near]
+        keep = ~np.isin(er, near)
+        er, et, ew = np.concatenate([er[keep], nr]), np.concatenate([et[keep], nt]), np.concatenate([ew[keep], nw])
+    # evaluate against the solution: direct light + what the hit sides send back
+    emission = result.emission
+    D = np.zeros((m, 3))
+    D[idx] = light.T @ light_scales(scene, result.light_scale)
+    D[idx] += spmv(er, et, ew, emission, len(idx))
+    erecs = [r[11] for r in res if r[11] is not None]
+    if erecs:
+        D += spmv(np.concatenate([e[0] for e in erecs]), np.concatenate([e[1] for e in erecs]),
+                  np.concatenate([e[2] for e in erecs]), emission, m)
+    R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(patches.tri, 2)]
+    rho_side = R_side / np.maximum(result.patch_irradiance.reshape(-1, 3), 1e-300)
+    sent = R_side - rho_side * result._side_direct * tr.uneven[:, None] + result._side_unsampled_emission
+    I = spmv(cat(0, np.int64), cat(1, np.int64), cat(2, float), sent, m)
+    I += sky[:, None] * scene.sky[None, :]
+    xw = cat(6, float)
+    if len(xw):
+        I += first_bounce(cat(4, np.int64), cat(5, np.int64), xw, cat(7, np.int64), result._patch_albedo, scene,
+                          emission, result.light_scale, m)
+    # the gathered indirect light is noisy texel to texel but smooth over the distance to
+    # what the texel sees: share it over a fraction of that distance, within the chart
+    reach = K / np.maximum(inv_d, 1e-300) / texel_size  # harmonic mean distance, in texels
+    I_img = smooth(tex.image(I), tex.image(ok), tex.touched_chart,
+                   tex.image(np.maximum(SHARE * reach, MIN_SHARE)))
+    H = D + I_img.reshape(-1, 3)[tex.pixel]
+    H = H[idx]
+    albedo = _albedo_at(scene, st[idx], tex.u[idx], tex.v[idx])
+    L = emission[st[idx]] + albedo * H
+    out = Lightmap()
+    valid = np.zeros((height, width), bool)
+    valid.reshape(-1)[tex.pixel[idx]] = True
+    passes = int(padding) + 2
+    irr = np.zeros((height * width, 3))
+    irr[tex.pixel[idx]] = H
+    rad = np.zeros((height * width, 3))
+    rad[tex.pixel[idx]] = L
+    out.irradiance = dilate(irr.reshape(height, width, 3), valid, passes)[0].astype(np.float32)
+    out.radiance = dilate(rad.reshape(height, width, 3), valid, passes)[0].astype(np.float32)
+    out.valid = valid
+    out.direct = tex.image(D.astype(np.float32))  # parts of irradiance, before any filling
+    out.indirect = I_img.astype(np.float32)
+    out.indirect_raw = tex.image(I.astype(np.float32))
+    out.texels = tex
+    out.points, out.normals = x, n  # each sampled texel's point on the surface
+    out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(inside.sum()), rays=int(rays),
+                     light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0)
+    tracker.update("lightmap direct", 1.0, force=True)
+    return out
+
+
+def _albedo_at(scene, tri, u, v):
+    a = scene.albedo[tri].copy()
+    for texture in scene.textures:
+        local = np.full(len(scene.triangles), -1, np.int64)
+        local[texture.triangles] = np.arange(len(texture.triangles))
+        sel = np.flatnonzero(local[tri] >= 0)
+        if len(sel):
+            a[sel] = texture.at(local[tri[sel]], np.stack([u[sel], v[sel]], 1))
+    return a

@@ -1,0 +1,298 @@
+"""Lightmaps in the core: xatlas charts and padding, per-texel light, leaks, seams, inside
+texels, bad requests, and the image files (read back by independent decoders where the
+test can: zlib for PNG, the format's own layout for HDR and EXR)."""
+import numpy as np
+import pytest
+
+import core
+from core import imagefiles
+from core.lightmap import bake_lightmap
+from core.texels import Texels
+from sample_blends.scenes import cornell_box
+from shapes import box, merge, quad, solid_box, uv_sphere
+
+
+def world_area(v, t):
+    return 0.5 * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1)
+
+
+def uv_area(uv, w, h):
+    p = uv * [w, h]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    return 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
+@pytest.fixture(scope="module")
+def cornell():
+    v, t, a, e, _, _ = cornell_box()
+    scene = core.Scene(v, t, a, e)
+    return scene, core.bake(scene, "draft", seed=1)
+
+
+def mixed_meshes():
+    v1, t1, *_ = cornell_box()
+    v2, t2 = uv_sphere(0.3, rings=12, segments=24, inward=False)
+    return [(v1, t1), (v2 + [2.0, 0.0, 0.0], t2)]
+
+
+@pytest.mark.parametrize("padding", [1, 3])
+def test_charts_never_share_a_texel_and_keep_the_padding(padding):
+    u = core.unwrap(mixed_meshes(), texels_per_metre=128, padding=padding)
+    uv = np.concatenate(u.uv)
+    chart = np.concatenate(u.chart)
+    tex = Texels(uv, chart, u.width, u.height)
+    assert len(np.unique(chart)) > 10
+    assert not tex.shared.any()
+    # every pair of texels touched by different charts lies more than `padding` texels
+    # apart (Chebyshev): no chart's texels within the padding ring of another's
+    lab = tex.touched_chart
+    H, W = lab.shape
+    for dy in range(-padding, padding + 1):
+        for dx in range(-padding, padding + 1):
+            a = lab[max(dy, 0):H + min(dy, 0), max(dx, 0):W + min(dx, 0)]
+            b = lab[max(-dy, 0):H + min(-dy, 0), max(-dx, 0):W + min(-dx, 0)]
+            assert not np.any((a >= 0) & (b >= 0) & (a != b)), (dx, dy)
+
+
+def test_texel_density_within_ten_percent_on_every_chart():
+    request = 200.0
+    meshes = mixed_meshes()
+    u = core.unwrap(meshes, texels_per_metre=request, padding=2)
+    assert u.texels_per_metre == pytest.approx(request)
+    checked = 0
+    for (v, t), uv, chart in zip(meshes, u.uv, u.chart):
+        wa, ua = world_area(v, t), uv_area(uv, u.width, u.height)
+        for c in np.unique(chart):
+            sel = chart == c
+            if wa[sel].sum() * request ** 2 < 16:  # a chart xatlas clamps to its minimum size
+                continue
+            density = np.sqrt(ua[sel].sum() / wa[sel].sum())
+            assert density == pytest.approx(request, rel=0.10), c
+            checked += 1
+    assert checked > 10
+
+
+def test_fixed_resolution_fills_exactly_that_image():
+    v, t, *_ = cornell_box()
+    u = core.unwrap([(v, t)], resolution=256, padding=2)
+    assert (u.width, u.height) == (256, 256)
+    assert u.uv[0].min() >= 0 and u.uv[0].max() <= 1
+    assert uv_area(u.uv[0], 256, 256).sum() > 0.4 * 256 * 256
+
+
+def test_isolated_unwrap_matches_in_process_and_can_be_cancelled():
+    meshes = mixed_meshes()
+    a = core.unwrap(meshes, texels_per_metre=64, padding=2)
+    b = core.unwrap_isolated(meshes, texels_per_metre=64, padding=2)
+    assert (a.width, a.height) == (b.width, b.height)
+    for x, y in zip(a.uv, b.uv):
+        np.testing.assert_allclose(x, y, atol=1e-6)
+    with pytest.raises(InterruptedError):
+        core.unwrap_isolated(meshes, texels_per_metre=64, cancel=lambda: True)
+
+
+def test_requests_beyond_the_limits_are_refused_with_the_estimate():
+    v, t, *_ = cornell_box()
+    with pytest.raises(ValueError, match="16384"):
+        core.unwrap([(v, t)], resolution=20000)
+    with pytest.raises(ValueError, match=r"about \d+ x \d+ texels"):
+        core.unwrap([(v, t)], texels_per_metre=100000)
+    v, t, a, e, _, _ = cornell_box()
+    scene = core.Scene(v, t, a, e)
+    r = core.bake(scene, "draft")
+    u = core.unwrap([(v, t)], resolution=64)
+    with pytest.raises(core.MemoryEstimateError, match="GiB"):
+        bake_lightmap(r, np.arange(len(t)), u.uv[0], u.chart[0], 64, 64, memory_limit=1000)
+
+
+def test_lightmap_agrees_with_the_patch_solution_on_average(cornell):
+    """Mean light per wall from the texels equals the bake's own triangle means (the same
+    solution, sampled differently) within the noise of a draft bake."""
+    scene, r = cornell
+    u = core.unwrap([(scene.vertices, scene.triangles)], resolution=256, padding=2)
+    lm = bake_lightmap(r, np.arange(len(scene.triangles)), u.uv[0], u.chart[0], 256, 256)
+    tex = lm.texels
+    ok = lm.valid.reshape(-1)[tex.pixel] & tex.centre_inside
+    vals = lm.irradiance.reshape(-1, 3)[tex.pixel]
+    # walls: the pairs of triangles 0-1 (floor), 8-9, 10-11, ...
+    for pair in [(0, 1), (8, 9), (10, 11), (12, 13), (14, 15)]:
+        sel = ok & np.isin(tex.tri, pair)
+        area = scene.area[list(pair)]
+        expect = (r.triangle_irradiance[list(pair)] * area[:, None]).sum(0) / area.sum()
+        np.testing.assert_allclose(vals[sel].mean(0), expect, rtol=0.03)
+    assert lm.stats["valid_texels"] > 0.9 * len(tex)
+    # radiance is emission + albedo x incident light
+    rad = lm.radiance.reshape(-1, 3)[tex.pixel][ok]
+    t = tex.tri[ok]
+    np.testing.assert_allclose(rad, scene.emission[t] + scene.albedo[t] * vals[ok], rtol=1e-4, atol=1e-6)
+
+
+def test_shadow_is_as_sharp_as_the_texels_not_the_patches():
+    """A sun straight down over a floor, a 0.5 m cube above it: the shadow edge in the
+    lightmap sits within two texels of where geometry puts it, with patches 10x larger."""
+    floor = quad((-2, -2, 0), (4, 0, 0), (0, 4, 0))
+    cube = solid_box((-0.25, -0.25, 1.0), (0.25, 0.25, 1.5))
+    v, t = merge(floor, cube)
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5),
+                       lights=[core.SunLight((0, 0, -1), 3.0)])
+    r = core.bake(scene, "draft", patch_size=0.4)
+    density = 50.0  # 2 cm texels, patches 40 cm
+    u = core.unwrap([(v, t[:2])], texels_per_metre=density, padding=2)
+    lm = bake_lightmap(r, np.array([0, 1]), u.uv[0], u.chart[0], u.width, u.height)
+    p = lm.points
+    d = lm.direct.reshape(-1, 3)[lm.texels.pixel][:, 0]
+    lit = 3.0 / np.pi
+    inside = np.max(np.abs(p[:, :2]), 1)
+    assert np.all(d[inside < 0.25 - 2 / density] < 0.01 * lit)
+    assert np.all(d[inside > 0.25 + 2 / density] > 0.99 * lit)
+
+
+def test_no_light_leaks_through_a_thin_wall():
+    """A closed room split by a 1 cm solid wall; a lamp in one half. No texel of the dark
+    half gets more than 1 % of the lit half's mean."""
+    room = box((0, 0, 0), (4, 2, 2.5), n=4)
+    wall = solid_box((1.995, 0, 0), (2.005, 2, 2.5))
+    v, t = merge(room, wall)
+    nroom = len(room[1])
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.7),
+                       lights=[core.PointLight((1.0, 1.0, 1.5), 500.0)])
+    r = core.bake(scene, "draft")
+    tris = np.arange(nroom)
+    vv, tt = scene.vertices, scene.triangles[tris]
+    u = core.unwrap([(vv, tt)], texels_per_metre=40, padding=2)
+    lm = bake_lightmap(r, tris, u.uv[0], u.chart[0], u.width, u.height)
+    tex = lm.texels
+    valid = lm.valid.reshape(-1)[tex.pixel]
+    h = lm.irradiance.reshape(-1, 3)[tex.pixel].mean(1)
+    x = lm.points[:, 0]
+    lit = valid & (x < 1.995)
+    dark = valid & (x > 2.005)
+    assert lit.sum() > 1000 and dark.sum() > 1000
+    assert h[dark].max() <= 0.01 * h[lit].mean()
+    # the floor, walls and ceiling under the wall itself are inside it: not sampled
+    under = (x > 1.995 + 1e-3) & (x < 2.005 - 1e-3)
+    assert not valid[under].any()
+
+
+def test_seams_agree_on_both_sides(cornell):
+    """Cut every Cornell wall into two charts along its diagonal (each triangle its own
+    chart): texels on the two sides of each cut see the same light within 2 %."""
+    scene, r = cornell
+    walls = np.array([0, 1, 8, 9, 10, 11, 12, 13, 14, 15])  # floor, ceiling, back, left, right
+    v, tt = scene.vertices, scene.triangles[walls]
+    meshes = [(v[tt[k]], np.array([[0, 1, 2]])) for k in range(len(walls))]
+    u = core.unwrap(meshes, resolution=512, padding=2)
+    uv = np.concatenate(u.uv)
+    chart = np.arange(len(walls))
+    lm = bake_lightmap(r, walls, uv, chart, 512, 512)
+    tex = lm.texels
+    ok = lm.valid.reshape(-1)[tex.pixel]
+    h = lm.irradiance.reshape(-1, 3)[tex.pixel].mean(1)
+    diffs = []
+    for a in range(0, len(walls), 2):
+        ta, tb = walls[a], walls[a + 1]
+        shared = np.intersect1d(scene.triangles[ta], scene.triangles[tb])
+        if len(shared) != 2:
+            continue
+        p0, p1 = scene.vertices[shared]
+        axis = (p1 - p0) / np.linalg.norm(p1 - p0)
+        texel = 1.0 / u.texels_per_metre
+
+        def near_seam(k):
+            sel = np.flatnonzero(ok & (tex.tri == k))
+            rel = lm.points[sel] - p0
+            along = rel @ axis
+            dist = np.linalg.norm(rel - along[:, None] * axis, axis=1)
+            keep = (dist < 1.5 * texel) & (along > 0.1) & (along < np.linalg.norm(p1 - p0) - 0.1)
+            return sel[keep], along[keep]
+
+        sa, la = near_seam(a)
+        sb, lb = near_seam(a + 1)
+        if len(sa) < 20 or len(sb) < 20:
+            continue
+        order = np.argsort(lb)
+        j = order[np.clip(np.searchsorted(lb[order], la), 0, len(order) - 1)]
+        va, vb = h[sa], h[sb[j]]
+        diffs.append(np.abs(va - vb) / (0.5 * (va + vb)))
+    assert len(diffs) >= 4
+    assert np.mean(np.concatenate(diffs)) <= 0.02
+
+
+def test_texels_under_a_solid_are_marked_and_filled():
+    floor = quad((0, 0, 0), (2, 0, 0), (0, 2, 0), 2, 2)
+    block = solid_box((0.5, 0.5, 0.0), (1.0, 1.0, 0.5))
+    v, t = merge(floor, block)
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0)
+    r = core.bake(scene, "draft")
+    nf = len(floor[1])
+    u = core.unwrap([(v, t[:nf])], texels_per_metre=64, padding=2)
+    lm = bake_lightmap(r, np.arange(nf), u.uv[0], u.chart[0], u.width, u.height)
+    tex = lm.texels
+    valid = lm.valid.reshape(-1)[tex.pixel]
+    p = lm.points
+    under = (p[:, 0] > 0.52) & (p[:, 0] < 0.98) & (p[:, 1] > 0.52) & (p[:, 1] < 0.98)
+    away = (np.abs(p[:, 0] - 0.75) > 0.3) | (np.abs(p[:, 1] - 0.75) > 0.3)
+    assert not valid[under].any() and valid[away].all()
+    assert lm.stats["inside_geometry"] == (~valid).sum()
+    # filled from the neighbours, not left black for bilinear filtering to pull in
+    assert np.all(lm.irradiance.reshape(-1, 3)[tex.pixel[under]] > 0)
+
+
+def test_same_seed_same_lightmap(cornell):
+    scene, r = cornell
+    u = core.unwrap([(scene.vertices, scene.triangles)], resolution=64)
+    a = bake_lightmap(r, np.arange(len(scene.triangles)), u.uv[0], u.chart[0], 64, 64, seed=3)
+    b = bake_lightmap(r, np.arange(len(scene.triangles)), u.uv[0], u.chart[0], 64, 64, seed=3)
+    np.testing.assert_array_equal(a.irradiance, b.irradiance)
+
+
+def test_cancel_stops_a_lightmap_bake(cornell):
+    scene, r = cornell
+    u = core.unwrap([(scene.vertices, scene.triangles)], resolution=512)
+    with pytest.raises(core.Cancelled):
+        bake_lightmap(r, np.arange(len(scene.triangles)), u.uv[0], u.chart[0], 512, 512, cancel=lambda: True)
+
+
+def _exr_channels(data):
+    """Parse our uncompressed scanline EXR by the format's layout (header attributes,
+    offset table, per-line planes), independently of exr_bytes' own code paths."""
+    import struct
+    assert struct.unpack("<i", data[:4])[0] == 20000630
+    pos, attrs = 8, {}
+    while data[pos] != 0:
+        end = data.index(b"\0", pos)
+        name = data[pos:end].decode()
+        end2 = data.index(b"\0", end + 1)
+        size = struct.unpack("<i", data[end2 + 1:end2 + 5])[0]
+        attrs[name] = data[end2 + 5:end2 + 5 + size]
+        pos = end2 + 5 + size
+    x0, y0, x1, y1 = struct.unpack("<iiii", attrs["dataWindow"])
+    w, h = x1 - x0 + 1, y1 - y0 + 1
+    offsets = struct.unpack(f"<{h}Q", data[pos + 1:pos + 1 + 8 * h])
+    img = np.zeros((h, w, 3), np.float32)
+    for y, off in enumerate(offsets):
+        line, nbytes = struct.unpack("<ii", data[off:off + 8])
+        planes = np.frombuffer(data[off + 8:off + 8 + nbytes], np.float32).reshape(3, w)  # B, G, R
+        img[line] = planes[::-1].T
+    return img[::-1]
+
+
+def test_image_files_hold_the_values(tmp_path):
+    rng = np.random.default_rng(0)
+    rgb = (rng.random((37, 53, 3)) * 4).astype(np.float32)
+    rgb[0, 0] = 0
+    imagefiles.write_exr(tmp_path / "a.exr", rgb)
+    np.testing.assert_array_equal(_exr_channels((tmp_path / "a.exr").read_bytes()), rgb)
+    imagefiles.write_hdr(tmp_path / "a.hdr", rgb)
+    data = (tmp_path / "a.hdr").read_bytes()
+    head, body = data.split(b"\n\n", 1)
+    dims, px = body.split(b"\n", 1)
+    assert dims == b"-Y 37 +X 53"
+    e = np.frombuffer(px, np.uint8).reshape(37, 53, 4)[::-1].astype(np.float64)
+    back = np.where(e[..., 3:] > 0, (e[..., :3] + 0.5) * 2.0 ** (e[..., 3:] - 136), 0)
+    np.testing.assert_allclose(back, rgb, rtol=0.01, atol=1e-6)
+    px8, scale = imagefiles.rgbm(rgb)
+    imagefiles.write_png(tmp_path / "a.png", px8)
+    np.testing.assert_array_equal(imagefiles.read_png(tmp_path / "a.png"), px8)
+    np.testing.assert_allclose(imagefiles.from_rgbm(px8, scale), rgb, rtol=0.05, atol=0.01)
+    assert not list(tmp_path.glob("*.tmp*"))

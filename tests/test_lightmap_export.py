@@ -1,0 +1,327 @@
+"""Lightmaps through the extension in the real bpy module: bake, clear, reuse, CLI, export
+(files read back by Blender's own image loader and glTF importer), a real web client
+(three.js in headless Chromium), and agreement with a Cycles bake of the same atlas."""
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+bpy = pytest.importorskip("bpy")
+sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "tests", "web")]
+import standalone  # noqa: E402
+
+LTS = bpy.app.version < (5, 0, 0)
+if LTS:
+    import tempfile
+    sys.path.insert(0, ROOT)
+    from sample_blends import make_samples  # noqa: E402
+    _lts = tempfile.mkdtemp(prefix="radiosity-lts-")
+    CORNELL, LAMP = os.path.join(_lts, "cornell_box.blend"), os.path.join(_lts, "lamp_room.blend")
+    make_samples.cornell(CORNELL)
+    make_samples.lamp_room(LAMP)
+else:
+    CORNELL = os.path.join(ROOT, "sample_blends", "cornell_box.blend")
+    LAMP = os.path.join(ROOT, "sample_blends", "lamp_room.blend")
+
+EXT = standalone.load_extension()
+cli = sys.modules[standalone.MODULE + ".addon.cli"]
+job_mod = sys.modules[standalone.MODULE + ".addon.job"]
+from core import imagefiles  # noqa: E402  (the same module the extension bundles)
+
+
+def open_blend(path, resolution=128, quality="draft"):
+    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    s = bpy.context.scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", resolution, quality
+    return bpy.context.scene
+
+
+def meshes(scene):
+    return [ob for ob in scene.objects if ob.type == "MESH"]
+
+
+def uv_of(mesh, name):
+    uv = np.empty(len(mesh.loops) * 2, np.float32)
+    mesh.uv_layers[name].uv.foreach_get("vector", uv)
+    return uv.reshape(-1, 2)
+
+
+def tree_state(mat):
+    nt = mat.node_tree
+    return (sorted(n.name for n in nt.nodes),
+            sorted((l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier) for l in nt.links))
+
+
+def image_pixels(image):
+    w, h = image.size
+    px = np.empty(w * h * 4, np.float32)
+    image.pixels.foreach_get(px)
+    return px.reshape(h, w, 4)
+
+
+def test_bake_makes_uvs_image_and_hooks_and_clear_takes_exactly_them_away():
+    scene = open_blend(LAMP)
+    obs = meshes(scene)
+    user_uv = {ob.name: [(l.name, uv_of(ob.data, l.name)) for l in ob.data.uv_layers] for ob in obs}
+    trees = {m.name: tree_state(m) for m in bpy.data.materials if m.node_tree}
+    images = set(bpy.data.images.keys())
+    groups = set(bpy.data.node_groups.keys())
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = bpy.data.images["Radiosity_lightmap"]
+    assert image.is_float and tuple(image.size) == (128, 128) and image.packed_file is not None
+    px = image_pixels(image)
+    assert np.all(np.isfinite(px)) and px[..., :3].max() > 0
+    for ob in obs:
+        names = [l.name for l in ob.data.uv_layers]
+        assert names[-1] == "Lightmap"
+        # the user's own maps: same names, same coordinates, still the active one
+        for name, uv in user_uv[ob.name]:
+            np.testing.assert_array_equal(uv_of(ob.data, name), uv)
+        if user_uv[ob.name]:
+            assert ob.data.uv_layers.active.name == user_uv[ob.name][0][0]
+        lm = uv_of(ob.data, "Lightmap")
+        assert lm.min() >= 0 and lm.max() <= 1
+        for slot in ob.material_slots:
+            hook = slot.material.node_tree.nodes.get("Radiosity Lightmap")
+            assert hook is not None and hook.node_tree.nodes["Lightmap Image"].image == image
+    # baking again reuses what it made
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert [l.name for l in obs[0].data.uv_layers].count("Lightmap") == 1
+    assert sum(1 for i in bpy.data.images if i.name.startswith("Radiosity_lightmap")) == 1
+    assert bpy.ops.radiosity.clear() == {"FINISHED"}
+    for ob in obs:
+        assert [l.name for l in ob.data.uv_layers] == [n for n, _ in user_uv[ob.name]]
+    assert {m.name: tree_state(m) for m in bpy.data.materials if m.node_tree} == trees
+    assert set(bpy.data.images.keys()) == images and set(bpy.data.node_groups.keys()) == groups
+
+
+def test_one_image_per_object_and_the_settings_saved(tmp_path):
+    scene = open_blend(CORNELL, resolution=64)
+    scene.radiosity.atlas = "OBJECT"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    for ob in meshes(scene):
+        image = bpy.data.images[f"{ob.name}_lightmap"]
+        assert tuple(image.size) == (64, 64)
+        assert json.loads(image["radiosity_info"])["objects"] == [ob.name]
+    path = str(tmp_path / "saved.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    s = bpy.context.scene.radiosity
+    assert (s.target, s.atlas, s.lightmap_resolution) == ("LIGHTMAP", "OBJECT", 64)
+    floor = bpy.data.images["floor_lightmap"]
+    assert image_pixels(floor)[..., :3].max() > 0  # the packed float image survived the save
+
+
+def test_cancelled_lightmap_bake_changes_nothing():
+    scene = open_blend(CORNELL, resolution=256)
+    before = {ob.name: [l.name for l in ob.data.uv_layers] for ob in meshes(scene)}
+    trees = {m.name: tree_state(m) for m in bpy.data.materials if m.node_tree}
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    stages = []
+
+    def progress(fraction, stage):
+        stages.append(stage)
+        if stage.startswith("lightmap"):
+            job.cancel()  # cancel in the middle of the lightmap pass
+
+    job._progress = progress
+    job.run()
+    assert job.cancelled and any(s.startswith("lightmap") for s in stages)
+    assert {ob.name: [l.name for l in ob.data.uv_layers] for ob in meshes(scene)} == before
+    assert {m.name: tree_state(m) for m in bpy.data.materials if m.node_tree} == trees
+    assert not any(i.get("radiosity_lightmap") for i in bpy.data.images)
+
+
+def test_a_foreign_lightmap_map_is_kept_and_a_bad_one_reunwrapped_on_request():
+    scene = open_blend(CORNELL)
+    floor = scene.objects["floor"].data
+    layer = floor.uv_layers.new(name="Lightmap")
+    bad = np.zeros((len(floor.loops), 2), np.float32)  # every face folded onto one point
+    for ob in meshes(scene):
+        l = ob.data.uv_layers.get("Lightmap") or ob.data.uv_layers.new(name="Lightmap")
+        l.uv.foreach_set("vector", bad[:len(ob.data.loops)].reshape(-1) if ob.data == floor else
+                         np.zeros(len(ob.data.loops) * 2, np.float32))
+    # not asked to reuse: refused before any work, the user's map untouched
+    with pytest.raises(RuntimeError, match="did not make"):
+        bpy.ops.radiosity.bake()
+    np.testing.assert_array_equal(uv_of(floor, "Lightmap"), bad)
+    scene.radiosity.reuse_uv = True
+    scene.radiosity.reunwrap_invalid = False
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    job.run()
+    assert job.error is None
+    assert any("no UV area" in text for _, text in job.messages)
+    scene.radiosity.reunwrap_invalid = True
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    job.run()
+    job.finish()
+    assert any("unwrapped anew" in text for _, text in job.messages)
+    assert uv_of(floor, "Lightmap").max() > 0  # re-unwrapped into the user's map, as asked
+    assert layer.name == "Lightmap"
+
+
+def test_requests_beyond_the_limits_are_refused_before_any_work(tmp_path, capsys):
+    scene = open_blend(CORNELL)
+    scene.radiosity.lightmap_size = "DENSITY"
+    scene.radiosity.texel_density = 50000
+    with pytest.raises(RuntimeError, match="16384"):
+        bpy.ops.radiosity.bake()
+    assert not any(i.get("radiosity_lightmap") for i in bpy.data.images)
+    out = tmp_path / "x.blend"
+    assert cli.command(["bake", CORNELL, "-o", str(out), "--target", "lightmap", "--resolution", "20000"]) == 1
+    assert "16384" in capsys.readouterr().err and not out.exists()
+
+
+def test_objects_with_no_faces_are_skipped():
+    scene = open_blend(CORNELL, resolution=64)
+    empty = bpy.data.meshes.new("nothing")
+    empty.from_pydata([(0, 0, 0), (1, 0, 0)], [(0, 1)], [])
+    scene.collection.objects.link(bpy.data.objects.new("edges_only", empty))
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert empty.uv_layers.get("Lightmap") is None
+    assert scene.objects["floor"].data.uv_layers.get("Lightmap") is not None
+
+
+def _bake_and_export(tmp, blend):
+    baked = str(tmp / "baked.blend")
+    assert cli.command(["bake", blend, "-o", baked, "--quality", "draft", "--target", "lightmap",
+                        "--resolution", "256"]) == 0
+    folder = tmp / "out"
+    assert cli.command(["export", baked, "--dir", str(folder)]) == 0
+    return folder, baked
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """The lamp room (a textured floor with its own UV map) baked by the CLI, then exported
+    by the CLI: (folder, baked .blend)."""
+    return _bake_and_export(tmp_path_factory.mktemp("export"), LAMP)
+
+
+@pytest.fixture(scope="module")
+def exported_cornell(tmp_path_factory):
+    """The Cornell box, whose meshes have no UV map but the lightmap's."""
+    return _bake_and_export(tmp_path_factory.mktemp("export_cornell"), CORNELL)
+
+
+def test_export_writes_the_whole_set(exported):
+    folder, _ = exported
+    names = sorted(os.listdir(folder))
+    assert names == ["Radiosity_lightmap.exr", "Radiosity_lightmap.hdr", "Radiosity_lightmap.png",
+                     "lightmaps.json", "scene.glb"]
+    manifest = json.load(open(folder / "lightmaps.json"))
+    assert manifest["objects"]["floor"]["image"] == "Radiosity_lightmap"
+    assert all(o["uv_channel"] == 1 for o in manifest["objects"].values())
+    entry = manifest["lightmaps"][0]
+    assert entry["encoding"]["png"] == "RGBM" and entry["encoding"]["rgbm_range"] > 0
+
+
+def test_exported_images_read_back_in_blender(exported):
+    folder, baked = exported
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    ours = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]
+    exr = bpy.data.images.load(str(folder / "Radiosity_lightmap.exr"))
+    np.testing.assert_allclose(image_pixels(exr)[..., :3], ours, rtol=1e-6, atol=1e-7)
+    hdr = bpy.data.images.load(str(folder / "Radiosity_lightmap.hdr"))
+    lit = ours.mean(-1) > 0.05 * ours.mean()
+    np.testing.assert_allclose(image_pixels(hdr)[..., :3][lit], ours[lit], rtol=0.02)
+    manifest = json.load(open(folder / "lightmaps.json"))
+    rng = manifest["lightmaps"][0]["encoding"]["rgbm_range"]
+    png = bpy.data.images.load(str(folder / "Radiosity_lightmap.png"))
+    png.colorspace_settings.name = "Non-Color"
+    px8 = np.round(image_pixels(png) * 255).astype(np.uint8)
+    decoded = imagefiles.from_rgbm(px8, rng)
+    bright = ours.mean(-1) > 0.2 * ours.mean()
+    assert np.median(np.abs(decoded[bright] - ours[bright]) / ours[bright]) < 0.02
+
+
+def test_export_into_an_unwritable_folder_writes_nothing(exported, tmp_path, capsys):
+    _, baked = exported
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    os.chmod(locked, 0o500)
+    try:
+        if os.access(locked, os.W_OK):
+            pytest.skip("running as a user who can write anywhere (root)")
+        assert cli.command(["export", baked, "--dir", str(locked)]) == 1
+        assert "cannot write" in capsys.readouterr().err
+        assert os.listdir(locked) == []
+    finally:
+        os.chmod(locked, 0o700)
+
+
+def test_export_failing_midway_leaves_no_files(exported, tmp_path, monkeypatch):
+    _, baked = exported
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    export = sys.modules[standalone.MODULE + ".addon.export"]
+
+    def broken(*args, **kw):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(export.gltf_lightmap, "write_glb", broken)
+    target = tmp_path / "half"
+    with pytest.raises(OSError, match="disk full"):
+        export.export_lightmaps(bpy.context, str(target))
+    assert os.listdir(target) == []
+
+
+def test_glb_reimports_with_both_uv_maps(exported):
+    folder, baked = exported
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(folder / "scene.glb"))
+    floor = next(ob for ob in bpy.context.scene.objects if ob.type == "MESH" and ob.name.startswith("floor"))
+    assert len(floor.data.uv_layers) == 2  # the user's map and the lightmap (glTF keeps no names)
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    orig = bpy.data.objects["floor"].data
+    ref_user, ref_lm = uv_of(orig, orig.uv_layers[0].name), uv_of(orig, "Lightmap")
+    bpy.ops.wm.read_homefile(use_empty=True)
+    bpy.ops.import_scene.gltf(filepath=str(folder / "scene.glb"))
+    floor = next(ob for ob in bpy.context.scene.objects if ob.type == "MESH" and ob.name.startswith("floor"))
+    got = [uv_of(floor.data, l.name) for l in floor.data.uv_layers]
+    # the importer may reorder and weld loops: compare the sets of UV pairs
+    for ref, back in zip((ref_user, ref_lm), got):
+        a = np.unique(np.round(ref, 4), axis=0)
+        b = np.unique(np.round(back, 4), axis=0)
+        assert a.shape == b.shape and np.allclose(a, b, atol=2e-4)
+
+
+def _srgb_to_linear(c):
+    c = c / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+@pytest.mark.skipif(LTS, reason="one browser run is enough")
+def test_three_js_shows_the_floor_as_our_bake_says(exported_cornell, tmp_path):
+    """The exported .glb in three.js (GLTFLoader + a MOZ_lightmap plugin of ours, lightmap on
+    UV set 1, three's own meaning of a lightmap: irradiance) in headless Chromium: the floor's
+    mean colour on screen is within 10 % of what our bake gives at the same floor points."""
+    from render_glb import render
+    folder, baked = exported_cornell
+    shot, ids = tmp_path / "shot.png", tmp_path / "ids.png"
+    info = render(str(folder / "scene.glb"), str(shot), 640, 480, query={"mode": "original", "pi": "0"})
+    assert info["camera"] == "gltf" and info["lightmaps"], info
+    info_uv = render(str(folder / "scene.glb"), str(ids), 640, 480, query={"mode": "uv1"})
+    number = 1 + info_uv["meshes"].index("floor")
+    px = imagefiles.read_png(str(shot))[..., :3].astype(np.float64)
+    uvpx = imagefiles.read_png(str(ids)).astype(np.float64)
+    floor = uvpx[..., 2] == number
+    assert floor.sum() > 5000
+    screen = _srgb_to_linear(px[floor]).mean(0)
+    # what our bake says at those points: the floor's albedo x the lightmap there
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    image = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]
+    h, w = image.shape[:2]
+    u = uvpx[floor, 0] / 255.0
+    v = 1.0 - uvpx[floor, 1] / 255.0  # glTF stores v flipped
+    light = image[np.clip((v * h).astype(int), 0, h - 1), np.clip((u * w).astype(int), 0, w - 1)]
+    mat = bpy.data.objects["floor"].material_slots[0].material
+    bsdf = next(n for n in mat.node_tree.nodes if n.type == "BSDF_PRINCIPLED")
+    albedo = np.array(bsdf.inputs["Base Color"].default_value[:3])
+    ours = (light * albedo).mean(0)
+    assert ours.min() > 0.02
+    np.testing.assert_allclose(screen, ours, rtol=0.10)
