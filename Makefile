@@ -3,7 +3,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 LTS := .venv42
 
-.PHONY: demo test bench bench-quick build venv samples clean
+.PHONY: demo test bench bench-quick build venv samples clean web
 
 $(VENV)/.installed: requirements.txt
 	test -x $(VPY) || $(PY) -m venv $(VENV)
@@ -26,10 +26,19 @@ $(LTS)/.installed: requirements-lts.txt
 	$(LTS)/bin/python -m pip install --quiet -r requirements-lts.txt
 	touch $@
 
-# the whole suite on Blender 5.0, then the extension and package tests on 4.2 LTS
-test: venv build $(LTS)/.installed
+# three.js for the web-client test (npm is a Debian package; .ci/run installs it and chromium)
+WEB := tests/web/node_modules/.installed
+$(WEB): tests/web/package.json tests/web/package-lock.json
+	npm ci --prefix tests/web --no-audit --no-fund --loglevel=error
+	touch $@
+
+web: $(WEB)
+
+# the whole suite on Blender 5.0, then the extension, lightmap and package tests on 4.2 LTS
+test: venv build $(LTS)/.installed $(WEB)
 	$(VPY) -m pytest -q
-	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_package.py
+	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_lightmap_export.py \
+		tests/test_package.py
 
 bench: venv
 	$(VPY) -m bench.core_bench

@@ -19,7 +19,7 @@ from .rays import RayCaster, run_chunks
 from .sampling import Emitters, Sources, emit_records, near_points, power_heuristic, tangents
 from .sequences import ShiftedLattice
 from .solve import first_bounce, light_scales, spmv
-from .texels import Texels, dilate, smooth
+from .texels import Texels, dilate, neighbour_median, smooth
 from .topology import interior_backs
 
 STAGES = (("texels", 5), ("lightmap gather", 60), ("lightmap direct", 35))
@@ -29,6 +29,8 @@ SHARE = 0.15
 # ... but always with the next texel or two: beside a crease that distance is tiny, yet the
 # light changes slowly along it (steps, as across a thin wall, are kept by smooth())
 MIN_SHARE = 1.0
+# a texel's indirect light is capped at this multiple of its neighbours' median
+FIREFLY = 2.0
 # texels beside an emitter take this many times the light samples
 NEAR_FACTOR = 8
 
@@ -124,8 +126,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         local = np.searchsorted(groups, g)
         dh = dist[hit].astype(np.float64)
         # inside or under a solid (a floor under a wall or a box): most rays hit the inner
-        # side of a closed mesh within a texel or two
-        back = interior[th] & (facing[hit] > 0) & (dh < 2 * texel_size[g[hit]])
+        # side of a closed mesh, which no ray from outside it can reach
+        back = interior[th] & (facing[hit] > 0)
         inside = np.bincount(local[hit], weights=back, minlength=len(groups)) >= K / 2
         # harmonic mean distance to what the texel sees: how far its light can be shared
         inv_d = np.bincount(local[hit], weights=1 / np.maximum(dh, 1e-9), minlength=len(groups))
@@ -217,6 +219,14 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     if len(xw):
         I += first_bounce(cat(4, np.int64), cat(5, np.int64), xw, cat(7, np.int64), result._patch_albedo, scene,
                           emission, result.light_scale, m)
+    # indirect light is smooth at the scale of a texel (it integrates a whole hemisphere):
+    # a texel far brighter than all its neighbours caught a rare ray into a tiny, very
+    # bright spot (the ceiling in the hair's gap above the Cornell lamp), which a few rays
+    # cannot estimate; it takes FIREFLY x its neighbours' median instead
+    lum = I.mean(1)
+    med = neighbour_median(tex.image(lum), tex.image(ok), tex.touched_chart).reshape(-1)[tex.pixel]
+    hot = ok & np.isfinite(med) & (lum > FIREFLY * med)
+    I[hot] *= (FIREFLY * med[hot] / lum[hot])[:, None]
     # the gathered indirect light is noisy texel to texel but smooth over the distance to
     # what the texel sees: share it over a fraction of that distance, within the chart
     reach = K / np.maximum(inv_d, 1e-300) / texel_size  # harmonic mean distance, in texels
@@ -229,13 +239,18 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     out = Lightmap()
     valid = np.zeros((height, width), bool)
     valid.reshape(-1)[tex.pixel[idx]] = True
-    passes = int(padding) + 2
-    irr = np.zeros((height * width, 3))
-    irr[tex.pixel[idx]] = H
-    rad = np.zeros((height * width, 3))
-    rad[tex.pixel[idx]] = L
-    out.irradiance = dilate(irr.reshape(height, width, 3), valid, passes)[0].astype(np.float32)
-    out.radiance = dilate(rad.reshape(height, width, 3), valid, passes)[0].astype(np.float32)
+    in_chart = tex.touched_chart >= 0
+
+    def filled(values):
+        img = np.zeros((height * width, 3))
+        img[tex.pixel[idx]] = values
+        # texels inside or under solids first, from their own chart, however deep; then
+        # the padding around the charts, a few rings out
+        img, ok_ = dilate(img.reshape(height, width, 3), valid, max(width, height), region=in_chart)
+        return dilate(img, ok_, int(padding) + 2)[0].astype(np.float32)
+
+    out.irradiance = filled(H)
+    out.radiance = filled(L)
     out.valid = valid
     out.direct = tex.image(D.astype(np.float32))  # parts of irradiance, before any filling
     out.indirect = I_img.astype(np.float32)
@@ -243,6 +258,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     out.texels = tex
     out.points, out.normals = x, n  # each sampled texel's point on the surface
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(inside.sum()), rays=int(rays),
+                     fireflies=int(hot.sum()),
                      light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0)
     tracker.update("lightmap direct", 1.0, force=True)
     return out

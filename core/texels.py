@@ -141,14 +141,16 @@ class Texels:
         return out.reshape((self.H, self.W) + values.shape[1:])
 
 
-def dilate(image, valid, passes):
+def dilate(image, valid, passes, region=None):
     """Fill invalid texels from their valid neighbours, one ring per pass, so bilinear
-    filtering at chart borders and mip levels read light, not black."""
+    filtering at chart borders and mip levels read light, not black. With a region (H, W)
+    only texels in it are filled, for as many passes as that takes (up to `passes`)."""
     img = image.copy()
     ok = valid.copy()
     H, W = ok.shape
     for _ in range(int(passes)):
-        if ok.all():
+        todo = ~ok if region is None else region & ~ok
+        if not todo.any():
             break
         acc = np.zeros_like(img)
         cnt = np.zeros((H, W))
@@ -161,7 +163,9 @@ def dilate(image, valid, passes):
                 m = ok[src]
                 acc[dst] += img[src] * m[..., None]
                 cnt[dst] += m
-        grow = ~ok & (cnt > 0)
+        grow = todo & (cnt > 0)
+        if not grow.any():
+            break
         img[grow] = acc[grow] / cnt[grow][:, None]
         ok |= grow
     return img, ok
@@ -192,3 +196,25 @@ def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5):
             acc[dst] += w[..., None] * image[src]
             tot[dst] += w
     return acc / np.maximum(tot, 1e-300)[..., None]
+
+
+def neighbour_median(values, valid, chart, radius=2):
+    """Median of each texel's valid neighbours in its own chart (itself left out), within
+    `radius` texels; NaN where it has none. values (H, W)."""
+    H, W = valid.shape
+    stack = []
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            if dx == 0 and dy == 0:
+                continue
+            src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
+            dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
+            layer = np.full((H, W), np.nan)
+            ok = valid[src] & valid[dst] & (chart[src] == chart[dst])
+            layer[dst] = np.where(ok, values[src], np.nan)
+            stack.append(layer)
+    with np.errstate(all="ignore"):
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.nanmedian(np.stack(stack), axis=0)

@@ -174,48 +174,58 @@ def test_no_light_leaks_through_a_thin_wall():
     assert not valid[under].any()
 
 
-def test_seams_agree_on_both_sides(cornell):
+def bilinear(image, uv):
+    """Sample an (H, W, 3) image, row 0 at the bottom, at uv (n, 2) as a GPU does (texel
+    centres at (i + 0.5) / W, clamped at the border)."""
+    H, W = image.shape[:2]
+    x, y = uv[:, 0] * W - 0.5, uv[:, 1] * H - 0.5
+    x0, y0 = np.floor(x).astype(int), np.floor(y).astype(int)
+    fx, fy = (x - x0)[:, None], (y - y0)[:, None]
+    out = 0.0
+    for dx, dy, w in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+        out = out + w * image[np.clip(y0 + dy, 0, H - 1), np.clip(x0 + dx, 0, W - 1)]
+    return out
+
+
+def test_seams_agree_on_both_sides():
     """Cut every Cornell wall into two charts along its diagonal (each triangle its own
-    chart): texels on the two sides of each cut see the same light within 2 %."""
-    scene, r = cornell
+    chart). Along each cut, the lightmap read as an engine reads it (bilinear) on one side and
+    on the other differs by at most 2 % on average."""
+    v, t, a, e, _, _ = cornell_box()
+    scene = core.Scene(v, t, a, e)
+    r = core.bake(scene, "medium", seed=1)
     walls = np.array([0, 1, 8, 9, 10, 11, 12, 13, 14, 15])  # floor, ceiling, back, left, right
-    v, tt = scene.vertices, scene.triangles[walls]
-    meshes = [(v[tt[k]], np.array([[0, 1, 2]])) for k in range(len(walls))]
-    u = core.unwrap(meshes, resolution=512, padding=2)
+    tt = scene.triangles[walls]
+    u = core.unwrap([(v[tt[k]], np.array([[0, 1, 2]])) for k in range(len(walls))], resolution=512, padding=2)
     uv = np.concatenate(u.uv)
-    chart = np.arange(len(walls))
-    lm = bake_lightmap(r, walls, uv, chart, 512, 512)
-    tex = lm.texels
-    ok = lm.valid.reshape(-1)[tex.pixel]
-    h = lm.irradiance.reshape(-1, 3)[tex.pixel].mean(1)
+    lm = bake_lightmap(r, walls, uv, np.arange(len(walls)), 512, 512)
+    lamp = v[t[e.max(1) > 0]].reshape(-1, 3)
+    lamp_centre, lamp_half = 0.5 * (lamp.max(0) + lamp.min(0)), 0.5 * (lamp.max(0) - lamp.min(0)) + 1e-9
     diffs = []
-    for a in range(0, len(walls), 2):
-        ta, tb = walls[a], walls[a + 1]
-        shared = np.intersect1d(scene.triangles[ta], scene.triangles[tb])
-        if len(shared) != 2:
-            continue
-        p0, p1 = scene.vertices[shared]
-        axis = (p1 - p0) / np.linalg.norm(p1 - p0)
-        texel = 1.0 / u.texels_per_metre
-
-        def near_seam(k):
-            sel = np.flatnonzero(ok & (tex.tri == k))
-            rel = lm.points[sel] - p0
-            along = rel @ axis
-            dist = np.linalg.norm(rel - along[:, None] * axis, axis=1)
-            keep = (dist < 1.5 * texel) & (along > 0.1) & (along < np.linalg.norm(p1 - p0) - 0.1)
-            return sel[keep], along[keep]
-
-        sa, la = near_seam(a)
-        sb, lb = near_seam(a + 1)
-        if len(sa) < 20 or len(sb) < 20:
-            continue
-        order = np.argsort(lb)
-        j = order[np.clip(np.searchsorted(lb[order], la), 0, len(order) - 1)]
-        va, vb = h[sa], h[sb[j]]
-        diffs.append(np.abs(va - vb) / (0.5 * (va + vb)))
-    assert len(diffs) >= 4
-    assert np.mean(np.concatenate(diffs)) <= 0.02
+    for k in range(0, len(walls), 2):
+        shared = np.intersect1d(tt[k], tt[k + 1])
+        assert len(shared) == 2
+        p0, p1 = v[shared]
+        s = np.linspace(0.02, 0.98, 400)[:, None]
+        points = p0 + s * (p1 - p0)
+        side = []
+        for j in (k, k + 1):
+            corners = v[tt[j]]
+            # barycentric coordinates of the cut's points in triangle j, then its UVs there
+            m = np.stack([corners[1] - corners[0], corners[2] - corners[0]], 1)
+            bc = np.linalg.lstsq(m, (points - corners[0]).T, rcond=None)[0].T
+            puv = uv[j, 0] + bc[:, :1] * (uv[j, 1] - uv[j, 0]) + bc[:, 1:] * (uv[j, 2] - uv[j, 0])
+            side.append(bilinear(lm.irradiance, puv).mean(1))
+        lit = np.minimum(*side) > 0.05 * np.mean(side)
+        # the ceiling's cut runs under the lamp, whose rim is a 100-fold step in the light
+        # itself (the lamp hangs a hair below the ceiling): not a seam, left out
+        flat = lamp_half > 1e-6  # the lamp's own plane
+        lit &= np.max(np.abs(points - lamp_centre)[:, flat] / lamp_half[flat] - 1, axis=1) > 0.2
+        diffs.append(np.abs(side[0] - side[1])[lit] / (0.5 * (side[0] + side[1]))[lit])
+    d = np.concatenate(diffs)
+    assert len(d) > 1500
+    assert d.mean() <= 0.02, (d.mean(), [x.mean() for x in diffs])
+    print(f"seam difference: mean {d.mean():.4f}, per wall", [round(float(x.mean()), 4) for x in diffs])
 
 
 def test_texels_under_a_solid_are_marked_and_filled():
@@ -290,7 +300,8 @@ def test_image_files_hold_the_values(tmp_path):
     assert dims == b"-Y 37 +X 53"
     e = np.frombuffer(px, np.uint8).reshape(37, 53, 4)[::-1].astype(np.float64)
     back = np.where(e[..., 3:] > 0, (e[..., :3] + 0.5) * 2.0 ** (e[..., 3:] - 136), 0)
-    np.testing.assert_allclose(back, rgb, rtol=0.01, atol=1e-6)
+    # RGBE shares one exponent per pixel: each channel is exact to 1/256 of the brightest
+    assert np.all(np.abs(back - rgb) <= rgb.max(-1, keepdims=True) / 128 + 1e-6)
     px8, scale = imagefiles.rgbm(rgb)
     imagefiles.write_png(tmp_path / "a.png", px8)
     np.testing.assert_array_equal(imagefiles.read_png(tmp_path / "a.png"), px8)
