@@ -43,10 +43,12 @@ test: venv build $(LTS)/.installed $(WEB)
 bench: venv
 	$(VPY) -m bench.core_bench
 	$(VPY) -m bench.addon_bench
+	$(VPY) -m bench.lightmap_bench
 
 bench-quick: venv
 	$(VPY) -m bench.core_bench --quick
 	$(VPY) -m bench.addon_bench
+	$(VPY) -m bench.lightmap_bench --quick
 
 build: venv
 	$(VPY) bench/build_extension.py

@@ -8,7 +8,6 @@ in the same run, on the same scene, so they hold across machines.
 """
 import argparse
 import concurrent.futures as cf
-import json
 import os
 import platform
 import sys
@@ -21,6 +20,7 @@ sys.path.insert(0, ROOT)
 
 import core  # noqa: E402
 from core.rays import RayCaster  # noqa: E402
+from bench.save import save_json  # noqa: E402
 from sample_blends.scenes import cornell_box  # noqa: E402
 
 
@@ -83,12 +83,7 @@ def main():
               f"{row['solve_seconds']:.2f} | {row['iterations']} | {row['rays_per_second'] / 1e6:.2f} | "
               f"{row['peak_bytes'] / 2**20:.0f} |", flush=True)
     out["scaling"] = rows
-    os.makedirs(os.path.join(ROOT, "bench", "results"), exist_ok=True)
-    path = os.path.join(ROOT, "bench", "results", "core.json")
-    with open(path + ".tmp", "w") as f:
-        json.dump(out, f, indent=1)
-    os.replace(path + ".tmp", path)
-    print(f"\nwrote {os.path.relpath(path, ROOT)}")
+    print(f"\nwrote {save_json('core', out)}")
 
 
 if __name__ == "__main__":

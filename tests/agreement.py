@@ -63,6 +63,12 @@ def lightmap_agreement(quality="medium"):
     px = np.empty(size * size * 4, np.float32)
     image.pixels.foreach_get(px)
     ours = px.reshape(size, size, 4)[..., :3].astype(np.float64)
+    return dict(lightmap_rms(ref, ours), ours=ours)
+
+
+def lightmap_rms(ref, ours):
+    """RMS relative error of a lightmap ours (H, W, 3) against the lightmap reference (an
+    npz with image_a, image_b), the reference's own noise taken out (see lightmap_agreement)."""
     a, b = ref["image_a"].astype(np.float64), ref["image_b"].astype(np.float64)
     cyc = 0.5 * (a[..., :3] + b[..., :3])
     written = (a[..., 3] > 0) & (b[..., 3] > 0)
@@ -71,5 +77,4 @@ def lightmap_agreement(quality="medium"):
     err2 = ((ours[lit] - cyc[lit]) / r) ** 2
     noise2 = ((a[lit, :3] - b[lit, :3]) / (2 * r)) ** 2
     return dict(rms=float(np.sqrt(max(err2.mean() - noise2.mean(), 0.0))), raw_rms=float(np.sqrt(err2.mean())),
-                reference_noise=float(np.sqrt(noise2.mean())), texels=int(lit.sum()), ours=ours, reference=cyc,
-                compared=lit)
+                reference_noise=float(np.sqrt(noise2.mean())), texels=int(lit.sum()), reference=cyc, compared=lit)

@@ -307,3 +307,28 @@ def test_image_files_hold_the_values(tmp_path):
     np.testing.assert_array_equal(imagefiles.read_png(tmp_path / "a.png"), px8)
     np.testing.assert_allclose(imagefiles.from_rgbm(px8, scale), rgb, rtol=0.05, atol=0.01)
     assert not list(tmp_path.glob("*.tmp*"))
+
+
+def test_unwrapping_leaves_the_caller_free():
+    """xatlas holds the GIL for its whole run: unwrap_isolated keeps it in a child process,
+    so the caller's other threads (Blender's UI) never wait more than half a second."""
+    import threading
+    import time
+    n = 160
+    x, y = np.meshgrid(np.linspace(0, 10, n), np.linspace(0, 10, n))
+    v = np.stack([x, y, np.sin(3 * x) * np.cos(2 * y)], -1).reshape(-1, 3)
+    i = np.arange(n * n).reshape(n, n)
+    a, b, c, d = i[:-1, :-1].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel(), i[:-1, 1:].ravel()
+    t = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    done = []
+    worker = threading.Thread(target=lambda: done.append(core.unwrap_isolated([(v, t)], texels_per_metre=30)))
+    worker.start()
+    gaps, last = [], time.perf_counter()
+    while worker.is_alive():
+        time.sleep(0.01)
+        now = time.perf_counter()
+        gaps.append(now - last)
+        last = now
+    assert done and done[0].uv[0].shape == (len(t), 3, 2)
+    assert len(gaps) > 50  # the unwrap took a while ...
+    assert max(gaps) < 0.5  # ... and this thread kept running

@@ -3,8 +3,6 @@
 (three.js in headless Chromium), and agreement with a Cycles bake of the same atlas."""
 import json
 import os
-import shutil
-import subprocess
 import sys
 
 import numpy as np
@@ -242,17 +240,11 @@ def test_exported_images_read_back_in_blender(exported):
 
 def test_export_into_an_unwritable_folder_writes_nothing(exported, tmp_path, capsys):
     _, baked = exported
-    locked = tmp_path / "locked"
-    locked.mkdir()
-    os.chmod(locked, 0o500)
-    try:
-        if os.access(locked, os.W_OK):
-            pytest.skip("running as a user who can write anywhere (root)")
-        assert cli.command(["export", baked, "--dir", str(locked)]) == 1
-        assert "cannot write" in capsys.readouterr().err
-        assert os.listdir(locked) == []
-    finally:
-        os.chmod(locked, 0o700)
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    assert cli.command(["export", baked, "--dir", str(blocker / "out")]) == 1
+    assert "cannot make the export folder" in capsys.readouterr().err
+    assert sorted(os.listdir(tmp_path)) == ["a_file"]
 
 
 def test_export_failing_midway_leaves_no_files(exported, tmp_path, monkeypatch):
