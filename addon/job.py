@@ -143,7 +143,7 @@ class BakeJob:
                         texels_per_metre=atlas.texels_per_metre, padding=self.lightmap_opts["padding"],
                         reused_uv=atlas.reused, objects=[self.data.targets[k].object_name for k in atlas.targets],
                         valid_texels=lm.stats["valid_texels"])
-            written += write_atlas(atlas, self.data.targets, pixels, info)
+            written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid)
         return written
 
     def summary(self):

@@ -34,8 +34,10 @@ def write_uv(mesh, loop_uv):
     mesh.update()
 
 
-def write_image(name, rgb, info):
-    """A linear float image holding rgb (H, W, 3), packed into the .blend."""
+def write_image(name, rgb, info, valid=None):
+    """A linear float image holding rgb (H, W, 3), packed into the .blend; alpha is 1 on the
+    texels sampled on the surface and 0 on those filled from their neighbours (padding,
+    texels inside solids), so a viewer can tell them apart."""
     h, w = rgb.shape[:2]
     image = bpy.data.images.get(name)
     if image is not None and image.get(MARK) and tuple(image.size) == (w, h) and image.is_float:
@@ -48,6 +50,8 @@ def write_image(name, rgb, info):
     image.colorspace_settings.name = "Linear Rec.709"
     rgba = np.ones((h, w, 4), np.float32)
     rgba[..., :3] = rgb
+    if valid is not None:
+        rgba[..., 3] = valid
     image.pixels.foreach_set(rgba.reshape(-1))
     image.file_format = "OPEN_EXR"
     image.pack()
@@ -193,7 +197,7 @@ def clear_lightmaps(objects):
     return counts
 
 
-def write_atlas(atlas, targets, pixels, info):
+def write_atlas(atlas, targets, pixels, info, valid=None):
     """UV maps, the image and the hooks of one baked atlas; returns the objects written."""
     written = []
     live = []
@@ -205,7 +209,7 @@ def write_atlas(atlas, targets, pixels, info):
         live.append((k, ob))
     if not live:
         return written
-    image = write_image(atlas.image_name, pixels, info)
+    image = write_image(atlas.image_name, pixels, info, valid)
     for k, ob in live:
         if not atlas.reused:
             write_uv(ob.data, atlas.loop_uv[k])

@@ -5,8 +5,8 @@ are as sharp as the texel density allows; its indirect light is a final gather: 
 from the texel that pick up the light the solved patches send back. Because every ray
 starts at the texel's own point, light cannot leak through a wall thinner than a patch, and
 texels on both sides of a UV seam sample the same surface the same way.
-Like the bake, the rays only make geometry records; colours and intensities come in when
-they are evaluated against a solution.
+A lightmap belongs to one solution: each chunk of gather rays is evaluated against it as soon
+as it is traced, so the records never pile up.
 """
 import time
 
@@ -32,13 +32,14 @@ MIN_SHARE = 1.0
 # a texel's indirect light is capped at this multiple of its neighbours' median
 FIREFLY = 2.0
 # texels beside an emitter take this many times the light samples
-NEAR_FACTOR = 8
+NEAR_FACTOR = 4
 
 
 class Lightmap:
     """irradiance (H, W, 3) E/pi and radiance (H, W, 3) outgoing, float32, linear, row 0 at
     the bottom; valid (H, W) texels sampled on the surface (the rest are filled from their
-    neighbours); direct, indirect (H, W, 3) the two parts of the irradiance; texels
+    neighbours); direct, indirect (H, W, 3) the two parts of the irradiance (indirect_raw:
+    before the firefly cap and the sharing with neighbours); texels
     (core.texels.Texels) with points, normals (n, 3) where each was sampled; stats."""
 
 
@@ -109,17 +110,27 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     # direct light takes many more samples (as corners do)
     near_all = near_points(scene, x, np.full(m, patches.patch_size), n, emitters)
     m_of = np.where(near_all, NEAR_FACTOR * M, M).astype(np.float64)
+    # what each solved patch side sends back into a gather ray: its reflected light, less its
+    # mean direct light where a hit takes its own point's instead (and unsampled emission)
+    emission = result.emission
+    R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(patches.tri, 2)]
+    rho_side = R_side / np.maximum(result.patch_irradiance.reshape(-1, 3), 1e-300)
+    sent = (R_side - rho_side * result._side_direct * tr.uneven[:, None]
+            + result._side_unsampled_emission).astype(np.float32)
+
+    tan_t, tan_b = tangents(n)
 
     def gather(groups):
         g = np.repeat(groups, K)
-        u = gseq(g, np.tile(np.arange(K), len(groups)))
-        nn = n[g]
-        t, b = tangents(nn)
+        # rays laid out (texel, ray): per-texel data is broadcast, not gathered ray by ray
+        u = gseq.block(groups, 0, K).reshape(len(g), -1)
         r = np.sqrt(u[:, 0])
-        phi = 2 * np.pi * u[:, 1]
+        phi = np.float32(2 * np.pi) * u[:, 1]
         cz = np.sqrt(1 - u[:, 0])
-        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * nn
-        o = x[g] + eps * nn
+        d = ((r * np.cos(phi)).reshape(-1, K, 1) * tan_t[groups, None]
+             + (r * np.sin(phi)).reshape(-1, K, 1) * tan_b[groups, None]
+             + cz.reshape(-1, K, 1) * n[groups, None]).reshape(-1, 3)
+        o = np.repeat(x[groups] + eps * n[groups], K, axis=0)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
@@ -162,19 +173,23 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
                 pl = emitters.area_pdf[t2] * dh[on] ** 2 / np.maximum(cos_e, 1e-12)
                 pb = cz[hit[on]] / np.pi
                 e_rec = emit_records(g[hit[on]], t2, power_heuristic(K * pb, m_of[g[hit[on]]] * pl) / K, m)
-        return (uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, len(g) + extra,
-                inside, inv_d, e_rec)
+        # evaluated here, chunk by chunk, so no record outlives its chunk
+        rows = np.searchsorted(groups, uk // S)
+        cols = uk % S
+        I_chunk = np.stack([np.bincount(rows, weights=cnt * sent[cols, c], minlength=len(groups))
+                            for c in range(3)], 1) / K
+        if len(w_x):
+            I_chunk += first_bounce(np.searchsorted(groups, rows_x), src_x, w_x / K, pat_x, result._patch_albedo,
+                                    scene, emission, result.light_scale, len(groups))
+        return I_chunk, sky / K, len(g) + extra, inside, inv_d, e_rec
 
     chunks = chunks_of(np.arange(m), K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "lightmap gather")
-    rays = sum(r[8] for r in res)
+    rays = sum(r[2] for r in res)
 
-    def cat(k, dtype):
-        return np.concatenate([r[k] for r in res]) if res else np.zeros(0, dtype)
-
-    sky, inside, inv_d = np.zeros(m), np.zeros(m, bool), np.zeros(m)
+    I, sky, inside, inv_d = np.zeros((m, 3)), np.zeros(m), np.zeros(m, bool), np.zeros(m)
     for groups, r in zip(chunks, res):
-        sky[groups], inside[groups], inv_d[groups] = r[3], r[9], r[10]
+        I[groups], sky[groups], inside[groups], inv_d[groups] = r[0], r[1], r[3], r[4]
     ok = scene.valid[st] & ~inside
     idx = np.flatnonzero(ok)
     xs, ns = x[idx], n[idx]
@@ -201,24 +216,15 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         light[:, near] = light_n[:, near]
         keep = ~np.isin(er, near)
         er, et, ew = np.concatenate([er[keep], nr]), np.concatenate([et[keep], nt]), np.concatenate([ew[keep], nw])
-    # evaluate against the solution: direct light + what the hit sides send back
-    emission = result.emission
+    # direct light: light objects and the emitters' area samples, and the gather's emitter hits
     D = np.zeros((m, 3))
     D[idx] = light.T @ light_scales(scene, result.light_scale)
     D[idx] += spmv(er, et, ew, emission, len(idx))
-    erecs = [r[11] for r in res if r[11] is not None]
+    erecs = [r[5] for r in res if r[5] is not None]
     if erecs:
         D += spmv(np.concatenate([e[0] for e in erecs]), np.concatenate([e[1] for e in erecs]),
                   np.concatenate([e[2] for e in erecs]), emission, m)
-    R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(patches.tri, 2)]
-    rho_side = R_side / np.maximum(result.patch_irradiance.reshape(-1, 3), 1e-300)
-    sent = R_side - rho_side * result._side_direct * tr.uneven[:, None] + result._side_unsampled_emission
-    I = spmv(cat(0, np.int64), cat(1, np.int64), cat(2, float), sent, m)
     I += sky[:, None] * scene.sky[None, :]
-    xw = cat(6, float)
-    if len(xw):
-        I += first_bounce(cat(4, np.int64), cat(5, np.int64), xw, cat(7, np.int64), result._patch_albedo, scene,
-                          emission, result.light_scale, m)
     # indirect light is smooth at the scale of a texel (it integrates a whole hemisphere):
     # a texel far brighter than all its neighbours caught a rare ray into a tiny, very
     # bright spot (the ceiling in the hair's gap above the Cornell lamp), which a few rays
@@ -235,7 +241,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     H = D + I_img.reshape(-1, 3)[tex.pixel]
     H = H[idx]
     albedo = _albedo_at(scene, st[idx], tex.u[idx], tex.v[idx])
-    L = emission[st[idx]] + albedo * H
+    outgoing = emission[st[idx]] + albedo * H
     out = Lightmap()
     valid = np.zeros((height, width), bool)
     valid.reshape(-1)[tex.pixel[idx]] = True
@@ -250,7 +256,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         return dilate(img, ok_, int(padding) + 2)[0].astype(np.float32)
 
     out.irradiance = filled(H)
-    out.radiance = filled(L)
+    out.radiance = filled(outgoing)
     out.valid = valid
     out.direct = tex.image(D.astype(np.float32))  # parts of irradiance, before any filling
     out.indirect = I_img.astype(np.float32)

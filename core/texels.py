@@ -90,7 +90,12 @@ class Texels:
         for a, b in _chunks(uv, W, H):
             tri, x, y = _pairs(uv, W, H, a, b)
             p = uv[tri]
-            keep = _overlaps(p, x, y)
+            # a texel whose centre is inside the triangle overlaps it: only the rest need the
+            # full separating-axis test
+            cu, cv = _barycentric(p, np.stack([x + 0.5, y + 0.5], 1))
+            keep = (cu >= 0) & (cv >= 0) & (cu + cv <= 1)
+            rest = np.flatnonzero(~keep)
+            keep[rest] = _overlaps(p[rest], x[rest], y[rest])
             tri, x, y, p = tri[keep], x[keep], y[keep], p[keep]
             if len(tri) == 0:
                 continue
@@ -177,10 +182,11 @@ def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5):
     Neighbours whose value differs by more than about `tolerance` (relative) weigh little,
     so a step, like the two sides of a thin wall, is not smeared across."""
     H, W = valid.shape
-    sig = np.where(valid, np.clip(sigma, 0.0, max_radius / 2.0), 0.0)
+    sig = np.where(valid, np.clip(sigma, 0.0, max_radius / 2.0), 0.0).astype(np.float32)
+    image = image.astype(np.float32)
     lum = image.mean(-1)
     acc = image * valid[..., None]
-    tot = valid.astype(np.float64)
+    tot = valid.astype(np.float32)
     for dy in range(-max_radius, max_radius + 1):
         for dx in range(-max_radius, max_radius + 1):
             d2 = dx * dx + dy * dy
@@ -190,12 +196,14 @@ def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5):
             dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
             s = np.minimum(sig[dst], sig[src])
             ok = valid[src] & valid[dst] & (chart[src] == chart[dst]) & (4 * s * s >= d2)
+            if not ok.any():
+                continue
             a, b = lum[dst], lum[src]
-            rel = np.abs(a - b) / (tolerance * 0.5 * (a + b) + 1e-30)
-            w = np.where(ok, np.exp(-d2 / (2 * np.maximum(s, 1e-6) ** 2) - rel * rel), 0.0)
+            rel = np.abs(a - b) / (np.float32(tolerance * 0.5) * (a + b) + np.float32(1e-30))
+            w = np.where(ok, np.exp(-d2 / (2 * np.maximum(s, 1e-6) ** 2) - rel * rel), np.float32(0))
             acc[dst] += w[..., None] * image[src]
             tot[dst] += w
-    return acc / np.maximum(tot, 1e-300)[..., None]
+    return (acc / np.maximum(tot, 1e-30)[..., None]).astype(np.float64)
 
 
 def neighbour_median(values, valid, chart, radius=2):

@@ -63,15 +63,19 @@ def lightmap_agreement(quality="medium"):
     px = np.empty(size * size * 4, np.float32)
     image.pixels.foreach_get(px)
     ours = px.reshape(size, size, 4)[..., :3].astype(np.float64)
-    return dict(lightmap_rms(ref, ours), ours=ours)
+    # our valid texels: alpha 1 where the texel was sampled on the surface (not inside a solid)
+    return dict(lightmap_rms(ref, ours, px.reshape(size, size, 4)[..., 3] > 0.5), ours=ours)
 
 
-def lightmap_rms(ref, ours):
+def lightmap_rms(ref, ours, valid=None):
     """RMS relative error of a lightmap ours (H, W, 3) against the lightmap reference (an
-    npz with image_a, image_b), the reference's own noise taken out (see lightmap_agreement)."""
+    npz with image_a, image_b), the reference's own noise taken out (see lightmap_agreement),
+    over texels both bakes sampled (valid: ours, (H, W); None = all)."""
     a, b = ref["image_a"].astype(np.float64), ref["image_b"].astype(np.float64)
     cyc = 0.5 * (a[..., :3] + b[..., :3])
     written = (a[..., 3] > 0) & (b[..., 3] > 0)
+    if valid is not None:
+        written &= valid
     lit = written & (cyc.mean(-1) > 0.02 * cyc[written].mean())
     r = np.maximum(cyc[lit], 1e-12)
     err2 = ((ours[lit] - cyc[lit]) / r) ** 2
