@@ -69,13 +69,12 @@ def main():
               f"{lm.stats['rays']:,} | {lm.stats['valid_texels']} |", flush=True)
     ref = np.load(os.path.join(ROOT, "tests", "data", "cornell_lightmap.npz"))
     ours = {}
-    for quality in ("draft", "medium"):
+    for quality in ("draft", "medium", "high"):
         t0 = time.perf_counter()
         res = lightmap_agreement(quality)
         ours[quality] = dict(seconds=time.perf_counter() - t0, rms=res["rms"])
-    print(f"\nsame atlas as the reference ({int(ref['size'])}^2): ours draft {ours['draft']['rms'] * 100:.2f} % "
-          f"in {ours['draft']['seconds']:.2f} s, medium {ours['medium']['rms'] * 100:.2f} % in "
-          f"{ours['medium']['seconds']:.2f} s")
+    print(f"\nsame atlas as the reference ({int(ref['size'])}^2): "
+          + ", ".join(f"{q} {o['rms'] * 100:.2f} % in {o['seconds']:.2f} s" for q, o in ours.items()))
     counts = [16, 64, 256] if args.quick else [16, 64, 256, 1024, 2048]
     rows = []
     print("\n| Cycles samples | s | RMS relative error |")
@@ -89,25 +88,24 @@ def main():
     print("\n| ours | RMS | our s | Cycles s to reach it | ratio |")
     print("|---|---:|---:|---:|---:|")
     for q, o in ours.items():
-        t_c = time_to_reach(rows, o["rms"])
-        o["cycles_seconds_to_match"] = t_c
-        ratio = o["seconds"] / t_c if t_c else None
-        o["ratio"] = ratio
-        tc = f"{t_c:.1f}" if t_c else f"> {rows[-1]['seconds']:.0f} (not reached)"
-        rt = f"{ratio:.3f}" if ratio else f"< {o['seconds'] / rows[-1]['seconds']:.3f}"
-        print(f"| {q} | {100 * o['rms']:.2f} % | {o['seconds']:.2f} | {tc} | {rt} |")
+        t_c, extrapolated = time_to_reach(rows, o["rms"])
+        o["cycles_seconds_to_match"], o["extrapolated"] = t_c, extrapolated
+        o["ratio"] = o["seconds"] / t_c
+        note = " (extrapolated as 1/sqrt(samples))" if extrapolated else ""
+        print(f"| {q} | {100 * o['rms']:.2f} % | {o['seconds']:.2f} | {t_c:.1f}{note} | {o['ratio']:.3f} |")
     print(f"\nwrote {save_json('lightmap', out)}")
 
 
 def time_to_reach(rows, target):
-    """Seconds Cycles needs for RMS error `target`, log-log interpolated; None if not reached."""
+    """(seconds Cycles needs for RMS error `target`, extrapolated?): log-log interpolated
+    between the counts that bracket it, else extrapolated from the nearest end as Monte Carlo
+    error falls, 1/sqrt(samples)."""
     for a, b in zip(rows, rows[1:]):
         if a["rms"] >= target >= b["rms"] and a["rms"] > 0 and b["rms"] > 0:
             f = np.log(a["rms"] / target) / np.log(a["rms"] / b["rms"])
-            return float(np.exp(np.log(a["seconds"]) + f * (np.log(b["seconds"]) - np.log(a["seconds"]))))
-    if rows and rows[0]["rms"] <= target:
-        return rows[0]["seconds"] * (rows[0]["rms"] / target) ** 2  # below the first count: 1/sqrt(n)
-    return None
+            return float(np.exp(np.log(a["seconds"]) + f * (np.log(b["seconds"]) - np.log(a["seconds"])))), False
+    end = rows[0] if target >= rows[0]["rms"] else rows[-1]
+    return end["seconds"] * (end["rms"] / target) ** 2, True
 
 
 if __name__ == "__main__":

@@ -33,6 +33,14 @@ MIN_SHARE = 1.0
 FIREFLY = 2.0
 # texels beside an emitter take this many times the light samples
 NEAR_FACTOR = 4
+# width (texels) of the square each texel's rays start from. Cycles' bake spreads a texel's
+# samples like this (a texel 30 % in a sun's shadow came out 17 % dark), and against its
+# Cornell lightmap 0.5 agrees best (RMS error 3.8 % at 0, 2.3 % at 0.5, 3.2 % at 0.6, 7.3 %
+# at 1, with 512 gather rays and 256 light samples a texel)
+JITTER = 0.5
+TRIES = 8  # an offset that leaves the texel's triangle is tried again this many times
+INSIDE_RAYS = 8  # rays from each texel's own point that tell whether it is inside a solid
+_GOLDEN = np.array([0.6180339887, 0.7548776662])  # steps between the tries
 
 
 class Lightmap:
@@ -55,6 +63,59 @@ def check_memory(n_texels, width, height, gather_rays, limit=None):
         raise MemoryEstimateError(
             f"this lightmap needs about {need / 2**30:.2f} GiB ({width} x {height} texels, {gather_rays} rays "
             f"each) but only {limit / 2**30:.2f} GiB is available: lower the resolution or texel density")
+
+
+class _Footprint:
+    """Points spread over the middle of each texel (JITTER wide), as Cycles bakes a texel:
+    the light over a footprint, not at one point, so a texel half under a box is half lit. An offset that leaves the texel's triangle is
+    tried again with others, so the points cover the part of the texel the triangle holds;
+    after a few tries the texel's own point is used."""
+
+    def __init__(self, p, uvp, u, v, x, eps):
+        self.p, self.u, self.v, self.x, self.eps = p, u, v, x, eps
+        e1, e2 = uvp[:, 1] - uvp[:, 0], uvp[:, 2] - uvp[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        det = np.where(np.abs(det) > 1e-12, det, 1e-12)
+        # (da, db) per texel step in (x, y): the inverse of [e1 e2]
+        self.inv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1),
+                             np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
+        # world step per texel step, and the texels whose whole square lies in their triangle
+        # (most of them), which need no test
+        edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], 2)  # (n, 3, 2)
+        self.jac = np.einsum("nij,njk->nik", edges, self.inv)
+        h = 0.5 * JITTER
+        safe = np.ones(len(u), bool)
+        for sx in (-h, h):
+            for sy in (-h, h):
+                dab = self.inv @ np.array([sx, sy])
+                a, b = u + dab[:, 0], v + dab[:, 1]
+                safe &= (a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4)
+        self.safe = safe
+
+    def points(self, k, r):
+        """World points for texels k (n,) from uniform numbers r (n, 2)."""
+        out = self.x[k].copy()
+        if not JITTER:
+            return out
+        easy = self.safe[k]
+        e = np.flatnonzero(easy)
+        out[e] += np.einsum("nij,nj->ni", self.jac[k[e]], (r[e] - 0.5) * JITTER)
+        rows = np.flatnonzero(~easy)
+        for attempt in range(TRIES):
+            if not len(rows):
+                break
+            off = ((r[rows] + attempt * _GOLDEN) % 1.0 - 0.5) * JITTER
+            dab = np.einsum("nij,nj->ni", self.inv[k[rows]], off)
+            a, b = self.u[k[rows]] + dab[:, 0], self.v[k[rows]] + dab[:, 1]
+            inside = (a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4)
+            hit = rows[inside]
+            p = self.p[k[hit]]
+            x = p[:, 0] + a[inside, None] * (p[:, 1] - p[:, 0]) + b[inside, None] * (p[:, 2] - p[:, 0])
+            towards = p.mean(1) - x
+            length = np.linalg.norm(towards, axis=1, keepdims=True)
+            out[hit] = x + towards / np.maximum(length, 1e-300) * np.minimum(8 * self.eps, 0.25 * length)
+            rows = rows[~inside]
+        return out
 
 
 def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_samples=None,
@@ -96,12 +157,13 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     e1, e2 = uvp[:, 1] - uvp[:, 0], uvp[:, 2] - uvp[:, 0]
     uv_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     texel_size = np.sqrt(scene.area[triangles] / np.maximum(uv_area, 1e-12))[tex.tri]
+    foot = _Footprint(p, uvp[tex.tri], tex.u, tex.v, x, eps)
     rng = np.random.default_rng(seed + 0x11A7)
     tracker.update("texels", 1.0, force=True)
     m = len(tex)
     emitters = Emitters(scene)
     sources = Sources(scene, emitters)
-    gseq = ShiftedLattice(m, 8, rng)
+    gseq = ShiftedLattice(m, 10, rng)
     S = 2 * patches.count
     normal = scene.normal
     L = len(scene.lights)
@@ -130,16 +192,19 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         d = ((r * np.cos(phi)).reshape(-1, K, 1) * tan_t[groups, None]
              + (r * np.sin(phi)).reshape(-1, K, 1) * tan_b[groups, None]
              + cz.reshape(-1, K, 1) * n[groups, None]).reshape(-1, 3)
-        o = np.repeat(x[groups] + eps * n[groups], K, axis=0)
+        o = foot.points(g, u[:, 8:10]) + eps * np.repeat(n[groups], K, axis=0)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
         local = np.searchsorted(groups, g)
         dh = dist[hit].astype(np.float64)
-        # inside or under a solid (a floor under a wall or a box): most rays hit the inner
-        # side of a closed mesh, which no ray from outside it can reach
-        back = interior[th] & (facing[hit] > 0)
-        inside = np.bincount(local[hit], weights=back, minlength=len(groups)) >= K / 2
+        # inside or under a solid (a floor under a wall or a box): most rays from the texel's
+        # own point hit the inner side of a closed mesh, which no ray from outside can reach
+        first = (np.arange(len(g)) % K) < INSIDE_RAYS
+        t_in, _, _, _, f_in = caster.intersect(np.repeat(x[groups] + eps * n[groups], K, axis=0)[first],
+                                               d[first], facing=True)
+        back = (t_in >= 0) & (f_in > 0) & interior[np.maximum(t_in, 0)]
+        inside = np.bincount(local[first], weights=back, minlength=len(groups)) >= min(K, INSIDE_RAYS) / 2
         # harmonic mean distance to what the texel sees: how far its light can be shared
         inv_d = np.bincount(local[hit], weights=1 / np.maximum(dh, 1e-9), minlength=len(groups))
         dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing[hit] > 0)
@@ -181,7 +246,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         if len(w_x):
             I_chunk += first_bounce(np.searchsorted(groups, rows_x), src_x, w_x / K, pat_x, result._patch_albedo,
                                     scene, emission, result.light_scale, len(groups))
-        return I_chunk, sky / K, len(g) + extra, inside, inv_d, e_rec
+        return I_chunk, sky / K, len(g) + extra + int(first.sum()), inside, inv_d, e_rec
 
     chunks = chunks_of(np.arange(m), K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "lightmap gather")
@@ -192,21 +257,22 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         I[groups], sky[groups], inside[groups], inv_d[groups] = r[0], r[1], r[3], r[4]
     ok = scene.valid[st] & ~inside
     idx = np.flatnonzero(ok)
-    xs, ns = x[idx], n[idx]
-    dseq = ShiftedLattice(len(idx), 5, rng)
+    ns = n[idx]
+    dseq = ShiftedLattice(len(idx), 7, rng)
 
-    def points(groups, mm):
-        return xs[groups] + eps * ns[groups], ns[groups], dseq(groups, mm)
+    def points(groups, mm, seq=dseq):
+        u = seq(groups, mm)
+        return foot.points(idx[groups], u[:, 5:7]) + eps * ns[groups], ns[groups], u[:, :5]
 
     light, (er, et, ew), nrays, _ = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
                                           np.full(len(idx), float(K)), False, settings, tracker, "lightmap direct")
     rays += nrays
     near = np.flatnonzero(near_all[idx])
     if len(near):
-        nseq = ShiftedLattice(len(idx), 5, rng)
+        nseq = ShiftedLattice(len(idx), 7, rng)
 
         def close_points(groups, mm):
-            return xs[groups] + eps * ns[groups], ns[groups], nseq(groups, mm)
+            return points(groups, mm, nseq)
 
         Mn = NEAR_FACTOR * M
         light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(idx), Mn, close_points,

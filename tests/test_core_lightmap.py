@@ -198,7 +198,10 @@ def test_seams_agree_on_both_sides():
     tt = scene.triangles[walls]
     u = core.unwrap([(v[tt[k]], np.array([[0, 1, 2]])) for k in range(len(walls))], resolution=512, padding=2)
     uv = np.concatenate(u.uv)
-    lm = bake_lightmap(r, walls, uv, np.arange(len(walls)), 512, 512)
+    # the "high" preset's samples a texel: the seam itself, not the texels' noise, is measured
+    high = core.BakeSettings.from_quality("high")
+    lm = bake_lightmap(r, walls, uv, np.arange(len(walls)), 512, 512, gather_rays=high.texel_rays,
+                       light_samples=high.texel_light_samples)
     lamp = v[t[e.max(1) > 0]].reshape(-1, 3)
     lamp_centre, lamp_half = 0.5 * (lamp.max(0) + lamp.min(0)), 0.5 * (lamp.max(0) - lamp.min(0)) + 1e-9
     diffs = []
