@@ -117,13 +117,11 @@ def make_uvs(scene, targets, atlas, opts, messages, cancel=None):
     for k, uv, chart in zip(atlas.targets, un.uv, un.chart):
         t = targets[k]
         loop_uv = np.zeros((t.n_loops, 2))
-        seen = np.zeros(t.n_loops, bool)
         flat_loops, flat_uv = t.loops.reshape(-1), uv.reshape(-1, 2)
         # a polygon's loop sits in several of its triangles: xatlas may put them in
         # different charts; the first triangle's UV wins
         first = np.unique(flat_loops, return_index=True)[1]
         loop_uv[flat_loops[first]] = flat_uv[first]
-        seen[flat_loops[first]] = True
         conflicts += int(np.count_nonzero(np.abs(loop_uv[flat_loops] - flat_uv).max(1) > 1e-6))
         atlas.loop_uv[k] = loop_uv
         atlas.corner_uv[k] = loop_uv[t.loops]
