@@ -217,12 +217,16 @@ def neighbour_median(values, valid, chart, radius=2):
                 continue
             src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
             dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
-            layer = np.full((H, W), np.nan)
+            layer = np.full((H, W), np.nan, np.float32)
             ok = valid[src] & valid[dst] & (chart[src] == chart[dst])
             layer[dst] = np.where(ok, values[src], np.nan)
-            stack.append(layer)
-    with np.errstate(all="ignore"):
-        import warnings
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            return np.nanmedian(np.stack(stack), axis=0)
+            stack.append(layer[valid])
+    # NaNs sort last: the median of each row's first `count` values
+    v = np.sort(np.stack(stack, 1), axis=1)
+    count = np.sum(~np.isnan(v), axis=1)
+    rows = np.arange(len(v))
+    lo, hi = np.maximum((count - 1) // 2, 0), np.maximum(count // 2, 0)
+    med = np.where(count > 0, 0.5 * (v[rows, lo] + v[rows, hi]), np.nan)
+    out = np.full((H, W), np.nan)
+    out[valid] = med
+    return out
