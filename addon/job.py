@@ -135,7 +135,7 @@ class BakeJob:
 
     def _write_lightmaps(self):
         from .lightmap_write import write_atlas
-        written = []
+        written, hooked = [], {}
         for atlas, lm in zip(self.atlases, self.lightmaps):
             pixels = lm.radiance if self.content == "COMBINED" else lm.irradiance
             info = dict(content=self.content, width=atlas.width, height=atlas.height,
@@ -143,7 +143,7 @@ class BakeJob:
                         texels_per_metre=atlas.texels_per_metre, padding=self.lightmap_opts["padding"],
                         reused_uv=atlas.reused, objects=[self.data.targets[k].object_name for k in atlas.targets],
                         valid_texels=lm.stats["valid_texels"])
-            written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid)
+            written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid, hooked, self.messages)
         return written
 
     def summary(self):

@@ -197,8 +197,10 @@ def clear_lightmaps(objects):
     return counts
 
 
-def write_atlas(atlas, targets, pixels, info, valid=None):
-    """UV maps, the image and the hooks of one baked atlas; returns the objects written."""
+def write_atlas(atlas, targets, pixels, info, valid=None, hooked=None, messages=None):
+    """UV maps, the image and the hooks of one baked atlas; returns the objects written.
+    hooked: {material: image} of this bake so far, to say when a material shared by objects
+    of different atlases can show only one of them."""
     written = []
     live = []
     for k in atlas.targets:
@@ -215,6 +217,13 @@ def write_atlas(atlas, targets, pixels, info, valid=None):
             write_uv(ob.data, atlas.loop_uv[k])
         ob[MARK] = image.name
         for slot in ob.material_slots:
-            hook_material(slot.material, image, info["content"])
+            m = slot.material
+            if hooked is not None and m is not None:
+                if hooked.get(m.name, image.name) != image.name and messages is not None:
+                    messages.append(("WARNING", f"material '{m.name}' is shared by objects in different lightmaps "
+                                                f"({hooked[m.name]}, {image.name}): its preview shows {image.name} "
+                                                "only; give each object its own material or use one atlas"))
+                hooked[m.name] = image.name
+            hook_material(m, image, info["content"])
         written.append(ob.name)
     return written

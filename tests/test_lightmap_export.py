@@ -101,7 +101,11 @@ def test_bake_makes_uvs_image_and_hooks_and_clear_takes_exactly_them_away():
 def test_one_image_per_object_and_the_settings_saved(tmp_path):
     scene = open_blend(CORNELL, resolution=64)
     scene.radiosity.atlas = "OBJECT"
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    job.run()
+    job.finish()
+    # the Cornell walls share the white material: said, since one preview can show one image
+    assert any("shared by objects in different lightmaps" in text for _, text in job.messages)
     for ob in meshes(scene):
         image = bpy.data.images[f"{ob.name}_lightmap"]
         assert tuple(image.size) == (64, 64)
