@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import core
-from ..core.texels import Texels
+from ..core.texels import Texels, uv_area
 from ..core.topology import components
 
 
@@ -49,9 +49,7 @@ def uv_charts(corner_uv, triangles):
 def check_uv(corner_uv, triangles, world_area, width, height):
     """Problems of existing UVs, as text (empty when fine): degenerate or overlapping."""
     problems = []
-    p = corner_uv * [width, height]
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    area = uv_area(corner_uv * [width, height])
     flat = int(np.count_nonzero((area < 1e-6) & (world_area > 0)))
     if flat:
         problems.append(f"{flat} face(s) with no UV area")
@@ -68,11 +66,7 @@ def _size_for(scene, targets, atlas, corner_uvs, opts):
     if opts["resolution"]:
         return int(opts["resolution"]), int(opts["resolution"])
     world = sum(scene.area[targets[k].first:targets[k].first + targets[k].count].sum() for k in atlas.targets)
-    uv = 0.0
-    for k in atlas.targets:
-        c = corner_uvs[k]
-        e1, e2 = c[:, 1] - c[:, 0], c[:, 2] - c[:, 0]
-        uv += 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    uv = sum(uv_area(corner_uvs[k]).sum() for k in atlas.targets)
     side = int(np.ceil(opts["texels_per_metre"] * np.sqrt(world / max(uv, 1e-12))))
     if side > core.atlas.MAX_RESOLUTION:
         raise ValueError(f"the reused Lightmap UVs need {side} x {side} texels at {opts['texels_per_metre']:g} "

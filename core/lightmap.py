@@ -19,7 +19,8 @@ from .rays import RayCaster, run_chunks
 from .sampling import Emitters, Sources, emit_records, near_points, power_heuristic, tangents
 from .sequences import ShiftedLattice
 from .solve import first_bounce, light_scales, spmv
-from .texels import Texels, dilate, neighbour_median, smooth
+from .textures import point_albedo
+from .texels import Texels, dilate, neighbour_median, smooth, uv_area
 from .topology import interior_backs
 
 STAGES = (("texels", 5), ("lightmap gather", 60), ("lightmap direct", 35))
@@ -154,9 +155,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     x += towards / np.maximum(length, 1e-300) * np.minimum(8 * eps, 0.25 * length)
     # a texel's world size: its triangle's area over its UV area in texels
     uvp = np.asarray(uv, np.float64) * [width, height]
-    e1, e2 = uvp[:, 1] - uvp[:, 0], uvp[:, 2] - uvp[:, 0]
-    uv_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
-    texel_size = np.sqrt(scene.area[triangles] / np.maximum(uv_area, 1e-12))[tex.tri]
+    texel_size = np.sqrt(scene.area[triangles] / np.maximum(uv_area(uvp), 1e-12))[tex.tri]
     foot = _Footprint(p, uvp[tex.tri], tex.u, tex.v, x, eps)
     rng = np.random.default_rng(seed + 0x11A7)
     tracker.update("texels", 1.0, force=True)
@@ -306,7 +305,9 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
                    tex.image(np.maximum(SHARE * reach, MIN_SHARE)))
     H = D + I_img.reshape(-1, 3)[tex.pixel]
     H = H[idx]
-    albedo = _albedo_at(scene, st[idx], tex.u[idx], tex.v[idx])
+    albedo = point_albedo(scene, st[idx], np.stack([tex.u[idx], tex.v[idx]], 1))
+    if albedo is None:
+        albedo = scene.albedo[st[idx]]
     outgoing = emission[st[idx]] + albedo * H
     out = Lightmap()
     valid = np.zeros((height, width), bool)
@@ -334,14 +335,3 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
                      light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0)
     tracker.update("lightmap direct", 1.0, force=True)
     return out
-
-
-def _albedo_at(scene, tri, u, v):
-    a = scene.albedo[tri].copy()
-    for texture in scene.textures:
-        local = np.full(len(scene.triangles), -1, np.int64)
-        local[texture.triangles] = np.arange(len(texture.triangles))
-        sel = np.flatnonzero(local[tri] >= 0)
-        if len(sel):
-            a[sel] = texture.at(local[tri[sel]], np.stack([u[sel], v[sel]], 1))
-    return a

@@ -50,6 +50,12 @@ def _overlaps(p, x, y, tol=1e-6):
     return ok
 
 
+def uv_area(uv):
+    """Area of each UV triangle (k, 3, 2), in the units of uv."""
+    e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    return 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+
+
 def _barycentric(p, q):
     """(u, v) of points q (n, 2) in triangles p (n, 3, 2): q = p0 + u (p1 - p0) + v (p2 - p0)."""
     e1, e2, d = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], q - p[:, 0]
