@@ -1,5 +1,5 @@
 """The Blender side: the only package that imports bpy (operators, panels, scene I/O)."""
-from . import operators, panels, properties
+from . import operators, panels, properties, render_engine
 
 _cli_handle = None
 
@@ -9,6 +9,7 @@ def register():
     properties.register()
     operators.register()
     panels.register()
+    render_engine.register()
     import bpy
     from . import cli
     _cli_handle = bpy.utils.register_cli_command("radiosity", cli.command)
@@ -20,6 +21,7 @@ def unregister():
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
+    render_engine.unregister()
     panels.unregister()
     operators.unregister()
     properties.unregister()

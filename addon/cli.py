@@ -6,6 +6,8 @@
               [--target attribute|lightmap] [--texel-density T | --resolution N]
               [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--json]
+    radiosity render scene.blend -o out.png|out.exr [--samples N] [--resolution WxH]
+              [--sharp-shadows] [--json]
 """
 import argparse
 import json
@@ -45,6 +47,13 @@ def _parser():
     e.add_argument("--png", choices=["rgbm", "srgb"], help="8-bit PNG encoding (default: the file's setting)")
     e.add_argument("--exposure", type=float, help="scale before the sRGB tone map")
     e.add_argument("--json", action="store_true", help="print the result as one JSON line")
+    r = sub.add_parser("render", help="render the scene's camera with the ray-traced Radiosity Preview")
+    r.add_argument("input", help="the .blend file to render (baked or not: a draft bake is made when it is not)")
+    r.add_argument("-o", "--output", required=True, help="image file; its extension picks the format")
+    r.add_argument("--samples", type=int, help="anti-aliasing samples per pixel")
+    r.add_argument("--resolution", help="WxH in pixels (default: the scene's resolution and percentage)")
+    r.add_argument("--sharp-shadows", action="store_true", help="sample the direct light per pixel")
+    r.add_argument("--json", action="store_true", help="print the result as one JSON line")
     return p
 
 
@@ -161,6 +170,8 @@ def command(argv):
         return bake_command(args)
     if args.command == "export":
         return export_command(args)
+    if args.command == "render":
+        return render_command(args)
     return 1
 
 
@@ -182,4 +193,68 @@ def export_command(args):
         print(json.dumps({"done": True, **report}), flush=True)
     else:
         print(f"wrote {len(report['files'])} files to {args.dir}", file=sys.stderr)
+    return 0
+
+
+FORMATS = {".png": "PNG", ".exr": "OPEN_EXR", ".hdr": "HDR", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF",
+           ".tiff": "TIFF"}
+
+
+def render_command(args):
+    from . import preview_scene, render_engine
+    ext = os.path.splitext(args.output)[1].lower()
+    if ext not in FORMATS:
+        return _fail(f"cannot tell the image format of {args.output}: end it in "
+                     + ", ".join(sorted(FORMATS)), args.json)
+    if not os.path.isfile(args.input):
+        return _fail(f"input file {args.input} does not exist", args.json)
+    problem = _check_output(args.output)
+    if problem:
+        return _fail(problem, args.json)
+    size = None
+    if args.resolution:
+        try:
+            size = tuple(int(x) for x in args.resolution.lower().split("x"))
+            assert len(size) == 2 and min(size) >= 1
+        except (ValueError, AssertionError):
+            return _fail(f"--resolution must look like 640x480, got {args.resolution}", args.json)
+    if args.samples is not None and not 1 <= args.samples <= 1024:
+        return _fail(f"--samples must be 1 to 1024, got {args.samples}", args.json)
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
+    except RuntimeError as exc:
+        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
+    scene = bpy.context.scene
+    r = scene.render
+    r.engine = render_engine.RadiosityPreviewEngine.bl_idname
+    if size:
+        r.resolution_x, r.resolution_y, r.resolution_percentage = size[0], size[1], 100
+    if args.samples:
+        scene.radiosity.preview_samples = args.samples
+    if args.sharp_shadows:
+        scene.radiosity.preview_sharp_shadows = True
+    try:  # what the engine would refuse, said here with an exit code
+        w, h = preview_scene.render_size(scene)
+        preview_scene.camera_of(scene, scene.camera, w, h)
+        preview_scene.border_region(scene, w, h)
+    except ValueError as exc:
+        return _fail(str(exc), args.json)
+    r.image_settings.file_format = FORMATS[ext]
+    if FORMATS[ext] in ("OPEN_EXR", "HDR"):
+        r.image_settings.color_depth = "32"
+    out = os.path.abspath(args.output)
+    tmp = f"{os.path.splitext(out)[0]}.tmp-{os.getpid()}{ext}"
+    r.filepath = tmp
+    r.use_file_extension = False
+    render_engine.LAST.clear()
+    bpy.ops.render.render(write_still=True)
+    if not os.path.isfile(tmp):
+        return _fail("the render failed: " + (render_engine.LAST.get("error") or "see the messages above"), args.json)
+    os.replace(tmp, out)
+    stats = dict(render_engine.LAST.get("stats", {}))
+    if args.json:
+        print(json.dumps({"done": True, "output": args.output, **stats}), flush=True)
+    else:
+        print(f"rendered {args.output}: {stats.get('rays', 0):,} rays in {stats.get('seconds', 0):.2f} s "
+              f"({stats.get('rays_per_second', 0) / 1e6:.2f} M rays/s)", file=sys.stderr)
     return 0

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
-from .materials import base_image, image_pixels, read_material
+from .materials import base_image, image_pixels, read_material, read_surface
 
 LIGHTMAP_UV = "Lightmap"
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
@@ -38,6 +38,10 @@ class Extracted:
     textures: list = field(default_factory=list)
     targets: list = field(default_factory=list)
     messages: list = field(default_factory=list)  # (level, text)
+    # with surfaces=True, for the preview: per triangle base rgb, metallic, roughness,
+    # transmission, ior, specular level (T, 8), and the shading normal at each corner (T, 3, 3)
+    surface: np.ndarray = None
+    corner_normals: np.ndarray = None
 
 
 def _mesh_arrays(mesh):
@@ -92,11 +96,21 @@ def _writable(inst, ob_eval, mesh, messages):
     return orig
 
 
-def extract(depsgraph, warnings=None):
+def _corner_normals(mesh, loops, M):
+    n = np.empty(len(mesh.loops) * 3, np.float32)
+    mesh.corner_normals.foreach_get("vector", n)
+    # normals transform by the inverse transpose, so a scaled object keeps them perpendicular
+    world = n.reshape(-1, 3).astype(np.float64) @ np.linalg.inv(M[:3, :3])
+    world /= np.maximum(np.linalg.norm(world, axis=1, keepdims=True), 1e-30)
+    return world[loops]
+
+
+def extract(depsgraph, warnings=None, surfaces=False):
     scene = depsgraph.scene
     messages = []
     mat_warnings = []
     verts, tris, albedo, emission, lights, targets = [], [], [], [], [], []
+    surface, normals, surface_cache = [], [], {}
     offset = 0
     tri_count = 0
     material_cache = {}
@@ -161,6 +175,16 @@ def extract(depsgraph, warnings=None):
             if target is not None:
                 targets.append(Target(target.name, target.data.name, tri_count, len(vt), loops.copy(),
                                       len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV)))
+            if surfaces:
+                rows = []
+                for m in slots:
+                    key = m.name if m is not None else None
+                    if key not in surface_cache:
+                        base, *rest = read_surface(m)
+                        surface_cache[key] = (*base, *rest)
+                    rows.append(surface_cache[key])
+                surface.append(np.array(rows, np.float64)[mi])
+                normals.append(_corner_normals(mesh, loops, M))
             verts.append(world)
             tris.append(vt.astype(np.int64) + offset)
             albedo.append(a[mi])
@@ -180,8 +204,11 @@ def extract(depsgraph, warnings=None):
         pixels, srgb = image_cache[name]
         textures.append(Texture(pixels, np.concatenate([p[1] for p in parts]),
                                 np.concatenate([p[2] for p in parts]), srgb=srgb))
-    return Extracted(np.concatenate(verts), np.concatenate(tris), np.concatenate(albedo),
-                     np.concatenate(emission), lights, sky, textures, targets, messages)
+    out = Extracted(np.concatenate(verts), np.concatenate(tris), np.concatenate(albedo),
+                    np.concatenate(emission), lights, sky, textures, targets, messages)
+    if surfaces:
+        out.surface, out.corner_normals = np.concatenate(surface), np.concatenate(normals)
+    return out
 
 
 def _light(data, M):

@@ -129,7 +129,7 @@ class BakeJob:
             written = self._write_lightmaps()
         else:
             values = self.result.corner_radiance if self.content == "COMBINED" else self.result.corner_irradiance
-            written = write_results(self.data.targets, values, self.attribute_name)
+            written = write_results(self.data.targets, values, self.attribute_name, self.content)
         self.write_seconds = time.perf_counter() - t0
         return written
 

@@ -117,3 +117,54 @@ def _shader(node, warnings, what, fallback):
             return tuple(a), tuple(e)
     warnings.append(f"{what}: the '{node.name}' shader is not read; its viewport colour is used")
     return fallback
+
+
+# (base colour, metallic, roughness, transmission, ior, specular level) of a plain diffuse surface
+DIFFUSE_SURFACE = (DEFAULT_ALBEDO, 0.0, 1.0, 0.0, 1.5, 0.0)
+
+
+def _value(node, name, default):
+    s = node.inputs.get(name)
+    return float(s.default_value) if s is not None and not s.is_linked else default
+
+
+def _colour(node, name):
+    s = node.inputs.get(name)
+    if s is None:
+        return DEFAULT_ALBEDO
+    if s.is_linked:
+        img = _plain_image_node(s)
+        return tuple(image_linear(img.image).reshape(-1, 3).mean(0)) if img is not None else DEFAULT_ALBEDO
+    return tuple(float(x) for x in s.default_value[:3])
+
+
+def read_surface(mat):
+    """What the ray-traced preview needs of a material: (base colour, metallic, roughness,
+    transmission, ior, specular level), from the shader feeding the output: a Principled BSDF
+    (unlinked inputs), a Glossy (a mirror-like metal), a Glass or Refraction BSDF (glass), a
+    Diffuse BSDF. Anything else, and linked values other than a plain image, read as their
+    defaults: a preview, not a second Cycles."""
+    if mat is None or not mat.use_nodes or mat.node_tree is None:
+        colour = tuple(mat.diffuse_color[:3]) if mat is not None else DEFAULT_ALBEDO
+        return (colour,) + DIFFUSE_SURFACE[1:]
+    nodes = mat.node_tree.nodes
+    out = next((n for n in nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
+    node = out.inputs["Surface"].links[0].from_node if out is not None and out.inputs["Surface"].is_linked else None
+    if node is not None and node.type not in ("BSDF_PRINCIPLED", "BSDF_GLOSSY", "BSDF_ANISOTROPIC", "BSDF_GLASS",
+                                              "BSDF_REFRACTION", "BSDF_DIFFUSE", "EMISSION"):
+        # a mix, a group (our lightmap hook) ...: the material's Principled BSDF, if it has one
+        node = next((n for n in nodes if n.type == "BSDF_PRINCIPLED"), node)
+    if node is None:
+        return (tuple(mat.diffuse_color[:3]),) + DIFFUSE_SURFACE[1:]
+    kind = node.type
+    if kind == "BSDF_PRINCIPLED":
+        return (_colour(node, "Base Color"), _value(node, "Metallic", 0.0), _value(node, "Roughness", 0.5),
+                _value(node, "Transmission Weight", _value(node, "Transmission", 0.0)), _value(node, "IOR", 1.5),
+                _value(node, "Specular IOR Level", 0.5))
+    if kind in ("BSDF_GLOSSY", "BSDF_ANISOTROPIC"):
+        return (_colour(node, "Color"), 1.0, _value(node, "Roughness", 0.5), 0.0, 1.5, 0.5)
+    if kind in ("BSDF_GLASS", "BSDF_REFRACTION"):
+        return (_colour(node, "Color"), 0.0, _value(node, "Roughness", 0.0), 1.0, _value(node, "IOR", 1.5), 0.5)
+    if kind == "BSDF_DIFFUSE":
+        return (_colour(node, "Color"),) + DIFFUSE_SURFACE[1:]
+    return ((0.0, 0.0, 0.0),) + DIFFUSE_SURFACE[1:]

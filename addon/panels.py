@@ -74,6 +74,28 @@ class RENDER_PT_radiosity_advanced(bpy.types.Panel):
         layout.prop(s, "seed")
 
 
+class RENDER_PT_radiosity_preview(bpy.types.Panel):
+    bl_label = "Radiosity Preview"
+    bl_space_type = "PROPERTIES"
+    bl_region_type = "WINDOW"
+    bl_context = "render"
+
+    @classmethod
+    def poll(cls, context):
+        return context.engine == "RADIOSITY_PREVIEW"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        s = context.scene.radiosity
+        layout.prop(s, "preview_samples")
+        layout.prop(s, "preview_max_depth")
+        layout.prop(s, "preview_sharp_shadows")
+        row = layout.row()
+        row.active = s.preview_sharp_shadows
+        row.prop(s, "preview_light_samples")
+
+
 class OBJECT_PT_radiosity(bpy.types.Panel):
     bl_label = "Radiosity"
     bl_space_type = "PROPERTIES"
@@ -89,7 +111,7 @@ class OBJECT_PT_radiosity(bpy.types.Panel):
         self.layout.prop(context.object, "radiosity_include")
 
 
-CLASSES = (RENDER_PT_radiosity, RENDER_PT_radiosity_advanced, OBJECT_PT_radiosity)
+CLASSES = (RENDER_PT_radiosity_preview, RENDER_PT_radiosity, RENDER_PT_radiosity_advanced, OBJECT_PT_radiosity)
 
 
 def register():

@@ -61,6 +61,16 @@ class RadiositySettings(bpy.types.PropertyGroup):
     png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM")
     png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
                                 description="Scale before the sRGB tone map of the exported PNG")
+    preview_samples: IntProperty(name="Samples", default=4, min=1, max=1024,
+                                 description="Anti-aliasing samples per pixel of the Radiosity Preview (stratified)")
+    preview_max_depth: IntProperty(name="Max Depth", default=8, min=0, max=64,
+                                   description="Reflections and refractions followed after the first hit")
+    preview_sharp_shadows: BoolProperty(name="Sharp Shadows", default=False,
+                                        description="Sample the direct light per pixel with shadow rays instead of "
+                                                    "taking it from the bake (slower; needs a bake of the indirect "
+                                                    "light, made on the fly)")
+    preview_light_samples: IntProperty(name="Light Samples", default=16, min=1, max=4096,
+                                       description="Shadow rays per pixel sample with sharp shadows")
 
     def core_settings(self):
         """Keyword arguments for core.bake."""

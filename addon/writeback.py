@@ -28,7 +28,10 @@ def write_attribute(mesh, name, loop_rgb):
     return attr
 
 
-def write_results(targets, corner_values, attribute_name):
+CONTENT_KEY = "radiosity_contents"  # on a mesh: {attribute name: "COMBINED" | "LIGHT"}, for the preview
+
+
+def write_results(targets, corner_values, attribute_name, content="COMBINED"):
     written = []
     for t in targets:
         ob = bpy.data.objects.get(t.object_name)
@@ -36,6 +39,9 @@ def write_results(targets, corner_values, attribute_name):
             continue  # deleted or edited while the bake ran: nothing to write it onto
         vals = corner_values[t.first:t.first + t.count]
         write_attribute(ob.data, attribute_name, corner_to_loops(vals, t.loops, t.n_loops))
+        contents = dict(ob.data.get(CONTENT_KEY, {}))
+        contents[attribute_name] = content
+        ob.data[CONTENT_KEY] = contents
         written.append(ob.name)
     return written
 
@@ -46,6 +52,11 @@ def clear_attribute(objects, attribute_name):
         if ob.type != "MESH" or ob.data.library is not None:
             continue
         attr = ob.data.color_attributes.get(attribute_name)
+        contents = ob.data.get(CONTENT_KEY)
+        if contents is not None and attribute_name in contents:
+            del contents[attribute_name]
+            if not contents:
+                del ob.data[CONTENT_KEY]
         if attr is not None:
             ob.data.color_attributes.remove(attr)
             ob.data.update()

@@ -7,9 +7,13 @@ from .progress import Cancelled
 from .bake import BakeResult, MemoryEstimateError, bake, estimate_bytes
 from .atlas import unwrap, unwrap_isolated
 from .lightmap import bake_lightmap
+from .camera import Camera
+from .surfaces import BakedLight, Surfaces
+from .preview import PreviewSettings, render as render_preview
 
 __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate_bytes",
-    "unwrap", "unwrap_isolated", "bake_lightmap",
+    "unwrap", "unwrap_isolated", "bake_lightmap", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
+    "render_preview",
 ]

@@ -51,6 +51,7 @@ class BakeResult:
     triangle_radiance, triangle_radiance_back      (T, 3) outgoing, per triangle side
     triangle_irradiance, triangle_irradiance_back  (T, 3) E/pi, per triangle side
     corner_radiance, corner_irradiance             (T, 3, 3) front side, at each corner
+    corner_indirect                                (T, 3, 3) the indirect part of corner_irradiance
     vertex_radiance, vertex_irradiance             (V, 3) front side, corners averaged
     patch_radiance, patch_irradiance               (P, 2, 3) front and back per patch
     patch_corners, patch_triangle                  (P, 3, 3) positions, (P,) input triangle
@@ -82,7 +83,8 @@ class BakeResult:
         self.triangle_irradiance, self.triangle_irradiance_back = reconstruct.per_triangle(patches, H, T)
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
-        self.corner_irradiance, self.corner_radiance = reconstruct.corners(
+        # the indirect part stays apart for the preview, which samples the direct light per pixel
+        self.corner_irradiance, self.corner_radiance, self.corner_indirect = reconstruct.corners(
             tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale, self._textured)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)

@@ -20,11 +20,13 @@ class RayCaster:
         # offset that lifts ray origins off their surface: relative to the scene's size
         self.eps = 2e-5 * max(scene.extent, 1e-12)
 
-    def intersect(self, origins, dirs, facing=False):
+    def intersect(self, origins, dirs, facing=False, far=None):
         """Nearest hits: (triangle or -1, u, v, distance), and with facing=True also
-        dirs . (unnormalised front normal of the hit): its sign says which side was hit."""
+        dirs . (unnormalised front normal of the hit): its sign says which side was hit.
+        far (n,) limits each ray's reach (hits beyond it are misses)."""
         dirs = np.ascontiguousarray(dirs, np.float32)
-        out = self._embree.run(np.ascontiguousarray(origins, np.float32), dirs, output=1)
+        kw = {} if far is None else dict(dists=np.ascontiguousarray(np.minimum(far, 1e30), np.float32))
+        out = self._embree.run(np.ascontiguousarray(origins, np.float32), dirs, output=1, **kw)
         prim = out["primID"]
         if self._tri_of_prim is None:
             tri = prim.astype(np.int64)

@@ -23,7 +23,8 @@ def per_triangle(patches, values_side, T):
 
 def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, patch_albedo, light_scale,
             textured=True):
-    """Incident H and outgoing L at every triangle corner, front side: (T, 3, 3) each.
+    """Incident H, outgoing L and the indirect part of H at every triangle corner, front
+    side: (T, 3, 3) each.
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
     Le_gather: emission not sampled as direct light); the others interpolate the patches'.
     With textured, a gather hit reflects with the texture's albedo where it landed (when
@@ -65,9 +66,11 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     ok = idx >= 0
     H = np.zeros((T, 3, 3))
     H[ok] = Hc[idx[ok]]
+    ind = np.zeros((T, 3, 3))
+    ind[ok] = indirect[idx[ok]]
     L = emission[:, None, :] + corner_albedo * H
     L[~scene.valid] = 0
-    return H, L
+    return H, L, ind
 
 
 def per_vertex(scene, corner_values):

@@ -15,7 +15,11 @@ light; the floor's base colour is a packed 8-bit sRGB checker image (an Image Te
 window_room.blend: a 4 x 4 x 2.5 m room with a 1.25 x 1 m window in one wall, lit by a sun
 through the window and by a uniform sky (world colour x strength).
 
-All three are made by this script alone, so any of them can be rebuilt from this text.
+cornell_spheres.blend: the Cornell box without its blocks, with a mirror sphere (metallic,
+roughness 0) by the red wall and a glass sphere (transmission 1, IOR 1.5) in front, both
+0.1 m in radius, smooth-shaded: the ray-traced preview's test scene.
+
+All four are made by this script alone, so any of them can be rebuilt from this text.
 """
 import math
 import os
@@ -73,7 +77,7 @@ def grid_quads(corners, n):
     return v.reshape(-1, 3), faces
 
 
-def cornell(path):
+def cornell(path, blocks=True):
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
     v, t, objects, materials = read_obj(CORNELL_OBJ)
@@ -85,9 +89,11 @@ def cornell(path):
     mats = {name: principled(name, col) for name, col in CORNELL_ALBEDO.items() if name != "light"}
     mats["light"] = emitter("light", CORNELL_LIGHT_RADIANCE)
     for name, faces in quads.items():
+        if not blocks and name in ("short_block", "tall_block"):
+            continue
         verts, polys, mat_of = [], [], []
         for i, (quad, mname) in enumerate(faces):
-            if name == "floor" and i > 0:
+            if name == "floor" and i > 0 and blocks:
                 continue  # the block footprints
             n = 1 if name == "light" else GRID if name not in ("short_block", "tall_block") else GRID // 2
             gv, gf = grid_quads(obj_to_blender(v[quad]), n)
@@ -112,6 +118,39 @@ def cornell(path):
     scene.collection.objects.link(cam_ob)
     scene.camera = cam_ob
     scene.render.resolution_x = scene.render.resolution_y = 512
+    if blocks:
+        bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
+
+
+def sphere(scene, name, centre, radius, material, segments=64, rings=32):
+    """A smooth-shaded UV sphere."""
+    import bmesh
+    mesh = bpy.data.meshes.new(name)
+    bm = bmesh.new()
+    bmesh.ops.create_uvsphere(bm, u_segments=segments, v_segments=rings, radius=radius)
+    bm.to_mesh(mesh)
+    bm.free()
+    mesh.polygons.foreach_set("use_smooth", [True] * len(mesh.polygons))
+    mesh.materials.append(material)
+    ob = bpy.data.objects.new(name, mesh)
+    ob.location = centre
+    scene.collection.objects.link(ob)
+    return ob
+
+
+def cornell_spheres(path):
+    cornell(path, blocks=False)
+    scene = bpy.context.scene
+    mirror = principled("mirror", (0.95, 0.95, 0.95))
+    b = mirror.node_tree.nodes["Principled BSDF"]
+    b.inputs["Metallic"].default_value, b.inputs["Roughness"].default_value = 1.0, 0.0
+    glass = principled("glass", (1.0, 1.0, 1.0))
+    b = glass.node_tree.nodes["Principled BSDF"]
+    b.inputs["Transmission Weight"].default_value, b.inputs["Roughness"].default_value = 1.0, 0.0
+    b.inputs["IOR"].default_value = 1.5
+    b.inputs["Specular IOR Level"].default_value = 0.5
+    sphere(scene, "mirror_sphere", (0.40, -0.38, 0.1), 0.1, mirror)
+    sphere(scene, "glass_sphere", (0.17, -0.17, 0.1), 0.1, glass)
     bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
 
 
@@ -227,7 +266,8 @@ def window_room(path):
     bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
 
 
-SAMPLES = {"cornell_box": cornell, "lamp_room": lamp_room, "window_room": window_room}
+SAMPLES = {"cornell_box": cornell, "cornell_spheres": cornell_spheres, "lamp_room": lamp_room,
+           "window_room": window_room}
 
 if __name__ == "__main__":
     for name, make in SAMPLES.items():

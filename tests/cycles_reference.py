@@ -179,3 +179,37 @@ def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0, seed=0):
     px = np.empty(size * size * 4, np.float32)
     image.pixels.foreach_get(px)
     return px.reshape(size, size, 4)
+
+
+def camera_render(blend_path, samples, width, height, seed=0, specular_bounces=32):
+    """A Cycles render from the scene's camera, linear float (height, width, 3), row 0 at the
+    bottom. Settings as converged_cycles, with glossy and transmission bounces for mirrors
+    and glass, caustics left on (they are what Cycles' picture has), and a 1-pixel box filter
+    so that each pixel is its own square's mean, as the preview's."""
+    import os
+    import tempfile
+    import bpy
+    bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
+    scene = bpy.context.scene
+    converged_cycles(scene, samples)
+    c = scene.cycles
+    c.glossy_bounces = c.transmission_bounces = specular_bounces
+    c.caustics_reflective = c.caustics_refractive = True
+    c.seed = seed
+    c.pixel_filter_type = "BOX"
+    c.filter_width = 1.0
+    r = scene.render
+    r.resolution_x, r.resolution_y, r.resolution_percentage = width, height, 100
+    r.use_border = False
+    r.image_settings.file_format = "OPEN_EXR"
+    r.image_settings.color_depth = "32"
+    scene.view_settings.view_transform = "Standard"
+    path = os.path.join(tempfile.mkdtemp(prefix="cycles-render-"), "render.exr")
+    r.filepath = path
+    bpy.ops.render.render(write_still=True)
+    image = bpy.data.images.load(path)
+    px = np.empty(width * height * 4, np.float32)
+    image.pixels.foreach_get(px)
+    bpy.data.images.remove(image)
+    os.remove(path)
+    return px.reshape(height, width, 4)[..., :3].copy()

@@ -2,6 +2,7 @@
 
     .venv/bin/python tests/make_references.py [--samples 2048]
     .venv/bin/python tests/make_references.py --lightmap --samples 8192   (about 30 minutes)
+    .venv/bin/python tests/make_references.py --render --samples 8192     (about 15 minutes)
 
 cornell_patches.npz: the Cornell box (sample_blends/cornell_box.obj, metres, GUIDE albedos)
 split with core's own patch split at 0.06 m; for each patch its corners and the mean of
@@ -20,7 +21,7 @@ sys.path[:0] = [os.path.dirname(HERE), HERE]
 import core  # noqa: E402
 from core.patches import Patches  # noqa: E402
 from sample_blends.scenes import cornell_box  # noqa: E402
-from cycles_reference import lightmap_bake, patch_reference, vertex_bake  # noqa: E402
+from cycles_reference import camera_render, lightmap_bake, patch_reference, vertex_bake  # noqa: E402
 
 CORNELL_PATCH_SIZE = 0.06
 
@@ -85,6 +86,22 @@ def lightmap_reference(samples, size=256):
                         **{f"uv/{k}": v for k, v in uvs.items()})
 
 
+RENDER_SIZE = (128, 128)
+
+
+def render_reference(name, samples):
+    """tests/data/<name>_render.npz: two independent Cycles renders (seeds 0 and 1) of a
+    sample scene from its camera at RENDER_SIZE; their difference measures the reference's
+    own noise."""
+    blend = os.path.join(os.path.dirname(HERE), "sample_blends", f"{name}.blend")
+    w, h = RENDER_SIZE
+    t0 = time.time()
+    a = camera_render(blend, samples, w, h, seed=0)
+    b = camera_render(blend, samples, w, h, seed=1)
+    np.savez_compressed(os.path.join(HERE, "data", f"{name}_render.npz"), samples=samples, width=w, height=h,
+                        seconds=time.time() - t0, image_a=a, image_b=b)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--vertex", nargs="*", help="sample scenes to make vertex references for")
@@ -92,9 +109,14 @@ if __name__ == "__main__":
     ap.add_argument("--from-npy", help="store an already computed patch_reference array")
     ap.add_argument("--seconds", type=float, default=0.0)
     ap.add_argument("--lightmap", action="store_true", help="the Cornell box lightmap reference")
+    ap.add_argument("--render", nargs="*", help="camera renders of these sample scenes (default: both Cornell boxes)")
     args = ap.parse_args()
     out = os.path.join(HERE, "data", "cornell_patches.npz")
-    if args.lightmap:
+    if args.render is not None:
+        for name in args.render or ["cornell_box", "cornell_spheres"]:
+            render_reference(name, args.samples)
+            print("wrote the render reference for", name)
+    elif args.lightmap:
         lightmap_reference(args.samples)
         print("wrote the Cornell lightmap reference")
     elif args.vertex is not None:
