@@ -15,12 +15,13 @@ def chunks_of(groups, rays_each):
 
 
 def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, own_rays,
-           settings, tracker, stage):
+           settings, tracker, stage, plane=False):
     """H per unit power of each light object, and emitter records, averaged over M samples
     per group. Emitter samples are weighted against the gather rays (rays_used per group)
     or, with own_rays, against M cosine rays shot here from the same points (for corners,
     which have no gather: an emitter a hair away, like the Cornell lamp under its ceiling,
-    is found by those rays, not by area samples)."""
+    is found by those rays, not by area samples). With plane, emitters are sampled from
+    the first two of the numbers points() gives (Emitters.sample_2d) instead of three."""
     lights = scene.lights
     L = len(lights)
     eps = caster.eps
@@ -56,7 +57,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
         rec = None
         if len(emitters):
-            tri, y = emitters.sample(scene, u[:, :3])
+            tri, y = emitters.sample_2d(scene, u[:, :2]) if plane else emitters.sample(scene, u[:, :3])
             d = y - origin
             dist = np.linalg.norm(d, axis=1)
             dirs = d / np.maximum(dist, 1e-30)[:, None]

@@ -17,7 +17,7 @@ from .direct import CHUNK_RAYS, chunks_of, direct
 from .progress import Tracker
 from .rays import RayCaster, run_chunks
 from .sampling import Emitters, Sources, emit_records, near_points, power_heuristic, tangents
-from .sequences import ShiftedLattice
+from .sequences import PaddedLattice
 from .solve import first_bounce, light_scales, spmv
 from .textures import point_albedo
 from .texels import Texels, dilate, neighbour_median, smooth, uv_area
@@ -92,9 +92,24 @@ class _Footprint:
                 a, b = u + dab[:, 0], v + dab[:, 1]
                 safe &= (a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4)
         self.safe = safe
+        self.x32, self.jac32 = x.astype(np.float32), self.jac.astype(np.float32)
+        self.inv32 = self.inv.astype(np.float32)
 
-    def points(self, k, r):
-        """World points for texels k (n,) from uniform numbers r (n, 2)."""
+    def points(self, k, r, per=1):
+        """World points for texels k (n,) from uniform numbers r (n, 2). With per > 1 the
+        rays come in runs of `per` for one texel (k = repeat(texels, per)): the texel's data
+        is then broadcast over its run instead of gathered ray by ray (the costly part)."""
+        if per > 1 and JITTER:
+            t = k[::per]
+            off = (r.reshape(len(t), per, 2) - np.float32(0.5)) * np.float32(JITTER)
+            jac = self.jac32[t]
+            out = (self.x32[t][:, None, :] + off[..., :1] * jac[:, None, :, 0]
+                   + off[..., 1:] * jac[:, None, :, 1]).reshape(-1, 3)
+            hard = np.flatnonzero(~self.safe[t])
+            if len(hard):
+                rows = (hard[:, None] * per + np.arange(per)).reshape(-1)
+                out[rows] = self._hard_block(t[hard], r.reshape(len(t), per, 2)[hard]).reshape(-1, 3)
+            return out
         out = self.x[k].copy()
         if not JITTER:
             return out
@@ -117,6 +132,37 @@ class _Footprint:
             out[hit] = x + towards / np.maximum(length, 1e-300) * np.minimum(8 * self.eps, 0.25 * length)
             rows = rows[~inside]
         return out
+
+    def _hard_block(self, t, r):
+        """points() for texels t (G,) whose square crosses their triangle's edge, r (G, per, 2):
+        the same tries, done over whole (texel, ray) blocks."""
+        inv = self.inv32[t][:, None]  # (G, 1, 2, 2)
+        ub, vb = self.u[t].astype(np.float32)[:, None], self.v[t].astype(np.float32)[:, None]
+        a = np.zeros(r.shape[:2], np.float32)
+        b = np.zeros_like(a)
+        off = (r - np.float32(0.5)) * np.float32(JITTER)
+        a[:] = ub + inv[..., 0, 0] * off[..., 0] + inv[..., 0, 1] * off[..., 1]
+        b[:] = vb + inv[..., 1, 0] * off[..., 0] + inv[..., 1, 1] * off[..., 1]
+        todo = ~((a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4))
+        gi, ri = np.nonzero(todo)
+        for attempt in range(1, TRIES):  # the rest again, ray by ray (few)
+            if not len(gi):
+                break
+            off = ((r[gi, ri] + (attempt * _GOLDEN).astype(np.float32)) % np.float32(1) - np.float32(0.5)) * np.float32(JITTER)
+            iv = self.inv32[t[gi]]
+            aa = self.u[t[gi]] + iv[:, 0, 0] * off[:, 0] + iv[:, 0, 1] * off[:, 1]
+            bb = self.v[t[gi]] + iv[:, 1, 0] * off[:, 0] + iv[:, 1, 1] * off[:, 1]
+            take = (aa > 1e-4) & (bb > 1e-4) & (aa + bb < 1 - 1e-4)
+            a[gi[take], ri[take]], b[gi[take], ri[take]] = aa[take], bb[take]
+            todo[gi[take], ri[take]] = False
+            gi, ri = gi[~take], ri[~take]
+        p = self.p[t].astype(np.float32)
+        y = p[:, None, 0] + a[..., None] * (p[:, None, 1] - p[:, None, 0]) + b[..., None] * (p[:, None, 2] - p[:, None, 0])
+        towards = p.mean(1)[:, None] - y
+        length = np.linalg.norm(towards, axis=2, keepdims=True)
+        y += towards / np.maximum(length, 1e-30) * np.minimum(np.float32(8 * self.eps), 0.25 * length)
+        # after the tries, the texel's own point
+        return np.where(todo[..., None], self.x32[t][:, None], y)
 
 
 def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_samples=None,
@@ -162,7 +208,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     m = len(tex)
     emitters = Emitters(scene)
     sources = Sources(scene, emitters)
-    gseq = ShiftedLattice(m, 10, rng)
+    gseq = PaddedLattice(m, (2, 1, 3, 2, 2), K, rng)
     S = 2 * patches.count
     normal = scene.normal
     L = len(scene.lights)
@@ -180,6 +226,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
             + result._side_unsampled_emission).astype(np.float32)
 
     tan_t, tan_b = tangents(n)
+    # rays are float32 in embree anyway: build them so, per texel and broadcast
+    tan_t, tan_b, n32 = tan_t.astype(np.float32), tan_b.astype(np.float32), n.astype(np.float32)
 
     def gather(groups):
         g = np.repeat(groups, K)
@@ -190,8 +238,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         cz = np.sqrt(1 - u[:, 0])
         d = ((r * np.cos(phi)).reshape(-1, K, 1) * tan_t[groups, None]
              + (r * np.sin(phi)).reshape(-1, K, 1) * tan_b[groups, None]
-             + cz.reshape(-1, K, 1) * n[groups, None]).reshape(-1, 3)
-        o = foot.points(g, u[:, 8:10]) + eps * np.repeat(n[groups], K, axis=0)
+             + cz.reshape(-1, K, 1) * n32[groups, None]).reshape(-1, 3)
+        o = (foot.points(g, u[:, 8:10], K).reshape(-1, K, 3) + np.float32(eps) * n32[groups, None]).reshape(-1, 3)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
@@ -257,26 +305,30 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     ok = scene.valid[st] & ~inside
     idx = np.flatnonzero(ok)
     ns = n[idx]
-    dseq = ShiftedLattice(len(idx), 7, rng)
+    dseq = PaddedLattice(len(idx), (2, 3, 2), M, rng)
 
-    def points(groups, mm, seq=dseq):
-        u = seq(groups, mm)
-        return foot.points(idx[groups], u[:, 5:7]) + eps * ns[groups], ns[groups], u[:, :5]
+    def points(groups, mm, seq=dseq, per=M):
+        # direct() lays its samples out (point, sample 0..per-1): read the lattice by blocks
+        t = groups[::per]
+        u = seq.block(t, 0, per).reshape(len(groups), -1)
+        nrm = np.repeat(ns[t], per, axis=0)
+        return foot.points(idx[groups], u[:, 5:7], per) + np.float32(eps) * nrm, nrm, u[:, :5]
 
-    light, (er, et, ew), nrays, _ = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
-                                          np.full(len(idx), float(K)), False, settings, tracker, "lightmap direct")
+    light, (er, et, ew), nrays, _dbg_un = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
+                                          np.full(len(idx), float(K)), False, settings, tracker, "lightmap direct",
+                                          plane=True)
     rays += nrays
     near = np.flatnonzero(near_all[idx])
     if len(near):
-        nseq = ShiftedLattice(len(idx), 7, rng)
+        nseq = PaddedLattice(len(idx), (2, 3, 2), NEAR_FACTOR * M, rng)
 
         def close_points(groups, mm):
-            return points(groups, mm, nseq)
+            return points(groups, mm, nseq, NEAR_FACTOR * M)
 
         Mn = NEAR_FACTOR * M
         light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(idx), Mn, close_points,
                                                  np.full(len(idx), float(K)), False, settings, tracker,
-                                                 "lightmap direct")
+                                                 "lightmap direct", plane=True)
         rays += nrays
         light[:, near] = light_n[:, near]
         keep = ~np.isin(er, near)
@@ -286,6 +338,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     D[idx] = light.T @ light_scales(scene, result.light_scale)
     D[idx] += spmv(er, et, ew, emission, len(idx))
     erecs = [r[5] for r in res if r[5] is not None]
+    _dbg_area = D.copy()
     if erecs:
         D += spmv(np.concatenate([e[0] for e in erecs]), np.concatenate([e[1] for e in erecs]),
                   np.concatenate([e[2] for e in erecs]), emission, m)
@@ -329,6 +382,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     out.indirect = I_img.astype(np.float32)
     out.indirect_raw = tex.image(I.astype(np.float32))
     out.texels = tex
+    _u = np.zeros(m, bool); _u[idx] = _dbg_un
+    out._dbg = dict(area=tex.image(_dbg_area.astype(np.float32)), uneven=tex.image(_u))  # DEBUG
     out.points, out.normals = x, n  # each sampled texel's point on the surface
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(inside.sum()), rays=int(rays),
                      fireflies=int(hot.sum()),

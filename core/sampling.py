@@ -37,6 +37,23 @@ class Emitters:
         o, e1, e2 = self._edges
         return self.tris[k], o[k] + r1 * e1[k] + r2 * e2[k]
 
+    def sample_2d(self, scene, u):
+        """Like sample, from two numbers a point (n, 2): the first picks the triangle and, rescaled
+        within the triangle's share, places the point with the second through Heitz's
+        low-distortion square-to-triangle map, so a lattice over the square stays a lattice
+        over the emitters (sample's fold lays two halves of it on top of each other)."""
+        if not hasattr(self, "_edges"):
+            self.sample(scene, np.zeros((1, 3)))
+        k = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.tris) - 1)
+        lo = np.where(k > 0, self.cdf[np.maximum(k - 1, 0)], 0.0)
+        a = np.clip((u[:, 0] - lo) / np.maximum(self.cdf[k] - lo, 1e-300), 0.0, 1.0)
+        b = u[:, 1]
+        first = a < b
+        r1 = np.where(first, 0.5 * a, a - 0.5 * b)
+        r2 = np.where(first, b - 0.5 * a, 0.5 * b)
+        o, e1, e2 = self._edges
+        return self.tris[k], o[k] + r1[:, None] * e1[k] + r2[:, None] * e2[k]
+
 
 class Sources:
     """Every light object plus the emissive triangles as one source, for one-sample

@@ -37,3 +37,30 @@ class ShiftedLattice:
         x = self.shift[groups, dims] + base[m, dims]
         x -= np.floor(x)
         return x
+
+
+class PaddedLattice:
+    """Like ShiftedLattice, but each block of dimensions (blocks: their sizes) is its own
+    low-dimensional Kronecker lattice, the blocks joined by a fixed random permutation of
+    the sample index (padding). The 2-d projections of one high-dimensional R_d lattice lie
+    near a line (R_10's first pair is worse than random for a disk: RMS 0.051 vs 0.041 at 64
+    points, R_2 0.015), so a direction or a point on a light wants a lattice of its own.
+    Only samples 0..n-1 exist; the random shift per group and dimension keeps it unbiased."""
+
+    def __init__(self, n_groups, blocks, n, rng):
+        cols = []
+        for k, d in enumerate(blocks):
+            base = (np.arange(n)[:, None] * _kronecker_alpha(d)[None, :]) % 1.0
+            cols.append(base if k == 0 else base[rng.permutation(n)])
+        self._base = np.concatenate(cols, 1).astype(np.float32)
+        self.shift = rng.random((n_groups, self._base.shape[1])).astype(np.float32)
+
+    def block(self, groups, m0, m1, dims=slice(None)):
+        x = self.shift[groups, dims][:, None, :] + self._base[None, m0:m1, dims]
+        x -= np.floor(x)
+        return x
+
+    def __call__(self, groups, m, dims=slice(None)):
+        x = self.shift[groups, dims] + self._base[m, dims]
+        x -= np.floor(x)
+        return x
