@@ -20,7 +20,7 @@ from .sampling import Emitters, Sources, emit_records, near_points, power_heuris
 from .sequences import PaddedLattice
 from .solve import first_bounce, light_scales, spmv
 from .textures import point_albedo
-from .texels import Texels, dilate, neighbour_median, smooth, uv_area
+from .texels import Texels, dilate, grow, neighbour_median, smooth, uv_area
 from .topology import interior_backs
 
 STAGES = (("texels", 5), ("lightmap gather", 60), ("lightmap direct", 35))
@@ -40,6 +40,11 @@ NEAR_FACTOR = 4
 # at 1, with 512 gather rays and 256 light samples a texel)
 JITTER = 0.5
 TRIES = 8  # an offset that leaves the texel's triangle is tried again this many times
+# penumbra texels take NEAR_FACTOR x the light samples (see bake_lightmap)
+REFINE_PENUMBRA = True
+# texels shared over less than REFINE_SHARE texels take REFINE_RAYS x K more gather rays
+REFINE_SHARE = 1.0
+REFINE_RAYS = 3
 INSIDE_RAYS = 8  # rays from each texel's own point that tell whether it is inside a solid
 _GOLDEN = np.array([0.6180339887, 0.7548776662])  # steps between the tries
 
@@ -216,7 +221,6 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     # texels with an emitter or light close by see it at a steep, grazing angle: their
     # direct light takes many more samples (as corners do)
     near_all = near_points(scene, x, np.full(m, patches.patch_size), n, emitters)
-    m_of = np.where(near_all, NEAR_FACTOR * M, M).astype(np.float64)
     # what each solved patch side sends back into a gather ray: its reflected light, less its
     # mean direct light where a hit takes its own point's instead (and unsampled emission)
     emission = result.emission
@@ -229,7 +233,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     # rays are float32 in embree anyway: build them so, per texel and broadcast
     tan_t, tan_b, n32 = tan_t.astype(np.float32), tan_b.astype(np.float32), n.astype(np.float32)
 
-    def gather(groups):
+    def gather(groups, K=K, gseq=gseq, probe=True):
         g = np.repeat(groups, K)
         # rays laid out (texel, ray): per-texel data is broadcast, not gathered ray by ray
         u = gseq.block(groups, 0, K).reshape(len(g), -1)
@@ -247,7 +251,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         dh = dist[hit].astype(np.float64)
         # inside or under a solid (a floor under a wall or a box): most rays from the texel's
         # own point hit the inner side of a closed mesh, which no ray from outside can reach
-        first = (np.arange(len(g)) % K) < INSIDE_RAYS
+        first = (np.arange(len(g)) % K) < (INSIDE_RAYS if probe else 0)
         t_in, _, _, _, f_in = caster.intersect(np.repeat(x[groups] + eps * n[groups], K, axis=0)[first],
                                                d[first], facing=True)
         back = (t_in >= 0) & (f_in > 0) & interior[np.maximum(t_in, 0)]
@@ -284,7 +288,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
                 cos_e = np.abs(np.einsum("ij,ij->i", d[hit[on]], normal[t2]))
                 pl = emitters.area_pdf[t2] * dh[on] ** 2 / np.maximum(cos_e, 1e-12)
                 pb = cz[hit[on]] / np.pi
-                e_rec = emit_records(g[hit[on]], t2, power_heuristic(K * pb, m_of[g[hit[on]]] * pl) / K, m)
+                # weighted once the direct pass has said how many light samples each texel took
+                e_rec = (g[hit[on]], t2, pb, pl)
         # evaluated here, chunk by chunk, so no record outlives its chunk
         rows = np.searchsorted(groups, uk // S)
         cols = uk % S
@@ -303,6 +308,26 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     for groups, r in zip(chunks, res):
         I[groups], sky[groups], inside[groups], inv_d[groups] = r[0], r[1], r[3], r[4]
     ok = scene.valid[st] & ~inside
+    # texels whose light is shared over about one texel only (beside a crease, where the
+    # harmonic distance is tiny) get no noise out of smooth(): they take REFINE_RAYS x K more
+    # rays. Chosen by distances, not by the light found, so the choice adds no bias; these
+    # few texels held most of the indirect noise left (0.1 % of the Cornell texels, 38 %)
+    K_of = np.full(m, float(K))
+    reach = K / np.maximum(inv_d, 1e-300) / texel_size  # harmonic mean distance, in texels
+    fine = np.flatnonzero(ok & (SHARE * reach < REFINE_SHARE))
+    if REFINE_RAYS and len(fine):
+        K2 = int(REFINE_RAYS * K)
+        seq2 = PaddedLattice(m, (2, 1, 3, 2, 2), K2, rng)
+        chunks2 = chunks_of(fine, K2)
+        res2 = run_chunks(chunks2, lambda grp: gather(grp, K2, seq2, False), settings.threads, tracker,
+                          "lightmap gather")
+        rays += sum(r[2] for r in res2)
+        for groups, r in zip(chunks2, res2):
+            I[groups] = (K * I[groups] + K2 * r[0]) / (K + K2)
+            sky[groups] = (K * sky[groups] + K2 * r[1]) / (K + K2)
+            inv_d[groups] += r[4]
+        K_of[fine] += K2
+        res = res + res2
     idx = np.flatnonzero(ok)
     ns = n[idx]
     dseq = PaddedLattice(len(idx), (2, 3, 2), M, rng)
@@ -314,10 +339,19 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         nrm = np.repeat(ns[t], per, axis=0)
         return foot.points(idx[groups], u[:, 5:7], per) + np.float32(eps) * nrm, nrm, u[:, :5]
 
-    light, (er, et, ew), nrays, _dbg_un = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
-                                          np.full(len(idx), float(K)), False, settings, tracker, "lightmap direct",
+    light, (er, et, ew), nrays, partial = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
+                                          K_of[idx], False, settings, tracker, "lightmap direct",
                                           plane=True)
     rays += nrays
+    # texels whose light samples were partly blocked (penumbrae), and their neighbours in the
+    # chart (a penumbra texel whose first samples all got through), take the near texels'
+    # NEAR_FACTOR x samples too, from fresh samples: shadow edges are where the direct light's
+    # noise is (11 % of the Cornell texels held 60 % of its variance)
+    if REFINE_PENUMBRA:
+        part = np.zeros(m, bool)
+        part[idx] = partial
+        near_all = near_all | grow(tex.image(part), tex.image(ok), tex.touched_chart).reshape(-1)[tex.pixel]
+    m_of = np.where(near_all, NEAR_FACTOR * M, M).astype(np.float64)
     near = np.flatnonzero(near_all[idx])
     if len(near):
         nseq = PaddedLattice(len(idx), (2, 3, 2), NEAR_FACTOR * M, rng)
@@ -327,7 +361,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
 
         Mn = NEAR_FACTOR * M
         light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(idx), Mn, close_points,
-                                                 np.full(len(idx), float(K)), False, settings, tracker,
+                                                 K_of[idx], False, settings, tracker,
                                                  "lightmap direct", plane=True)
         rays += nrays
         light[:, near] = light_n[:, near]
@@ -338,10 +372,9 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     D[idx] = light.T @ light_scales(scene, result.light_scale)
     D[idx] += spmv(er, et, ew, emission, len(idx))
     erecs = [r[5] for r in res if r[5] is not None]
-    _dbg_area = D.copy()
     if erecs:
-        D += spmv(np.concatenate([e[0] for e in erecs]), np.concatenate([e[1] for e in erecs]),
-                  np.concatenate([e[2] for e in erecs]), emission, m)
+        gh, th, pb, pl = (np.concatenate([e[j] for e in erecs]) for j in range(4))
+        D += spmv(*emit_records(gh, th, power_heuristic(K_of[gh] * pb, m_of[gh] * pl) / K_of[gh], m), emission, m)
     I += sky[:, None] * scene.sky[None, :]
     # indirect light is smooth at the scale of a texel (it integrates a whole hemisphere):
     # a texel far brighter than all its neighbours caught a rare ray into a tiny, very
@@ -353,7 +386,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     I[hot] *= (FIREFLY * med[hot] / lum[hot])[:, None]
     # the gathered indirect light is noisy texel to texel but smooth over the distance to
     # what the texel sees: share it over a fraction of that distance, within the chart
-    reach = K / np.maximum(inv_d, 1e-300) / texel_size  # harmonic mean distance, in texels
+    reach = K_of / np.maximum(inv_d, 1e-300) / texel_size
     I_img = smooth(tex.image(I), tex.image(ok), tex.touched_chart,
                    tex.image(np.maximum(SHARE * reach, MIN_SHARE)))
     H = D + I_img.reshape(-1, 3)[tex.pixel]
@@ -382,8 +415,6 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     out.indirect = I_img.astype(np.float32)
     out.indirect_raw = tex.image(I.astype(np.float32))
     out.texels = tex
-    _u = np.zeros(m, bool); _u[idx] = _dbg_un
-    out._dbg = dict(area=tex.image(_dbg_area.astype(np.float32)), uneven=tex.image(_u))  # DEBUG
     out.points, out.normals = x, n  # each sampled texel's point on the surface
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(inside.sum()), rays=int(rays),
                      fireflies=int(hot.sum()),

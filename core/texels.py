@@ -182,6 +182,20 @@ def dilate(image, valid, passes, region=None):
     return img, ok
 
 
+def grow(mask, valid, chart):
+    """mask (H, W) widened by one texel (8-neighbours) over valid texels of the same chart."""
+    H, W = mask.shape
+    out = mask & valid
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == 0 and dy == 0:
+                continue
+            src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
+            dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
+            out[dst] |= mask[src] & valid[src] & valid[dst] & (chart[src] == chart[dst])
+    return out
+
+
 def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5):
     """Gaussian mean of each valid texel's neighbours in its own chart, with a width per
     texel (sigma, in texels; a pair uses the smaller of its two), out to max_radius.
