@@ -20,6 +20,7 @@ demo: venv
 	$(VPY) -m bench.demo
 	mkdir -p out
 	$(VENV)/bin/radiosity bake sample_blends/cornell_box.blend -o out/cornell_box_baked.blend
+	$(VENV)/bin/radiosity render sample_blends/cornell_spheres.blend -o out/cornell_spheres.png --resolution 640x480
 
 $(LTS)/.installed: requirements-lts.txt
 	test -x $(LTS)/bin/python || $(PY) -m venv $(LTS)
@@ -44,11 +45,13 @@ bench: venv
 	$(VPY) -m bench.core_bench
 	$(VPY) -m bench.addon_bench
 	$(VPY) -m bench.lightmap_bench
+	$(VPY) -m bench.preview_bench
 
 bench-quick: venv
 	$(VPY) -m bench.core_bench --quick
 	$(VPY) -m bench.addon_bench
 	$(VPY) -m bench.lightmap_bench --quick
+	$(VPY) -m bench.preview_bench --quick
 
 build: venv
 	$(VPY) bench/build_extension.py

@@ -12,6 +12,8 @@ from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
 from .materials import base_image, image_pixels, read_material, read_surface
 
 LIGHTMAP_UV = "Lightmap"
+# materials with at least this transmission are glass to the diffuse light: it passes through
+TRANSPARENT = 0.5
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
 
 
@@ -42,6 +44,7 @@ class Extracted:
     # transmission, ior, specular level (T, 8), and the shading normal at each corner (T, 3, 3)
     surface: np.ndarray = None
     corner_normals: np.ndarray = None
+    transparent: np.ndarray = None  # (T,) glass: the diffuse light passes through it
 
 
 def _mesh_arrays(mesh):
@@ -175,15 +178,15 @@ def extract(depsgraph, warnings=None, surfaces=False):
             if target is not None:
                 targets.append(Target(target.name, target.data.name, tri_count, len(vt), loops.copy(),
                                       len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV)))
+            rows = []
+            for m in slots:
+                key = m.name if m is not None else None
+                if key not in surface_cache:
+                    base, *rest = read_surface(m)
+                    surface_cache[key] = (*base, *rest)
+                rows.append(surface_cache[key])
+            surface.append(np.array(rows, np.float64)[mi])
             if surfaces:
-                rows = []
-                for m in slots:
-                    key = m.name if m is not None else None
-                    if key not in surface_cache:
-                        base, *rest = read_surface(m)
-                        surface_cache[key] = (*base, *rest)
-                    rows.append(surface_cache[key])
-                surface.append(np.array(rows, np.float64)[mi])
                 normals.append(_corner_normals(mesh, loops, M))
             verts.append(world)
             tris.append(vt.astype(np.int64) + offset)
@@ -206,8 +209,10 @@ def extract(depsgraph, warnings=None, surfaces=False):
                                 np.concatenate([p[2] for p in parts]), srgb=srgb))
     out = Extracted(np.concatenate(verts), np.concatenate(tris), np.concatenate(albedo),
                     np.concatenate(emission), lights, sky, textures, targets, messages)
+    out.surface = np.concatenate(surface)
+    out.transparent = out.surface[:, 5] >= TRANSPARENT
     if surfaces:
-        out.surface, out.corner_normals = np.concatenate(surface), np.concatenate(normals)
+        out.corner_normals = np.concatenate(normals)
     return out
 
 

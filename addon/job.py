@@ -42,7 +42,8 @@ class BakeJob:
             raise ValueError("no mesh can receive the bake: every mesh is excluded, shared, linked or "
                              "has its topology changed by modifiers (see the messages above)")
         self.scene = core.Scene(self.data.vertices, self.data.triangles, self.data.albedo,
-                                self.data.emission, self.data.lights, self.data.sky, self.data.textures)
+                                self.data.emission, self.data.lights, self.data.sky, self.data.textures,
+                                transparent=self.data.transparent)
         if not self.scene.has_light():
             raise ValueError("the scene has no light: add a lamp, an emissive material or a world colour")
         if self.target == "LIGHTMAP":

@@ -99,10 +99,18 @@ def read_material(mat, warnings):
 def _shader(node, warnings, what, fallback):
     if node.type == "BSDF_PRINCIPLED":
         albedo = _socket_colour(_input(node, "Base Color"), warnings, what)
+        # metal and glass reflect and refract, they do not scatter diffusely: the radiosity
+        # sees only the diffuse share of the base colour (the preview traces the rest)
+        metallic = _value(node, "Metallic", 0.0)
+        transmission = _value(node, "Transmission Weight", _value(node, "Transmission", 0.0))
+        diffuse = min(max((1.0 - metallic) * (1.0 - transmission), 0.0), 1.0)
+        albedo = tuple(c * diffuse for c in albedo)
         ec = _socket_colour(_input(node, "Emission Color", "Emission"), warnings, what) or (0, 0, 0)
         es = _input(node, "Emission Strength")
         strength = float(es.default_value) if es is not None else 1.0
         return albedo, tuple(c * strength for c in ec)
+    if node.type in ("BSDF_GLOSSY", "BSDF_ANISOTROPIC", "BSDF_GLASS", "BSDF_REFRACTION"):
+        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)  # no diffuse share: see above
     if node.type == "BSDF_DIFFUSE":
         return _socket_colour(_input(node, "Color"), warnings, what), (0.0, 0.0, 0.0)
     if node.type == "EMISSION":

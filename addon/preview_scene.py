@@ -78,9 +78,12 @@ def _lightmap_of(ob, t):
     return image, t.lightmap_uv[t.loops], info.get("content", "LIGHT") == "LIGHT"
 
 
-def _bake(cscene, quality, seed, notes, why):
+def _bake(data, quality, seed, notes, why):
+    cscene = core.Scene(data.vertices, data.triangles, data.albedo, data.emission, data.lights, data.sky,
+                        data.textures, transparent=data.transparent)
     key = (cscene.vertices.tobytes(), cscene.triangles.tobytes(), cscene.albedo.tobytes(),
-           cscene.emission.tobytes(), repr(cscene.lights), tuple(cscene.sky), quality, seed)
+           cscene.emission.tobytes(), data.transparent.tobytes(), repr(cscene.lights), tuple(cscene.sky),
+           quality, seed)
     digest = hash(key)
     if digest in _cache:
         return _cache[digest]
@@ -111,7 +114,7 @@ def read(depsgraph, cam_ob, sharp_shadows=False):
     T = len(cs.triangles)
     if sharp_shadows:
         # the direct light is sampled per pixel; the indirect part has to come from a bake
-        result = _bake(cs, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart")
+        result = _bake(data, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart")
         out.light = core.BakedLight.from_result(result)
         return out
     corners = np.zeros((T, 3, 3))
@@ -141,7 +144,7 @@ def read(depsgraph, cam_ob, sharp_shadows=False):
         missing = int((~have).sum())
         why = ("nothing is baked yet" if not have.any()
                else f"{missing} of {T} triangles have no baked light (objects added since the bake, or instances)")
-        result = _bake(cs, "draft", settings.seed, out.notes, why)
+        result = _bake(data, "draft", settings.seed, out.notes, why)
         corners[~have], irradiance[~have] = result.corner_radiance[~have], False
         back = result.triangle_radiance_back
     # baked attributes hold the front side only; a back face seen shows its front's light

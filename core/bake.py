@@ -185,6 +185,7 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
             patch_size=size,
             rays=tr.ray_count,
             degenerate_triangles=scene.degenerate_count,
+            transparent_triangles=scene.transparent_count,
             active_sides=int(tr.active.sum()),
             warnings=list(scene.warnings),
             quality=quality,

@@ -15,9 +15,12 @@ class BakeWarning(UserWarning):
 class Scene:
     """vertices (V,3), triangles (T,3) int, albedo (T,3) in [0,1), emission (T,3) radiance
     emitted from both sides; lights from core.lights; sky a uniform world radiance (r, g, b);
-    textures: core.Texture albedo maps that replace `albedo` on the triangles they cover."""
+    textures: core.Texture albedo maps that replace `albedo` on the triangles they cover;
+    transparent (T,) bool: triangles light passes straight through (glass, to the diffuse
+    light), left out of the bake like zero-area ones but counted apart."""
 
-    def __init__(self, vertices, triangles, albedo=None, emission=None, lights=(), sky=None, textures=()):
+    def __init__(self, vertices, triangles, albedo=None, emission=None, lights=(), sky=None, textures=(),
+                 transparent=None):
         self.warnings = []
         v = np.asarray(vertices, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 3:
@@ -75,10 +78,18 @@ class Scene:
         self.valid = double_area > (1e-7 * max(self.extent, 1e-30)) ** 2
         if not self.valid.any():
             raise ValueError("every triangle has zero area: there is no surface to bake")
+        see_through = np.zeros(T, bool) if transparent is None else np.asarray(transparent, bool).reshape(-1)
+        if see_through.shape != (T,):
+            raise ValueError(f"transparent must be one flag per triangle ({T}), got shape {see_through.shape}")
+        self.transparent_count = int(np.sum(see_through & self.valid))
+        if self.transparent_count and not (self.valid & ~see_through).any():
+            raise ValueError("every surface is transparent (glass): there is nothing for the light to land on")
         self.area = 0.5 * double_area * self.valid
         self.normal = np.zeros_like(cross)
         self.normal[self.valid] = cross[self.valid] / double_area[self.valid, None]
         self.degenerate_count = int(np.sum(~self.valid))
+        self.valid &= ~see_through
+        self.area = self.area * self.valid
         if not self.has_light():
             self._warn("the scene has no light (no lights, no emission, black sky): the result is black")
 

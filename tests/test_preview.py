@@ -115,7 +115,7 @@ def test_diffuse_cornell_box_matches_cycles_and_is_noise_free():
     print(f"baked attribute: mean relative error {err_baked.mean():.4f}")
     assert err_baked.mean() <= 0.06
     # a patch of the back wall with no edge or shadow in it: no pixel noise in either (its
-    # light changes by some 15 % across the patch, so the spread is taken about that slope;
+    # light changes by some 15 % across the patch, so the spread is taken about that shape;
     # Cycles' 16384 samples a pixel leave more)
     cam = preview_scene.camera_of(scene, scene.camera, w, h)
     cx, cy = sphere_disk(cam, np.array([0.3, -0.559, 0.45]))
@@ -127,10 +127,11 @@ def test_diffuse_cornell_box_matches_cycles_and_is_noise_free():
 
 
 def noise_over(patch):
-    """Relative standard deviation of a patch about the plane that fits it: the light's own
-    smooth change across the patch is not noise."""
+    """Relative standard deviation of a patch about the quadratic surface that fits it: the
+    light's own smooth change across the patch is not noise."""
     ys, xs = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
-    A = np.stack([np.ones(patch.size), xs.reshape(-1), ys.reshape(-1)], 1)
+    x, y = xs.reshape(-1), ys.reshape(-1)
+    A = np.stack([np.ones(patch.size), x, y, x * x, x * y, y * y], 1)
     coef, *_ = np.linalg.lstsq(A, patch.reshape(-1), rcond=None)
     return float((patch.reshape(-1) - A @ coef).std() / patch.mean())
 
@@ -267,3 +268,47 @@ def test_spheres_match_cycles_outside_the_caustic():
     err = relative_error(ours, cyc, mask & ~caustic)
     print(f"mean relative error outside the caustic {err.mean():.4f} over {int((mask & ~caustic).sum())} pixels")
     assert err.mean() <= 0.10
+
+
+def test_command_line_renders_png_and_exr(tmp_path, capfd):
+    from core.imagefiles import read_png
+    cli = sys.modules[standalone.MODULE + ".addon.cli"]
+    png, exr = tmp_path / "r.png", tmp_path / "r.exr"
+    assert cli.command(["render", CORNELL, "-o", str(png), "--samples", "1", "--resolution", "64x48"]) == 0
+    assert "nothing is baked yet" in capfd.readouterr().out  # said, and a draft bake used
+    img = read_png(str(png))
+    assert img.shape[:2] == (48, 64) and img[..., :3].max() > 200  # the lamp
+    assert cli.command(["render", CORNELL, "-o", str(exr), "--samples", "2", "--resolution", "40x30",
+                        "--sharp-shadows"]) == 0
+    im = bpy.data.images.load(str(exr))
+    assert tuple(im.size) == (40, 30) and im.is_float
+    px = np.empty(40 * 30 * 4, np.float32)
+    im.pixels.foreach_get(px)
+    assert px.reshape(30, 40, 4)[..., :3].max() > 10  # linear: the lamp's radiance, not clipped at 1
+    assert sorted(os.listdir(tmp_path)) == ["r.exr", "r.png"]  # no temporary left behind
+    assert cli.command(["render", CORNELL, "-o", str(tmp_path / "r.gif")]) == 1
+    assert "format" in capfd.readouterr().err
+
+
+def test_no_camera_is_a_clear_error(tmp_path, capfd):
+    cli = sys.modules[standalone.MODULE + ".addon.cli"]
+    scene = open_blend(CORNELL)
+    bpy.data.objects.remove(scene.camera)
+    path = str(tmp_path / "nocam.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    assert cli.command(["render", path, "-o", str(tmp_path / "x.png")]) == 1
+    err = capfd.readouterr().err
+    assert "no camera" in err and "Add > Camera" in err
+    assert not os.path.exists(tmp_path / "x.png")
+    scene = open_blend(path)
+    scene.render.engine = "RADIOSITY_PREVIEW"
+    with pytest.raises(RuntimeError, match="camera"):
+        bpy.ops.render.render()
+
+
+def test_a_camera_inside_an_object_is_said_and_still_renders(capfd):
+    scene = open_blend(CORNELL)
+    bpy.ops.mesh.primitive_cube_add(size=0.2, location=scene.camera.location)
+    img = render(scene, 32, 24, samples=1)
+    assert "inside a closed mesh" in capfd.readouterr().out
+    assert np.isfinite(img).all()
