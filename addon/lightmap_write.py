@@ -128,6 +128,9 @@ def hook_material(mat, image, content):
     out = _output_node(tree)
     if out is None:
         return False
+    surface = out.inputs["Surface"]
+    if surface.is_linked and surface.links[0].from_node.type == "EMISSION":
+        return False  # a lamp's material shows its own emission, not the light falling on it
     group = _hook_group(image, content)
     hook = tree.nodes.get(HOOK_NAME)
     if hook is None or hook.type != "GROUP":

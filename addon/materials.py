@@ -1,4 +1,6 @@
 """Material -> (albedo, emission) for the radiosity core, read from the node tree."""
+import json
+
 import numpy as np
 
 DEFAULT_ALBEDO = (0.8, 0.8, 0.8)  # Blender's surface without a material
@@ -20,6 +22,21 @@ def image_linear(image):
     if srgb:
         rgb = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
     return rgb
+
+
+HOOK_MARK = "radiosity_lightmap"  # lightmap_write.MARK: our lightmap hook carries the link it replaced
+
+
+def surface_shader(mat, out):
+    """The shader feeding the output's Surface, seen through our lightmap hook (a baked
+    material still shows the light it was baked with)."""
+    if out is None or not out.inputs["Surface"].is_linked:
+        return None
+    node = out.inputs["Surface"].links[0].from_node
+    if node.type == "GROUP" and node.get(HOOK_MARK) is not None:
+        src = json.loads(node[HOOK_MARK])
+        node = mat.node_tree.nodes.get(src[0]) if src else None
+    return node
 
 
 def _plain_image_node(sock):
@@ -60,9 +77,9 @@ def base_image(mat):
     if mat is None or not mat.use_nodes or mat.node_tree is None:
         return None
     out = next((n for n in mat.node_tree.nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
-    if out is None or not out.inputs["Surface"].is_linked:
+    shader = surface_shader(mat, out)
+    if shader is None:
         return None
-    shader = out.inputs["Surface"].links[0].from_node
     sock = {"BSDF_PRINCIPLED": "Base Color", "BSDF_DIFFUSE": "Color"}.get(shader.type)
     node = _plain_image_node(shader.inputs.get(sock)) if sock else None
     if node is None:
@@ -90,10 +107,11 @@ def read_material(mat, warnings):
     for node in mat.node_tree.nodes:
         if node.type == "OUTPUT_MATERIAL" and (node.is_active_output or out is None):
             out = node
-    if out is None or not out.inputs["Surface"].is_linked:
+    shader = surface_shader(mat, out)
+    if shader is None:
         warnings.append(f"{what}: no surface shader; its viewport colour is used")
         return fallback
-    return _shader(out.inputs["Surface"].links[0].from_node, warnings, what, fallback)
+    return _shader(shader, warnings, what, fallback)
 
 
 def _shader(node, warnings, what, fallback):
@@ -157,7 +175,7 @@ def read_surface(mat):
         return (colour,) + DIFFUSE_SURFACE[1:]
     nodes = mat.node_tree.nodes
     out = next((n for n in nodes if n.type == "OUTPUT_MATERIAL" and n.is_active_output), None)
-    node = out.inputs["Surface"].links[0].from_node if out is not None and out.inputs["Surface"].is_linked else None
+    node = surface_shader(mat, out)
     if node is not None and node.type not in ("BSDF_PRINCIPLED", "BSDF_GLOSSY", "BSDF_ANISOTROPIC", "BSDF_GLASS",
                                               "BSDF_REFRACTION", "BSDF_DIFFUSE", "EMISSION"):
         # a mix, a group (our lightmap hook) ...: the material's Principled BSDF, if it has one

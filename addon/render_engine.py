@@ -59,7 +59,12 @@ class RadiosityPreviewEngine(bpy.types.RenderEngine):
             return
         for name, _ in PASSES:
             self.add_pass(name, 3, "RGB")
-        result = self.begin_result(x0, y0, x1 - x0, y1 - y0)
+        # with a render border the result is the border's rectangle, and its (0, 0) is the
+        # border's corner, not the image's
+        result = self.begin_result(0, 0, x1 - x0, y1 - y0)
+        if result is None:
+            self.report({"ERROR"}, "Blender gave no render result to write into")
+            return
         layer = result.layers[0]
         layer.passes["Combined"].rect.foreach_set(_rgba(img.combined).reshape(-1))
         for name, attr in PASSES:

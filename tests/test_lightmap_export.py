@@ -87,8 +87,11 @@ def test_bake_makes_uvs_image_and_hooks_and_clear_takes_exactly_them_away():
         for slot in ob.material_slots:
             hook = slot.material.node_tree.nodes.get("Radiosity Lightmap")
             assert hook is not None and hook.node_tree.nodes["Lightmap Image"].image == image
-    # baking again reuses what it made
+    # baking again reuses what it made, and sees the scene as before through its hooks (the
+    # floor's checker texture too): the same seed gives the same lightmap
+    first = image_pixels(image).copy()
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    np.testing.assert_allclose(image_pixels(bpy.data.images["Radiosity_lightmap"]), first, rtol=1e-5, atol=1e-7)
     assert [l.name for l in obs[0].data.uv_layers].count("Lightmap") == 1
     assert sum(1 for i in bpy.data.images if i.name.startswith("Radiosity_lightmap")) == 1
     assert bpy.ops.radiosity.clear() == {"FINISHED"}

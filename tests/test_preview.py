@@ -312,3 +312,42 @@ def test_a_camera_inside_an_object_is_said_and_still_renders(capfd):
     img = render(scene, 32, 24, samples=1)
     assert "inside a closed mesh" in capfd.readouterr().out
     assert np.isfinite(img).all()
+
+
+def test_a_baked_lightmap_is_what_the_preview_shows(capfd):
+    cyc, _, _, (w, h) = reference("cornell_box")
+    scene = open_blend(CORNELL)
+    s = scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", 512, "medium"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    # the lamp's emission material keeps showing its own light: it gets no hook
+    assert bpy.data.materials["light"].node_tree.nodes.get("Radiosity Lightmap") is None
+    assert bpy.data.materials["white"].node_tree.nodes.get("Radiosity Lightmap") is not None
+    capfd.readouterr()
+    img = render(scene, w, h, samples=16)
+    out = capfd.readouterr().out
+    assert "baked" not in out and "no light" not in out  # the lightmap was found, the lamp still lights
+    lum = cyc.mean(-1)
+    mask = (lum > 0.02 * lum.mean()) & (lum < 5.0)
+    err = relative_error(img, cyc, mask).mean()
+    print(f"lightmap preview: mean relative error {err:.4f}")
+    # texel-sharp shadows: closer to Cycles than the 8 x 8 vertex grid of the colour attribute
+    assert err <= 0.045
+
+
+def test_render_border_renders_only_that_part():
+    scene = open_blend(CORNELL)
+    full = render(scene, 64, 48, samples=1)
+    r = scene.render
+    r.use_border, r.use_crop_to_border = True, True
+    r.border_min_x, r.border_max_x, r.border_min_y, r.border_max_y = 0.25, 0.75, 0.5, 1.0
+    import tempfile
+    path = os.path.join(tempfile.mkdtemp(prefix="preview-"), "border.exr")
+    r.filepath = path
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    im = bpy.data.images.load(path)
+    assert tuple(im.size) == (32, 24)
+    px = np.empty(32 * 24 * 4, np.float32)
+    im.pixels.foreach_get(px)
+    part = px.reshape(24, 32, 4)[..., :3]
+    assert np.allclose(part, full[24:48, 16:48], rtol=1e-4, atol=1e-6)
