@@ -3,7 +3,7 @@ VENV := .venv
 VPY := $(VENV)/bin/python
 LTS := .venv42
 
-.PHONY: demo test bench bench-quick build venv samples clean web
+.PHONY: demo test bench bench-quick bench-issues build venv samples clean web
 
 $(VENV)/.installed: requirements.txt
 	test -x $(VPY) || $(PY) -m venv $(VENV)
@@ -41,17 +41,24 @@ test: venv build $(LTS)/.installed $(WEB)
 	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_lightmap_export.py \
 		tests/test_package.py
 
-bench: venv
+# the report (bench/report.md, bench/report/*.png, bench/results/latest.json): ours against
+# Cycles in one run; matplotlib for its plots comes from requirements-bench.txt
+$(VENV)/.bench: $(VENV)/.installed requirements-bench.txt
+	$(VPY) -m pip install --quiet -r requirements-bench.txt
+	touch $@
+
+bench: $(VENV)/.bench
+	$(VPY) -m bench.report
+
+bench-quick: $(VENV)/.bench
+	$(VPY) -m bench.report --quick
+
+# the per-issue benchmarks behind the README's figures
+bench-issues: venv
 	$(VPY) -m bench.core_bench
 	$(VPY) -m bench.addon_bench
 	$(VPY) -m bench.lightmap_bench
 	$(VPY) -m bench.preview_bench
-
-bench-quick: venv
-	$(VPY) -m bench.core_bench --quick
-	$(VPY) -m bench.addon_bench
-	$(VPY) -m bench.lightmap_bench --quick
-	$(VPY) -m bench.preview_bench --quick
 
 build: venv
 	$(VPY) bench/build_extension.py

@@ -1,0 +1,225 @@
+"""The comparison report: our bake against Cycles on the same machine in the same run.
+
+    .venv/bin/python -m bench.report [--quick]      (make bench / make bench-quick)
+
+For each sample scene, our bake at each preset and Cycles' bake at increasing samples, each in
+a fresh process (bench/measure.py) for its wall time, peak memory and RMS relative error
+against the converged reference (bench/refs/), for colour attributes and for the Cornell
+lightmap; the raw embreex ray rate against our form-factor and gather passes; a scaling
+series (bench/level.py, 1k to 1M triangles) with each stage's time and the peak memory; and
+the pictures. Writes bench/report.md, bench/report/*.png and bench/results/latest.json.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "tests"), ROOT]
+
+from bench.save import save_json  # noqa: E402
+
+PICTURES = os.path.join(HERE, "report")
+TARGETS = (0.05, 0.02, 0.01)
+
+FULL = dict(scenes=("cornell_box", "lamp_room", "window_room"), presets=("draft", "medium", "high"),
+            cycles=(16, 64, 256, 1024, 4096), lightmap_cycles=(16, 64, 256, 1024, 2048),
+            scaling=(1_000, 10_000, 100_000, 1_000_000))
+QUICK = dict(scenes=("cornell_box",), presets=("draft", "medium"), cycles=(16, 64, 256),
+             lightmap_cycles=(16, 64), scaling=(1_000, 10_000, 100_000))
+
+
+def measure(*args):
+    """Run bench/measure.py in a fresh process; its JSON result."""
+    out = subprocess.run([sys.executable, "-m", "bench.measure", *map(str, args)], cwd=ROOT, capture_output=True,
+                         text=True)
+    for line in out.stdout.splitlines():
+        if line.startswith("RESULT "):
+            return json.loads(line[len("RESULT "):])
+    raise RuntimeError(f"measure {args} failed:\n{out.stderr[-2000:]}")
+
+
+def time_to_reach(points, target, extrapolate):
+    """Seconds at which a curve of (seconds, error) points (more time, less error) reaches
+    `target`, interpolated on log-log axes; below its last point, Cycles' curve is carried on
+    as Monte Carlo error falls (time ~ error^-2, flagged), ours is not. (seconds, how)."""
+    pts = sorted(points)
+    if not pts:
+        return None, "no data"
+    if pts[0][1] <= target:
+        return pts[0][0], "at its cheapest setting"
+    for (t0, e0), (t1, e1) in zip(pts, pts[1:]):
+        if e0 >= target >= e1 and e0 > 0 and e1 > 0 and e0 != e1:
+            f = np.log(e0 / target) / np.log(e0 / e1)
+            return float(np.exp(np.log(t0) + f * (np.log(t1) - np.log(t0)))), "interpolated"
+    best = min(pts, key=lambda p: p[1])
+    if extrapolate and best[1] > 0:
+        return best[0] * (best[1] / target) ** 2, "extrapolated"
+    return None, "not reached"
+
+
+def curve_rows(kind, scene, presets, counts):
+    ours = {q: measure("ours", kind, scene, q) for q in presets}
+    for q, r in ours.items():
+        print(f"  ours {kind} {scene} {q}: {r['seconds']:.1f} s, {100 * r['error']:.2f} %, "
+              f"{r['peak_bytes'] / 2**20:.0f} MiB", flush=True)
+    cyc = {n: measure("cycles", kind, scene, n) for n in counts}
+    for n, r in cyc.items():
+        print(f"  Cycles {kind} {scene} {n}: {r['seconds']:.1f} s, {100 * r['error']:.2f} %, "
+              f"{r['peak_bytes'] / 2**20:.0f} MiB", flush=True)
+    reach = {}
+    for target in TARGETS:
+        t_o, how_o = time_to_reach([(r["seconds"], r["error"]) for r in ours.values()], target, False)
+        t_c, how_c = time_to_reach([(r["seconds"], r["error"]) for r in cyc.values()], target, True)
+        reach[f"{target:g}"] = dict(ours=t_o, ours_how=how_o, cycles=t_c, cycles_how=how_c,
+                                    ratio=(t_o / t_c) if t_o and t_c else None)
+    return dict(ours=ours, cycles={str(k): v for k, v in cyc.items()}, reach=reach)
+
+
+def scaling(counts):
+    import core
+    from bench.level import level
+    rows = []
+    for target in counts:
+        v, t, a, e, rooms = level(target)
+        scene = core.Scene(v, t, a, e)
+        r = core.bake(scene, "draft", seed=0)
+        s = r.stats
+        rows.append(dict(triangles=len(t), rooms=rooms, patches=s["patches"], rays=s["rays"], seconds=s["seconds"],
+                         transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
+                         other_seconds=s["seconds"] - s["transport_seconds"] - s["solve_seconds"],
+                         peak_bytes=s["peak_bytes"]))
+        print(f"  level {len(t):,} triangles: {s['seconds']:.1f} s, {s['peak_bytes'] / 2**20:.0f} MiB", flush=True)
+    # how each stage grows: the exponent k of time ~ triangles^k between neighbouring sizes
+    for a_, b_ in zip(rows, rows[1:]):
+        f = np.log(b_["triangles"] / a_["triangles"])
+        b_["growth"] = {k: float(np.log(max(b_[k], 1e-9) / max(a_[k], 1e-9)) / f)
+                        for k in ("seconds", "transport_seconds", "solve_seconds", "other_seconds", "peak_bytes")}
+    return rows
+
+
+def raw_rates():
+    import core
+    from bench.core_bench import raw_rate
+    from sample_blends.scenes import cornell_box
+    v, t, a, e, _, _ = cornell_box()
+    return dict(raw_two_threads=raw_rate(core.Scene(v, t, a, e)))
+
+
+def fmt_s(x):
+    return "-" if x is None else (f"{x:.1f}" if x >= 1 else f"{x:.2f}")
+
+
+def write_report(res, args, seconds):
+    from bench import report_plots
+    lines = ["# Radiosity Baker against Cycles", "",
+             f"Made by `python -m bench.report{' --quick' if args.quick else ''}` on "
+             f"{time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, in {seconds / 60:.1f} minutes; "
+             "every figure of ours and of Cycles comes from this one run (bench/results/latest.json).", "",
+             "Error is the RMS relative error against a converged Cycles reference (bench/refs/): per face "
+             "corner for colour attributes (COMBINED), per texel for the Cornell lightmap (DIFFUSE, the "
+             "reference's own noise taken out). Time is wall time of the whole bake, each in a fresh process; "
+             "memory is that process's peak resident size (Blender included, about 0.3 GB of it).", ""]
+    headline = []
+    for kind in ("attribute", "lightmap"):
+        for scene, r in res[kind].items():
+            lines += [f"## {scene}, {'colour attributes' if kind == 'attribute' else 'lightmap 256 x 256'}", "",
+                      "| bake | seconds | peak MiB | RMS error |", "|---|---:|---:|---:|"]
+            for q, o in r["ours"].items():
+                lines.append(f"| ours, {q} | {fmt_s(o['seconds'])} | {o['peak_bytes'] / 2**20:.0f} | "
+                             f"{100 * o['error']:.2f} % |")
+            for n, o in r["cycles"].items():
+                lines.append(f"| Cycles, {n} samples | {fmt_s(o['seconds'])} | {o['peak_bytes'] / 2**20:.0f} | "
+                             f"{100 * o['error']:.2f} % |")
+            lines += ["", "| error | our time s | Cycles' time s | ratio |", "|---:|---:|---:|---:|"]
+            for target, x in r["reach"].items():
+                c_note = " (extrapolated)" if x["cycles_how"] == "extrapolated" else ""
+                o_note = " (not reached)" if x["ours"] is None else ""
+                ratio = "-" if x["ratio"] is None else f"{x['ratio']:.3f}"
+                lines.append(f"| {100 * float(target):g} % | {fmt_s(x['ours'])}{o_note} | {fmt_s(x['cycles'])}{c_note} "
+                             f"| {ratio} |")
+                if x["ratio"] is not None:
+                    headline.append((kind, scene, target, x["ratio"]))
+            lines.append("")
+            lines += [f"![error against time]({os.path.relpath(report_plots.error_plot(kind, scene, r), HERE)})", ""]
+    rr = res["rays"]
+    lines += ["## Ray rates (Cornell box, two threads)", "", "| pass | M rays/s | share of raw |", "|---|---:|---:|",
+              f"| raw embreex, incoherent rays | {rr['raw_two_threads'] / 1e6:.2f} | 100 % |"]
+    for name, key in (("form factors and light (bake, medium)", "transport"), ("lightmap gather and light (medium)",
+                                                                                "gather")):
+        if rr.get(key):
+            lines.append(f"| {name} | {rr[key] / 1e6:.2f} | {100 * rr[key] / rr['raw_two_threads']:.0f} % |")
+    lines.append("")
+    sc = res["scaling"]
+    lines += ["## Scaling series (bench/level.py, draft)", "",
+              "| triangles | rooms | patches | rays | bake s | form factors s | solve s | other s | peak MiB |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in sc:
+        lines.append(f"| {r['triangles']:,} | {r['rooms']} | {r['patches']:,} | {r['rays']:,} | {r['seconds']:.1f} | "
+                     f"{r['transport_seconds']:.1f} | {r['solve_seconds']:.1f} | {r['other_seconds']:.1f} | "
+                     f"{r['peak_bytes'] / 2**20:.0f} |")
+    lines += ["", "Growth exponent k (time ~ triangles^k) between neighbouring sizes:", "",
+              "| from -> to | bake | form factors | solve | other | memory |", "|---|---:|---:|---:|---:|---:|"]
+    worst = None
+    for a_, b_ in zip(sc, sc[1:]):
+        g = b_["growth"]
+        lines.append(f"| {a_['triangles']:,} -> {b_['triangles']:,} | {g['seconds']:.2f} | {g['transport_seconds']:.2f} "
+                     f"| {g['solve_seconds']:.2f} | {g['other_seconds']:.2f} | {g['peak_bytes']:.2f} |")
+        for stage in ("transport_seconds", "solve_seconds", "other_seconds"):
+            if worst is None or g[stage] > worst[0]:
+                worst = (g[stage], stage, a_["triangles"], b_["triangles"])
+    names = dict(transport_seconds="the form factors", solve_seconds="the solve (with the corners)",
+                 other_seconds="the rest (patches, checks, reconstruction)")
+    if worst is not None:
+        verdict = ("grows faster than linearly" if worst[0] > 1.1 else "grows no faster than linearly")
+        lines += ["", f"The fastest-growing stage is {names[worst[1]]}, k = {worst[0]:.2f} between "
+                      f"{worst[2]:,} and {worst[3]:,} triangles: the bake {verdict}.", ""]
+    lines += [f"![time and memory against triangles]({os.path.relpath(report_plots.scaling_plot(sc), HERE)})", ""]
+    if res.get("pictures"):
+        lines += ["## Side by side", "", res["pictures"]["caption"], "",
+                  f"![ours, Cycles at equal time, the reference, our error]"
+                  f"({os.path.relpath(res['pictures']['path'], HERE)})", ""]
+    with open(os.path.join(HERE, "report.md.tmp"), "w") as f:
+        f.write("\n".join(lines))
+    os.replace(os.path.join(HERE, "report.md.tmp"), os.path.join(HERE, "report.md"))
+    return headline
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="one scene, fewer samples (about 3 minutes)")
+    args = ap.parse_args()
+    plan = QUICK if args.quick else FULL
+    os.makedirs(PICTURES, exist_ok=True)
+    t0 = time.perf_counter()
+    res = dict(plan={k: list(v) for k, v in plan.items()}, attribute={}, lightmap={})
+    for scene in plan["scenes"]:
+        print(f"colour attributes: {scene}", flush=True)
+        res["attribute"][scene] = curve_rows("attribute", scene, plan["presets"], plan["cycles"])
+    print("lightmap: cornell_box", flush=True)
+    res["lightmap"]["cornell_box"] = curve_rows("lightmap", "cornell_box", plan["presets"], plan["lightmap_cycles"])
+    print("ray rates", flush=True)
+    res["rays"] = raw_rates()
+    med = res["attribute"]["cornell_box"]["ours"].get("medium")
+    res["rays"]["transport"] = med and med["transport_rays_per_second"]
+    lmed = res["lightmap"]["cornell_box"]["ours"].get("medium")
+    res["rays"]["gather"] = lmed and lmed.get("gather_rays_per_second")
+    print("scaling series", flush=True)
+    res["scaling"] = scaling(plan["scaling"])
+    print("pictures", flush=True)
+    from bench import report_plots
+    res["pictures"] = report_plots.side_by_side(res["attribute"]["cornell_box"])
+    seconds = time.perf_counter() - t0
+    res["seconds"] = seconds
+    headline = write_report(res, args, seconds)
+    res["headline"] = headline
+    print(f"wrote {os.path.join(HERE, 'report.md')} and {save_json('latest', res)} in {seconds / 60:.1f} min")
+
+
+if __name__ == "__main__":
+    main()
