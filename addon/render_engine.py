@@ -28,6 +28,10 @@ class RadiosityPreviewEngine(bpy.types.RenderEngine):
     bl_label = "Radiosity Preview"
     bl_use_preview = False
     bl_use_postprocess = True
+    # materials are Blender's own shader nodes, as for Cycles and EEVEE; the viewport's
+    # Material Preview and Rendered shading are EEVEE's (which shows the lightmap hooks)
+    bl_use_shading_nodes_custom = False
+    bl_use_eevee_viewport = True
 
     def render(self, depsgraph):
         scene = depsgraph.scene

@@ -134,9 +134,15 @@ def picture(scene, path):
     camera_render(blend, 16, w, h, seed=3)
     per16 = time.perf_counter() - t0
     samples = max(1, int(16 * seconds / per16))
-    t0 = time.perf_counter()
-    cyc = camera_render(blend, samples, w, h, seed=3)
-    cyc_s = time.perf_counter() - t0
+    for attempt in range(2):  # Cycles' time is not quite proportional to its samples: aim again once
+        t0 = time.perf_counter()
+        cyc = camera_render(blend, samples, w, h, seed=3)
+        cyc_s = time.perf_counter() - t0
+        better = max(1, int(samples * seconds / cyc_s))
+        if abs(better - samples) <= 0.1 * samples:
+            break
+        if attempt == 0:
+            samples = better
     reference = 0.5 * (ref["image_a"].astype(np.float64) + ref["image_b"].astype(np.float64))
     np.savez_compressed(path, ours=ours, cycles=cyc, reference=reference)
     return dict(seconds=seconds, cycles_seconds=cyc_s, cycles_samples=samples)

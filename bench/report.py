@@ -28,7 +28,7 @@ PICTURES = os.path.join(HERE, "report")
 TARGETS = (0.05, 0.02, 0.01)
 
 FULL = dict(scenes=("cornell_box", "lamp_room", "window_room"), presets=("draft", "medium", "high"),
-            cycles=(16, 64, 256, 1024, 4096), lightmap_cycles=(16, 64, 256, 1024, 2048),
+            cycles=(16, 64, 256, 1024, 4096), lightmap_cycles=(16, 64, 256, 1024),
             scaling=(1_000, 10_000, 100_000, 1_000_000))
 QUICK = dict(scenes=("cornell_box",), presets=("draft", "medium"), cycles=(16, 64, 256),
              lightmap_cycles=(16, 64), scaling=(1_000, 10_000, 100_000))
@@ -171,7 +171,8 @@ def write_report(res, args, seconds):
         lines.append(f"| {a_['triangles']:,} -> {b_['triangles']:,} | {g['seconds']:.2f} | {g['transport_seconds']:.2f} "
                      f"| {g['solve_seconds']:.2f} | {g['other_seconds']:.2f} | {g['peak_bytes']:.2f} |")
         for stage in ("transport_seconds", "solve_seconds", "other_seconds"):
-            if worst is None or g[stage] > worst[0]:
+            # a stage under 5 % of the bake is timer noise, whatever its exponent
+            if b_[stage] >= 0.05 * b_["seconds"] and (worst is None or g[stage] > worst[0]):
                 worst = (g[stage], stage, a_["triangles"], b_["triangles"])
     names = dict(transport_seconds="the form factors", solve_seconds="the solve (with the corners)",
                  other_seconds="the rest (patches, checks, reconstruction)")

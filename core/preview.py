@@ -174,7 +174,7 @@ def render(scene, camera, surfaces, light, settings=None, region=None, seed=0, p
                     D, nr = shade_direct(p[need] + eps * n_g[need], n_g[need], aa[hit][need])
                     rays += nr
                     H = D + light.indirect_at(t[need], u[need], v[need])
-                    albedo = light._albedo(scene, t[need], u[need], v[need])
+                    albedo = light.albedo_at(scene, t[need], u[need], v[need])
                     L_diffuse[need] = emission[need] + w_diffuse[need] * albedo * H
             add = thr[hit] * L_diffuse
             _accumulate(comb, who[hit], add)

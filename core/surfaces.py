@@ -84,7 +84,8 @@ class BakedLight:
         return cls(result.corner_radiance, result.triangle_radiance_back, False,
                    indirect=result.corner_indirect, light_scale=result.light_scale)
 
-    def _albedo(self, scene, tri, u, v):
+    def albedo_at(self, scene, tri, u, v):
+        """(n, 3) albedo at hits, textures applied."""
         a = point_albedo(scene, tri, np.stack([u, v], 1))
         return scene.albedo[tri] if a is None else a.astype(np.float64)
 
@@ -103,7 +104,7 @@ class BakedLight:
         out = val
         if irr.any():
             i = np.flatnonzero(irr)
-            out[i] = scene.emission[tri[i]] + self._albedo(scene, tri[i], u[i], v[i]) * val[i]
+            out[i] = scene.emission[tri[i]] + self.albedo_at(scene, tri[i], u[i], v[i]) * val[i]
         return out
 
     def indirect_at(self, tri, u, v):

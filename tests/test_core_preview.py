@@ -149,3 +149,19 @@ def test_a_camera_inside_a_closed_mesh_is_told(cornell):
     scene = core.Scene(v, t, np.full((len(t), 3), 0.5), np.zeros((len(t), 3)), sky=(1, 1, 1))
     assert core.preview.enclosure(scene, (0.5, 0.5, 0.5)) > 0.9
     assert core.preview.enclosure(scene, (2.0, 0.5, 0.5)) is None
+
+
+def test_rays_that_miss_see_the_world_colour():
+    v, t = quad((-1.0, -1.0, 0.0), (2.0, 0, 0), (0, 2.0, 0))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), np.zeros((len(t), 3)), sky=(0.2, 0.4, 0.8))
+    M = np.eye(4)
+    M[:3, 3] = (0.0, 0.0, 3.0)  # above the plane, looking down at it: the plane fills the middle only
+    cam = core.Camera(M, 32, 32, lens=20.0)
+    light = core.BakedLight(np.full((len(t), 3, 3), 0.1))
+    metallic = np.ones(len(t))
+    img = core.render_preview(scene, cam, core.Surfaces(len(t), base=(1.0, 1.0, 1.0), metallic=metallic, roughness=0),
+                              light, core.PreviewSettings(samples=1))
+    assert np.allclose(img.combined[0, 0], (0.2, 0.4, 0.8))  # a corner pixel misses the plane
+    # the mirror plane reflects the sky straight back: the Specular pass holds it
+    assert np.allclose(img.specular[16, 16], (0.2, 0.4, 0.8), rtol=1e-5)
+    assert img.diffuse[0, 0].max() == 0

@@ -351,3 +351,19 @@ def test_render_border_renders_only_that_part():
     im.pixels.foreach_get(px)
     part = px.reshape(24, 32, 4)[..., :3]
     assert np.allclose(part, full[24:48, 16:48], rtol=1e-4, atol=1e-6)
+
+
+def test_the_passes_are_written(tmp_path):
+    scene = open_blend(SPHERES)
+    r = scene.render
+    r.engine = "RADIOSITY_PREVIEW"
+    r.resolution_x, r.resolution_y, r.resolution_percentage = 32, 32, 100
+    if hasattr(r.image_settings, "media_type"):  # Blender 5 chooses multilayer as a media type
+        r.image_settings.media_type = "MULTI_LAYER_IMAGE"
+    r.image_settings.file_format = "OPEN_EXR_MULTILAYER"
+    r.filepath = str(tmp_path / "passes.exr")
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    with open(tmp_path / "passes.exr", "rb") as f:
+        header = f.read(4096)  # the channel list is in the header, as plain names
+    for name in (b"Combined.R", b"Diffuse.R", b"Specular.R"):
+        assert name in header, name
