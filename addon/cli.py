@@ -90,17 +90,23 @@ def _check_output(path):
     return None
 
 
+def _open_input(path):
+    """Open the .blend at path; the reason it cannot be, or None."""
+    if not os.path.isfile(path):
+        return f"input file {path} does not exist"
+    try:
+        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(path), load_ui=False)
+    except RuntimeError as exc:
+        return f"cannot read {path}: {str(exc).strip()}"
+    return None
+
+
 def bake_command(args):
     from .job import BakeJob
-    if not os.path.isfile(args.input):
-        return _fail(f"input file {args.input} does not exist", args.json)
-    problem = _check_output(args.output)
+    problem = _check_output(args.output) if os.path.isfile(args.input) else None
+    problem = problem or _open_input(args.input)
     if problem:
         return _fail(problem, args.json)
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
-    except RuntimeError as exc:
-        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
     scene = bpy.context.scene
     s = scene.radiosity
     for name in ("quality", "content", "seed"):
@@ -177,12 +183,9 @@ def command(argv):
 
 def export_command(args):
     from .export import export_lightmaps
-    if not os.path.isfile(args.input):
-        return _fail(f"input file {args.input} does not exist", args.json)
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
-    except RuntimeError as exc:
-        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
+    problem = _open_input(args.input)
+    if problem:
+        return _fail(problem, args.json)
     s = bpy.context.scene.radiosity
     try:
         report = export_lightmaps(bpy.context, args.dir, (args.png or s.png_encoding).upper(),
@@ -206,8 +209,6 @@ def render_command(args):
     if ext not in FORMATS:
         return _fail(f"cannot tell the image format of {args.output}: end it in "
                      + ", ".join(sorted(FORMATS)), args.json)
-    if not os.path.isfile(args.input):
-        return _fail(f"input file {args.input} does not exist", args.json)
     problem = _check_output(args.output)
     if problem:
         return _fail(problem, args.json)
@@ -220,10 +221,9 @@ def render_command(args):
             return _fail(f"--resolution must look like 640x480, got {args.resolution}", args.json)
     if args.samples is not None and not 1 <= args.samples <= 1024:
         return _fail(f"--samples must be 1 to 1024, got {args.samples}", args.json)
-    try:
-        bpy.ops.wm.open_mainfile(filepath=os.path.abspath(args.input), load_ui=False)
-    except RuntimeError as exc:
-        return _fail(f"cannot read {args.input}: {str(exc).strip()}", args.json)
+    problem = _open_input(args.input)
+    if problem:
+        return _fail(problem, args.json)
     scene = bpy.context.scene
     r = scene.render
     r.engine = render_engine.RadiosityPreviewEngine.bl_idname

@@ -19,21 +19,14 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), os.path.join(ROOT, "tests"), ROOT]
 
+from bench import timing as bake_timing  # noqa: E402
 from bench.save import save_json  # noqa: E402
 
 
 def timed_bake(bpy, job_mod, quality, resolution):
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", "cornell_box.blend"), load_ui=False)
-    s = bpy.context.scene.radiosity
-    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", resolution, quality
-    t0 = time.perf_counter()
-    job = job_mod.BakeJob(bpy.context, s)
-    job.run()
-    if job.error:
-        raise job.error
-    job.finish()
-    seconds = time.perf_counter() - t0
-    return seconds, job
+    return bake_timing.timed_bake(bpy, job_mod, os.path.join(ROOT, "sample_blends", "cornell_box.blend"),
+                                  target="LIGHTMAP", lightmap_size="RESOLUTION", lightmap_resolution=resolution,
+                                  quality=quality)
 
 
 def cycles_error(bpy, ref, samples):

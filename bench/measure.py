@@ -45,17 +45,10 @@ def ours_attribute(scene, quality):
     standalone.load_extension()
     import bpy
     from agreement import loop_colours
+    from bench.timing import timed_bake
     job_mod = sys.modules[standalone.MODULE + ".addon.job"]
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{scene}.blend"), load_ui=False)
-    s = bpy.context.scene.radiosity
-    s.quality, s.content = quality, "COMBINED"
-    t0 = time.perf_counter()
-    job = job_mod.BakeJob(bpy.context, s)
-    job.run()
-    if job.error:
-        raise job.error
-    job.finish()
-    seconds = time.perf_counter() - t0
+    seconds, job = timed_bake(bpy, job_mod, os.path.join(ROOT, "sample_blends", f"{scene}.blend"),
+                              quality=quality, content="COMBINED")
     ref = attribute_reference(scene)
     names = [n for n in ref if n != "light"]
     ours = stack({n: loop_colours(bpy.data.objects[n]) for n in names}, names)
@@ -81,7 +74,6 @@ def _lightmap_ref():
 def ours_lightmap(scene, quality):
     import standalone
     standalone.load_extension()
-    import bpy
     from agreement import lightmap_agreement
     lm_mod = sys.modules[standalone.MODULE + ".core.lightmap"]
     stats = {}

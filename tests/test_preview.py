@@ -2,7 +2,6 @@
 F12 / render.render, the command line, the sample scenes against converged Cycles renders,
 and mirror and glass checked against exact sphere optics."""
 import os
-import subprocess
 import sys
 
 import numpy as np
