@@ -342,6 +342,7 @@ def test_overlapping_reused_uvs_are_warned_about_and_reunwrapped_on_request():
     s.reunwrap_invalid = True
     job = job_mod.BakeJob(bpy.context, s)
     job.run()
+    assert job.error is None, repr(job.error)
     assert any("overlap" in text and "unwrapped anew" in text for _, text in job.messages)
     assert not job.lightmaps[0].texels.shared.any()
 
