@@ -218,6 +218,9 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     normal = scene.normal
     L = len(scene.lights)
     interior = interior_backs(scene)
+    # without a closed solid no texel can be inside one: no probe rays (the Cornell .blend's
+    # blocks are open underneath)
+    probe_inside = bool(interior.any())
     # texels with an emitter or light close by see it at a steep, grazing angle: their
     # direct light takes many more samples (as corners do)
     near_all = near_points(scene, x, np.full(m, patches.patch_size), n, emitters)
@@ -233,7 +236,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     # rays are float32 in embree anyway: build them so, per texel and broadcast
     tan_t, tan_b, n32 = tan_t.astype(np.float32), tan_b.astype(np.float32), n.astype(np.float32)
 
-    def gather(groups, K=K, gseq=gseq, probe=True):
+    def gather(groups, K=K, gseq=gseq, probe=probe_inside):
         g = np.repeat(groups, K)
         # rays laid out (texel, ray): per-texel data is broadcast, not gathered ray by ray
         u = gseq.block(groups, 0, K).reshape(len(g), -1)
