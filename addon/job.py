@@ -86,8 +86,8 @@ class BakeJob:
     def run(self):
         try:
             share = SOLVE_SHARE if self.target == "LIGHTMAP" else 1.0
-            self.result = core.bake(self.scene, progress=self._span(0.0, share), cancel=self._cancel.is_set,
-                                    **self.core_kw)
+            kw = core.settings.lightmap_solve(self.core_kw) if self.target == "LIGHTMAP" else self.core_kw
+            self.result = core.bake(self.scene, progress=self._span(0.0, share), cancel=self._cancel.is_set, **kw)
             if self.target == "LIGHTMAP":
                 self._bake_lightmaps(share)
         except (core.Cancelled, InterruptedError):

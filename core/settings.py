@@ -3,11 +3,14 @@ from dataclasses import dataclass, replace, fields
 
 QUALITY_PRESETS = {
     # target patch count, gather rays per patch side, light samples per patch side, tolerance;
-    # per lightmap texel: final-gather rays and light samples
+    # per lightmap texel: final-gather rays and light samples; and the solve a lightmap gathers
+    # from (lightmap_*: its texels resample each patch's light, so many small patches with few
+    # rays each beat fewer, cleaner ones at the same cost: Cornell 256^2, 32 light samples, 3.2 % at 16000 x
+    # 128, 3.4 % at 4000 x 768, 4.2 % at 2000 x 256)
     "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3,
                   texel_rays=32, texel_light_samples=16),
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4,
-                   texel_rays=64, texel_light_samples=32),
+                   texel_rays=64, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
     "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5,
                  texel_rays=256, texel_light_samples=128),
 }
@@ -27,6 +30,8 @@ class BakeSettings:
     threads: int = 2
     hard_edge_degrees: float = 30.0  # corners average indirect light only across smoother edges
     memory_limit: int | None = None  # bytes; default: what the machine has available
+    lightmap_patches: int | None = None  # target_patches of a solve made for lightmaps
+    lightmap_rays_per_patch: int | None = None  # and its rays_per_patch
 
     @classmethod
     def from_quality(cls, quality="medium", **overrides):
@@ -54,3 +59,14 @@ class BakeSettings:
     @property
     def corner_samples(self):
         return self.corner_light_samples or 2 * self.light_samples
+
+
+def lightmap_solve(kw):
+    """core.bake keywords kw for a solve that lightmaps will gather from: the preset's
+    lightmap_* patch count and rays, unless kw sets the patches or rays itself."""
+    cfg = BakeSettings.from_quality(kw.get("quality", "medium"))
+    out = dict(kw)
+    if cfg.lightmap_patches and not any(k in kw for k in ("patch_size", "target_patches", "rays_per_patch")):
+        out["target_patches"] = cfg.lightmap_patches
+        out["rays_per_patch"] = cfg.lightmap_rays_per_patch or cfg.rays_per_patch
+    return out
