@@ -351,15 +351,14 @@ def test_overlapping_reused_uvs_are_warned_about_and_reunwrapped_on_request():
 def test_cornell_lightmap_against_cycles():
     """The Cornell box lightmap (light only) on the reference's own UVs against two Cycles
     8192-sample DIFFUSE bakes of that atlas (tests/data/cornell_lightmap.npz), their noise
-    taken out: RMS relative error at most 3 % at "high" (measured 2.5 %). "medium" is mostly
-    its own noise (64 gather rays, 32 light samples a texel; measured 5.6 %): its bound guards
-    the figure."""
+    taken out: RMS relative error at most 3 % at "medium" (measured 2.87 %, 2.95 % with seed
+    1) and at "high" (2.15 %)."""
     sys.path.insert(0, os.path.join(ROOT, "tests"))
     from agreement import lightmap_agreement
-    r = lightmap_agreement("high")
-    assert r["texels"] > 30000 and r["reference_noise"] < 0.015
-    assert r["rms"] <= 0.03, r["rms"]
-    # the light's overall level agrees closely: the mean over all compared texels
-    ours, ref = r["ours"][r["compared"]], r["reference"][r["compared"]]
-    np.testing.assert_allclose(ours.mean(0), ref.mean(0), rtol=0.01)
-    assert lightmap_agreement("medium")["rms"] <= 0.065
+    for quality in ("medium", "high"):
+        r = lightmap_agreement(quality)
+        assert r["texels"] > 30000 and r["reference_noise"] < 0.015
+        assert r["rms"] <= 0.03, (quality, r["rms"])
+        # the light's overall level agrees closely: the mean over all compared texels
+        ours, ref = r["ours"][r["compared"]], r["reference"][r["compared"]]
+        np.testing.assert_allclose(ours.mean(0), ref.mean(0), rtol=0.01)
