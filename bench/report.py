@@ -90,7 +90,11 @@ def scaling(counts):
         scene = core.Scene(v, t, a, e)
         r = core.bake(scene, "draft", seed=0)
         s = r.stats
+        # embreex alone on this scene: does the tracing itself slow down as the scene grows?
+        from bench.core_bench import raw_rate
+        raw = raw_rate(scene, n_rays=1_000_000)
         rows.append(dict(triangles=len(t), rooms=rooms, patches=s["patches"], rays=s["rays"], seconds=s["seconds"],
+                         raw_rays_per_second=raw, transport_rays_per_second=s["rays_per_second"],
                          transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
                          other_seconds=s["seconds"] - s["transport_seconds"] - s["solve_seconds"],
                          peak_bytes=s["peak_bytes"]))
@@ -157,12 +161,14 @@ def write_report(res, args, seconds):
     lines.append("")
     sc = res["scaling"]
     lines += ["## Scaling series (bench/level.py, draft)", "",
-              "| triangles | rooms | patches | rays | bake s | form factors s | solve s | other s | peak MiB |",
-              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "| triangles | rooms | patches | rays | bake s | form factors s | solve s | other s | peak MiB "
+              "| form-factor M rays/s | raw embreex M rays/s |",
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sc:
         lines.append(f"| {r['triangles']:,} | {r['rooms']} | {r['patches']:,} | {r['rays']:,} | {r['seconds']:.1f} | "
                      f"{r['transport_seconds']:.1f} | {r['solve_seconds']:.1f} | {r['other_seconds']:.1f} | "
-                     f"{r['peak_bytes'] / 2**20:.0f} |")
+                     f"{r['peak_bytes'] / 2**20:.0f} | {r['transport_rays_per_second'] / 1e6:.2f} | "
+                     f"{r['raw_rays_per_second'] / 1e6:.2f} |")
     lines += ["", "Growth exponent k (time ~ triangles^k) between neighbouring sizes:", "",
               "| from -> to | bake | form factors | solve | other | memory |", "|---|---:|---:|---:|---:|---:|"]
     worst = None
@@ -179,7 +185,13 @@ def write_report(res, args, seconds):
     if worst is not None:
         verdict = ("grows faster than linearly" if worst[0] > 1.1 else "grows no faster than linearly")
         lines += ["", f"The fastest-growing stage is {names[worst[1]]}, k = {worst[0]:.2f} between "
-                      f"{worst[2]:,} and {worst[3]:,} triangles: the bake {verdict}.", ""]
+                      f"{worst[2]:,} and {worst[3]:,} triangles: the bake {verdict}."]
+        a_, b_ = sc[-2], sc[-1]
+        lines += [f"Over that step embreex alone goes from {a_['raw_rays_per_second'] / 1e6:.2f} to "
+                  f"{b_['raw_rays_per_second'] / 1e6:.2f} M rays/s and our form-factor pass from "
+                  f"{a_['transport_rays_per_second'] / 1e6:.2f} to {b_['transport_rays_per_second'] / 1e6:.2f} "
+                  f"M rays/s, with {b_['rays'] / b_['patches']:.0f} rays a patch against "
+                  f"{a_['rays'] / a_['patches']:.0f}.", ""]
     lines += [f"![time and memory against triangles]({os.path.relpath(report_plots.scaling_plot(sc), HERE)})", ""]
     if res.get("pictures"):
         lines += ["## Side by side", "", res["pictures"]["caption"], "",
