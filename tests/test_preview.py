@@ -366,3 +366,32 @@ def test_the_passes_are_written(tmp_path):
         header = f.read(4096)  # the channel list is in the header, as plain names
     for name in (b"Combined.R", b"Diffuse.R", b"Specular.R"):
         assert name in header, name
+
+
+def test_the_material_hook_shows_the_baked_light():
+    """EEVEE needs a GPU, which this machine lacks; Cycles evaluates the same node graph. With
+    the lightmap hook in place every surface is an emission of (base colour x) the lightmap,
+    so a Cycles render of the hooked scene must show what our bake says: the preview's own
+    picture of that lightmap."""
+    from cycles_reference import converged_cycles
+    scene = open_blend(CORNELL)
+    s = scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", 256, "draft"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    ours = render(scene, 64, 64, samples=16)
+    converged_cycles(scene, 16)  # emission only: a few samples a pixel are exact but for edges
+    scene.cycles.pixel_filter_type, scene.cycles.filter_width = "BOX", 1.0
+    scene.render.engine = "CYCLES"
+    import tempfile
+    path = os.path.join(tempfile.mkdtemp(prefix="hook-"), "hook.exr")
+    scene.render.filepath = path
+    assert bpy.ops.render.render(write_still=True) == {"FINISHED"}
+    im = bpy.data.images.load(path)
+    px = np.empty(64 * 64 * 4, np.float32)
+    im.pixels.foreach_get(px)
+    shown = px.reshape(64, 64, 4)[..., :3].astype(np.float64)
+    lum = ours.mean(-1)
+    mask = (lum > 0.02 * lum.mean()) & (lum < 5.0)
+    err = np.abs(shown[mask].mean(-1) - lum[mask]) / lum[mask]
+    print(f"hooked scene in Cycles against the preview: median {np.median(err):.4f}, mean {err.mean():.4f}")
+    assert np.median(err) < 0.02 and err.mean() < 0.05
