@@ -5,7 +5,8 @@ The exporter writes every UV map in order (TEXCOORD_n = the n-th map) but knows 
 lightmaps, and the material hook would hide the user's BSDF from it. So the hooks come off
 for the export and go back on after, and the .glb is then post-processed (core.glb): the
 lightmap PNG goes into its binary chunk, each material gets the extension, and a mesh whose
-only UV map is the lightmap gets it as TEXCOORD_1 as well, so every lightmap is on set 1.
+only UV map is the lightmap gets it as TEXCOORD_1 as well. A mesh with two maps of its own
+before the lightmap keeps them: its lightmap is on the set after them, and its materials say so.
 """
 import math
 
@@ -50,7 +51,7 @@ def write_glb(context, path, maps, pngs):
                 attrs = prim.get("attributes", {})
                 if "TEXCOORD_0" in attrs and "TEXCOORD_1" not in attrs:
                     attrs["TEXCOORD_1"] = attrs["TEXCOORD_0"]
-    material_png, intensity = {}, {}
+    material_png, intensity, channel = {}, {}, {}
     names = {m.get("name") for m in gltf.get("materials", [])}
     for ob in lit:
         png, scale = pngs[ob[MARK]]
@@ -58,8 +59,9 @@ def write_glb(context, path, maps, pngs):
             m = slot.material
             if m is not None and m.name in names and m.name not in material_png:
                 material_png[m.name] = png
+                channel[m.name] = uv_channel(ob)
                 # three.js and Hubs read a lightmap as irradiance E (and divide by pi for a
                 # Lambertian surface): our texels hold E / pi, so the factor carries pi
                 intensity[m.name] = scale * math.pi
-    glb.add_moz_lightmap(glb.glb_bytes(gltf, binary), path, material_png, intensity, tex_coord=1)
+    glb.add_moz_lightmap(glb.glb_bytes(gltf, binary), path, material_png, intensity, tex_coord=channel)
     return sorted(material_png)

@@ -110,7 +110,8 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
     intensity: the factor the viewer multiplies the texture by (the scale the linear
         values were divided by before 8-bit quantisation). A float, or a dict with the
         same keys as material_to_png.
-    tex_coord: the TEXCOORD_n set the lightmap uses (1 = second UV map).
+    tex_coord: the TEXCOORD_n set the lightmap uses (1 = second UV map): an int, or a dict
+        with the same keys as material_to_png.
     mipmaps: sampler minFilter LINEAR_MIPMAP_LINEAR instead of LINEAR.
     require_texcoord: raise if a primitive using a lightmapped material lacks
         TEXCOORD_<tex_coord>.
@@ -123,6 +124,7 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
     targets = {}  # material index -> (png bytes, intensity)
     for key, src in material_to_png.items():
         scale = intensity[key] if isinstance(intensity, dict) else intensity
+        tc = int(tex_coord[key] if isinstance(tex_coord, dict) else tex_coord)
         if isinstance(key, int):
             if not 0 <= key < len(materials):
                 raise KeyError(f"material index {key} out of range ({len(materials)} materials)")
@@ -134,13 +136,13 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
                 raise KeyError(f"no glTF material named {key!r}; the file has {names}")
         png = _png_bytes(src)
         for i in hits:
-            targets[i] = (png, float(scale))
+            targets[i] = (png, float(scale), tc)
 
     if require_texcoord:
-        attr = f"TEXCOORD_{tex_coord}"
         for mesh in gltf.get("meshes", []):
             for prim in mesh.get("primitives", []):
-                if prim.get("material") in targets and attr not in prim.get("attributes", {}):
+                attr = f"TEXCOORD_{targets[prim['material']][2]}" if prim.get("material") in targets else None
+                if attr is not None and attr not in prim.get("attributes", {}):
                     raise ValueError(
                         f"mesh {mesh.get('name')!r} uses material "
                         f"{materials[prim['material']].get('name')!r} but has no {attr}")
@@ -167,7 +169,7 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
     texture_of_png = {}
     result = {}
     for mat_index in sorted(targets):
-        png, scale = targets[mat_index]
+        png, scale, tc = targets[mat_index]
         tex_index = texture_of_png.get(png)
         if tex_index is None:
             blob += b"\0" * _pad4(len(blob))  # bufferView offsets 4-byte aligned
@@ -178,7 +180,7 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
             textures.append({"sampler": sampler_index, "source": len(images) - 1})
             tex_index = texture_of_png[png] = len(textures) - 1
         ext = materials[mat_index].setdefault("extensions", {})
-        ext[EXTENSION] = {"index": tex_index, "texCoord": tex_coord, "intensity": scale}
+        ext[EXTENSION] = {"index": tex_index, "texCoord": tc, "intensity": scale}
         result[mat_index] = tex_index
 
     if not targets:  # nothing added: drop the unused sampler

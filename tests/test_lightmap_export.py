@@ -29,7 +29,7 @@ else:
 EXT = standalone.load_extension()
 cli = sys.modules[standalone.MODULE + ".addon.cli"]
 job_mod = sys.modules[standalone.MODULE + ".addon.job"]
-from core import imagefiles  # noqa: E402  (the same module the extension bundles)
+from core import glb, imagefiles  # noqa: E402  (the same modules the extension bundles)
 
 
 def open_blend(path, resolution=128, quality="draft"):
@@ -362,3 +362,29 @@ def test_cornell_lightmap_against_cycles():
         # the light's overall level agrees closely: the mean over all compared texels
         ours, ref = r["ours"][r["compared"]], r["reference"][r["compared"]]
         np.testing.assert_allclose(ours.mean(0), ref.mean(0), rtol=0.01)
+
+
+def test_a_mesh_with_two_maps_of_its_own_points_at_its_lightmap_set(tmp_path):
+    scene = open_blend(LAMP, resolution=128)
+    floor = bpy.data.objects["floor"].data
+    second = floor.uv_layers.new(name="Detail")  # a second map of the user's own, before the lightmap
+    uv = uv_of(floor, floor.uv_layers[0].name) * 3.0
+    second.uv.foreach_set("vector", uv.reshape(-1))
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert [l.name for l in floor.uv_layers] == [floor.uv_layers[0].name, "Detail", "Lightmap"]
+    assert bpy.ops.radiosity.export_lightmaps(directory=str(tmp_path)) == {"FINISHED"}
+    gltf, binary = glb.read_glb(str(tmp_path / "scene.glb"))
+    mesh = next(m for m in gltf["meshes"] if m["name"] == floor.name)
+    prim = mesh["primitives"][0]
+    ext = gltf["materials"][prim["material"]]["extensions"]["MOZ_lightmap"]
+    assert ext["texCoord"] == 2 and "TEXCOORD_2" in prim["attributes"]
+    # and that set holds the lightmap's coordinates (glTF's v runs down)
+    acc = gltf["accessors"][prim["attributes"]["TEXCOORD_2"]]
+    view = gltf["bufferViews"][acc["bufferView"]]
+    assert acc["componentType"] == 5126 and acc["type"] == "VEC2"  # float pairs
+    start = view.get("byteOffset", 0) + acc.get("byteOffset", 0)
+    st = np.frombuffer(binary, np.float32, 2 * acc["count"], start).reshape(-1, 2)
+    lm = uv_of(floor, "Lightmap")
+    flipped = np.stack([lm[:, 0], 1 - lm[:, 1]], 1)
+    a, b = np.unique(np.round(flipped, 4), axis=0), np.unique(np.round(st, 4), axis=0)
+    assert a.shape == b.shape and np.allclose(a, b, atol=2e-4)
