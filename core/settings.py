@@ -10,7 +10,7 @@ QUALITY_PRESETS = {
     "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3,
                   texel_rays=32, texel_light_samples=16),
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4,
-                   texel_rays=64, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
+                   texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
     "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5,
                  texel_rays=256, texel_light_samples=128),
 }

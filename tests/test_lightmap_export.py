@@ -351,8 +351,8 @@ def test_overlapping_reused_uvs_are_warned_about_and_reunwrapped_on_request():
 def test_cornell_lightmap_against_cycles():
     """The Cornell box lightmap (light only) on the reference's own UVs against two Cycles
     8192-sample DIFFUSE bakes of that atlas (tests/data/cornell_lightmap.npz), their noise
-    taken out: RMS relative error at most 3 % at "medium" (measured 2.87 %, 2.95 % with seed
-    1) and at "high" (2.15 %)."""
+    taken out: RMS relative error at most 3 % at "medium" (measured 2.85 %; 2.70 and 2.80 %
+    with seeds 1 and 2) and at "high" (2.15 %)."""
     sys.path.insert(0, os.path.join(ROOT, "tests"))
     from agreement import lightmap_agreement
     for quality in ("medium", "high"):
