@@ -32,10 +32,12 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         return out, (z, z, np.zeros(0)), 0, np.zeros(n_groups, bool)
 
     def work(groups):
+        # samples are laid out (group, sample 0..M-1): per-group sums are row sums
+        G = len(groups)
         g = np.repeat(groups, M)
-        m = np.tile(np.arange(M), len(groups))
+        m = np.tile(np.arange(M), G)
         x, n, u = points(g, m)
-        origin = x + eps * n
+        origin = x + n * n.dtype.type(eps)
         per_light = []
         rays = 0
         blocked = np.zeros(len(g), bool)
@@ -54,29 +56,36 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                 val[np.flatnonzero(live)[~vis]] = 0
                 blocked[np.flatnonzero(live)[~vis]] = True
                 lit[np.flatnonzero(live)[vis]] = True
-            per_light.append(np.bincount(np.searchsorted(groups, g), weights=val, minlength=len(groups)) / M)
+            per_light.append(val.reshape(G, M).sum(1) / M)
         rec = None
         if len(emitters):
-            tri, y = emitters.sample_2d(scene, u[:, :2]) if plane else emitters.sample(scene, u[:, :3])
-            d = y - origin
-            dist = np.linalg.norm(d, axis=1)
-            dirs = d / np.maximum(dist, 1e-30)[:, None]
-            cos_x = np.einsum("ij,ij->i", n, dirs)
-            cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
-            pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
-            pb = np.maximum(cos_x, 0) / np.pi
-            nb = rays_used[g] if rays_used is not None else (float(M) if own_rays else 0.0)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                # light sample value pb / pl per unit emission, over M samples, times its weight
-                w = np.where((pb > 0) & (cos_e > 1e-12),
-                             power_heuristic(M * pl, nb * pb) * pb / np.maximum(M * pl, 1e-300), 0.0)
-            live = w > 0
-            if live.any():
-                vis = caster.visible(origin[live], dirs[live], np.maximum(dist[live] * (1 - 1e-4) - eps, 0))
-                rays += int(live.sum())
-                w[np.flatnonzero(live)[~vis]] = 0
-                blocked[np.flatnonzero(live)[~vis]] = True
-                lit[np.flatnonzero(live)[vis]] = True
+            if plane:
+                k, yT, neT, apdf = emitters.sample_plane(scene, u[:, :2])
+                w, lv, vis = _emitter_weights(caster, origin, n, k, yT, neT, apdf, M, rays_used, groups, own_rays)
+                tri = emitters.tris[k]
+            else:
+                k = None
+                tri, y = emitters.sample(scene, u[:, :3])
+                d = y - origin
+                dist = np.linalg.norm(d, axis=1)
+                dirs = d / np.maximum(dist, 1e-30)[:, None]
+                cos_x = np.einsum("ij,ij->i", n, dirs)
+                cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
+                pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
+                pb = np.maximum(cos_x, 0) / np.pi
+                nb = rays_used[g] if rays_used is not None else (float(M) if own_rays else 0.0)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    # light sample value pb / pl per unit emission, over M samples, times its weight
+                    w = np.where((pb > 0) & (cos_e > 1e-12),
+                                 power_heuristic(M * pl, nb * pb) * pb / np.maximum(M * pl, 1e-300), 0.0)
+                live = w > 0
+                lv = np.flatnonzero(live)
+                vis = caster.visible(origin[lv], dirs[lv], np.maximum(dist[lv] * (1 - 1e-4) - eps, 0)) \
+                    if len(lv) else np.zeros(0, bool)
+            rays += len(lv)
+            w[lv[~vis]] = 0
+            blocked[lv[~vis]] = True
+            lit[lv[vis]] = True
             if own_rays:
                 t, b = tangents(n)
                 r = np.sqrt(u[:, 3])
@@ -97,13 +106,18 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
                 tri2 = np.concatenate([tri, th])
                 w = np.concatenate([w, wb])
                 rec = emit_records(g2, tri2, w, n_groups)
+            elif k is not None and G * len(emitters) <= 4 * len(g):
+                # few emitters: sum per (group, emitter) by counting, not by sorting; the
+                # records come out in emit_records' order, (group, triangle) ascending
+                acc = np.bincount(np.repeat(np.arange(G) * len(emitters), M) + k, weights=w,
+                                  minlength=G * len(emitters))
+                nz = np.flatnonzero(acc > 0)
+                rec = (groups[nz // len(emitters)].astype(np.int32), emitters.tris[nz % len(emitters)].astype(np.int32),
+                       acc[nz].astype(np.float32))
             else:
                 rec = emit_records(g, tri, w, n_groups)
         # a group is partly shadowed when some of its samples are blocked and others not
-        k = np.searchsorted(groups, g)
-        part = (np.bincount(k, weights=blocked, minlength=len(groups)) > 0) & \
-               (np.bincount(k, weights=lit, minlength=len(groups)) > 0)
-        uneven = part
+        uneven = blocked.reshape(G, M).any(1) & lit.reshape(G, M).any(1)
         return per_light, rec, rays, uneven
 
     chunks = chunks_of(groups_all, M * n_src)
@@ -126,3 +140,38 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         er = et = np.zeros(0, np.int64)
         ew = np.zeros(0)
     return out, (er, et, ew), rays, uneven
+
+
+def _emitter_weights(caster, origin, n, k, yT, neT, apdf, M, rays_used, groups, own_rays):
+    """direct()'s emitter samples in float32, per-ray quantities in (3, n) rows: (weight
+    per unit emission, the samples traced, which of them got through)."""
+    f = np.float32
+    eps = caster.eps
+    d = yT - origin.T
+    dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    nT = n.T
+    cos_x = nT[0] * d[0] + nT[1] * d[1] + nT[2] * d[2]  # both times dist
+    cos_e = np.abs(neT[0] * d[0] + neT[1] * d[1] + neT[2] * d[2])
+    dist = np.sqrt(dist2)
+    nb = np.repeat(rays_used[groups].astype(f), M) if rays_used is not None else f(M if own_rays else 0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        inv = 1 / dist
+        cos_x *= inv
+        cos_e *= inv
+        pb = np.maximum(cos_x, 0) / f(np.pi)
+        # light sample value pb / pl per unit emission over M samples (pl = pdf x dist^2 /
+        # cos_e), times its power heuristic weight against nb cosine rays: with
+        # q = pb / (M pl) that is q / (1 + (nb q)^2), which cannot overflow where (M pl)^2 can
+        q = pb * np.maximum(cos_e, f(1e-12)) / (f(M) * apdf * dist2)
+        w = q / (1 + np.square(nb * q))
+        w = np.where((pb > 0) & (cos_e > f(1e-12)) & np.isfinite(w), w, f(0))
+    lv = np.flatnonzero(w > 0)
+    if not len(lv):
+        return w, lv, np.zeros(0, bool)
+    # the ray's direction unnormalised (d itself), so its reach is in units of dist
+    dl = np.empty((len(lv), 3), np.float32)
+    for c in range(3):
+        dl[:, c] = np.take(d[c], lv)
+    il = np.take(inv, lv)
+    vis = caster.visible(np.take(origin, lv, 0), dl, np.maximum(f(1 - 1e-4) - f(eps) * il, 0))
+    return w, lv, vis

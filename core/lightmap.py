@@ -99,22 +99,34 @@ class _Footprint:
         self.safe = safe
         self.x32, self.jac32 = x.astype(np.float32), self.jac.astype(np.float32)
         self.inv32 = self.inv.astype(np.float32)
+        # block(): a point is base + r @ step for r uniform in [0, 1)^2, the jitter's
+        # centring and width folded into per-texel constants (one small matmul per block)
+        J = np.float32(JITTER)
+        self.base32 = self.x32 - np.float32(0.5) * J * self.jac32.sum(2)
+        self.step32 = np.ascontiguousarray(J * self.jac32.transpose(0, 2, 1))  # (n, 2, 3)
+        # and the same for the barycentrics (a, b) of a point, and the triangle's edges
+        uv32 = np.stack([u, v], 1).astype(np.float32)
+        self.ab_base32 = uv32 - np.float32(0.5) * J * self.inv32.sum(2)
+        self.ab_step32 = np.ascontiguousarray(J * self.inv32.transpose(0, 2, 1))
+        p32 = p.astype(np.float32)
+        self.p0_32, self.centre32 = p32[:, 0].copy(), p32.mean(1)
+        self.edges32 = np.ascontiguousarray((p32[:, 1:] - p32[:, :1]))  # (n, 2, 3)
 
-    def points(self, k, r, per=1):
-        """World points for texels k (n,) from uniform numbers r (n, 2). With per > 1 the
-        rays come in runs of `per` for one texel (k = repeat(texels, per)): the texel's data
-        is then broadcast over its run instead of gathered ray by ray (the costly part)."""
-        if per > 1 and JITTER:
-            t = k[::per]
-            off = (r.reshape(len(t), per, 2) - np.float32(0.5)) * np.float32(JITTER)
-            jac = self.jac32[t]
-            out = (self.x32[t][:, None, :] + off[..., :1] * jac[:, None, :, 0]
-                   + off[..., 1:] * jac[:, None, :, 1]).reshape(-1, 3)
-            hard = np.flatnonzero(~self.safe[t])
-            if len(hard):
-                rows = (hard[:, None] * per + np.arange(per)).reshape(-1)
-                out[rows] = self._hard_block(t[hard], r.reshape(len(t), per, 2)[hard]).reshape(-1, 3)
-            return out
+    def block(self, t, r):
+        """points() of texels t (G,) for uniform numbers r (G, per, 2) float32, shaped
+        (G, per, 3), float32: the texel's data is broadcast over its rays, not gathered ray
+        by ray (the costly part)."""
+        if not JITTER:
+            return np.repeat(self.x32[t][:, None], r.shape[1], axis=1)
+        out = np.matmul(r, self.step32[t])
+        out += self.base32[t][:, None]
+        hard = np.flatnonzero(~self.safe[t])
+        if len(hard):
+            out[hard] = self._hard_block(t[hard], r[hard])
+        return out
+
+    def points(self, k, r):
+        """World points for texels k (n,) from uniform numbers r (n, 2)."""
         out = self.x[k].copy()
         if not JITTER:
             return out
@@ -139,15 +151,11 @@ class _Footprint:
         return out
 
     def _hard_block(self, t, r):
-        """points() for texels t (G,) whose square crosses their triangle's edge, r (G, per, 2):
-        the same tries, done over whole (texel, ray) blocks."""
-        inv = self.inv32[t][:, None]  # (G, 1, 2, 2)
-        ub, vb = self.u[t].astype(np.float32)[:, None], self.v[t].astype(np.float32)[:, None]
-        a = np.zeros(r.shape[:2], np.float32)
-        b = np.zeros_like(a)
-        off = (r - np.float32(0.5)) * np.float32(JITTER)
-        a[:] = ub + inv[..., 0, 0] * off[..., 0] + inv[..., 0, 1] * off[..., 1]
-        b[:] = vb + inv[..., 1, 0] * off[..., 0] + inv[..., 1, 1] * off[..., 1]
+        """block() for texels t (G,) whose square crosses their triangle's edge, r (G, per, 2):
+        the tries of points(), the first over whole (texel, ray) blocks."""
+        ab = np.matmul(r, self.ab_step32[t])
+        ab += self.ab_base32[t][:, None]
+        a, b = ab[..., 0], ab[..., 1]
         todo = ~((a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4))
         gi, ri = np.nonzero(todo)
         for attempt in range(1, TRIES):  # the rest again, ray by ray (few)
@@ -161,11 +169,11 @@ class _Footprint:
             a[gi[take], ri[take]], b[gi[take], ri[take]] = aa[take], bb[take]
             todo[gi[take], ri[take]] = False
             gi, ri = gi[~take], ri[~take]
-        p = self.p[t].astype(np.float32)
-        y = p[:, None, 0] + a[..., None] * (p[:, None, 1] - p[:, None, 0]) + b[..., None] * (p[:, None, 2] - p[:, None, 0])
-        towards = p.mean(1)[:, None] - y
-        length = np.linalg.norm(towards, axis=2, keepdims=True)
-        y += towards / np.maximum(length, 1e-30) * np.minimum(np.float32(8 * self.eps), 0.25 * length)
+        y = np.matmul(ab, self.edges32[t])
+        y += self.p0_32[t][:, None]
+        towards = self.centre32[t][:, None] - y
+        length = np.sqrt(np.einsum("gpi,gpi->gp", towards, towards))[..., None]
+        y += towards * (np.minimum(np.float32(8 * self.eps), np.float32(0.25) * length) / np.maximum(length, np.float32(1e-30)))
         # after the tries, the texel's own point
         return np.where(todo[..., None], self.x32[t][:, None], y)
 
@@ -234,53 +242,68 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
 
     tan_t, tan_b = tangents(n)
     # rays are float32 in embree anyway: build them so, per texel and broadcast
-    tan_t, tan_b, n32 = tan_t.astype(np.float32), tan_b.astype(np.float32), n.astype(np.float32)
+    n32 = n.astype(np.float32)
+    frame = np.stack([tan_t, tan_b, n], 1).astype(np.float32)  # (m, 3, 3): rows t, b, n
+
+    sent64 = sent.astype(np.float64)
+    eps32 = np.float32(eps)
 
     def gather(groups, K=K, gseq=gseq, probe=probe_inside):
+        G = len(groups)
         g = np.repeat(groups, K)
-        # rays laid out (texel, ray): per-texel data is broadcast, not gathered ray by ray
-        u = gseq.block(groups, 0, K).reshape(len(g), -1)
-        r = np.sqrt(u[:, 0])
+        # rays laid out (texel, ray): per-texel data is broadcast, not gathered ray by ray,
+        # and texel k of the chunk owns rays k*K .. k*K+K-1
+        local = np.repeat(np.arange(G), K)
+        # the direction's and the footprint's numbers for every ray; the hit point's light
+        # sample's (dimensions 2..7) only for the few rays that need them
+        u = gseq.columns(groups, K, [0, 1, 8, 9]).reshape(len(g), 4)
+        u0 = u[:, 0]
+        r = np.sqrt(u0)
         phi = np.float32(2 * np.pi) * u[:, 1]
-        cz = np.sqrt(1 - u[:, 0])
-        d = ((r * np.cos(phi)).reshape(-1, K, 1) * tan_t[groups, None]
-             + (r * np.sin(phi)).reshape(-1, K, 1) * tan_b[groups, None]
-             + cz.reshape(-1, K, 1) * n32[groups, None]).reshape(-1, 3)
-        o = (foot.points(g, u[:, 8:10], K).reshape(-1, K, 3) + np.float32(eps) * n32[groups, None]).reshape(-1, 3)
+        cz = np.sqrt(1 - u0)
+        # the cosine-sampled direction in the texel's frame, turned into the world's
+        d = np.matmul(np.stack([r * np.cos(phi), r * np.sin(phi), cz], 1).reshape(G, K, 3),
+                      frame[groups]).reshape(-1, 3)
+        o = foot.block(groups, u[:, 2:4].reshape(G, K, 2))
+        o += eps32 * n32[groups, None]
+        o = o.reshape(-1, 3)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
-        local = np.searchsorted(groups, g)
-        dh = dist[hit].astype(np.float64)
+        lh = local[hit]
+        dh = dist[hit]
         # inside or under a solid (a floor under a wall or a box): most rays from the texel's
         # own point hit the inner side of a closed mesh, which no ray from outside can reach
-        first = (np.arange(len(g)) % K) < (INSIDE_RAYS if probe else 0)
-        t_in, _, _, _, f_in = caster.intersect(np.repeat(x[groups] + eps * n[groups], K, axis=0)[first],
-                                               d[first], facing=True)
-        back = (t_in >= 0) & (f_in > 0) & interior[np.maximum(t_in, 0)]
-        inside = np.bincount(local[first], weights=back, minlength=len(groups)) >= min(K, INSIDE_RAYS) / 2
+        ni = min(K, INSIDE_RAYS) if probe else 0
+        if ni:
+            t_in, _, _, _, f_in = caster.intersect(np.repeat(x[groups] + eps * n[groups], ni, axis=0),
+                                                   d.reshape(G, K, 3)[:, :ni].reshape(-1, 3), facing=True)
+            back = (t_in >= 0) & (f_in > 0) & interior[np.maximum(t_in, 0)]
+            inside = back.reshape(G, ni).sum(1) >= ni / 2
+        else:
+            inside = np.zeros(G, bool)
         # harmonic mean distance to what the texel sees: how far its light can be shared
-        inv_d = np.bincount(local[hit], weights=1 / np.maximum(dh, 1e-9), minlength=len(groups))
+        inv_d = np.bincount(lh, weights=1 / np.maximum(dh, np.float32(1e-9)), minlength=G)
         dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing[hit] > 0)
-        key = g[hit].astype(np.int64) * S + dst
-        uk, cnt = np.unique(key, return_counts=True)
-        sky = np.bincount(local[tri < 0], minlength=len(groups))
+        sky = K - np.bincount(lh, minlength=G)
         # hits on unevenly lit patches take the direct light of the hit point itself: a
         # patch reaching under a wall must not carry the lit side's light to the other, and
         # one beside a lamp keeps its bright rim where it is
         sel = np.flatnonzero(tr.uneven[dst])
-        y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
-        ny = -np.sign(facing[hit[sel]])[:, None] * normal[th[sel]]
-        src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
+        hs = hit[sel]
+        us = gseq(g[hs], hs % K, slice(2, 8))
+        y = o[hs] + d[hs] * dist[hs, None]
+        ny = -np.sign(facing[hs])[:, None] * normal[th[sel]]
+        src, val = sources.sample_one(caster, y, ny, us[:, 0:4])
         live = val > 0
-        rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
+        rows_x, src_x, w_x, pat_x = lh[sel][live], src[live], val[live], (dst[sel] >> 1)[live]
         extra = len(sel)
         e_rec = None
         if len(emitters):
             if len(sel):
-                k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
+                k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, us[:, 4:6])
                 extra += len(sel)
-                rows_x = np.concatenate([rows_x, g[hit[sel]][k_ok]])
+                rows_x = np.concatenate([rows_x, lh[sel][k_ok]])
                 src_x = np.concatenate([src_x, L + t_ok])
                 w_x = np.concatenate([w_x, w_ok])
                 pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
@@ -288,20 +311,20 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
             on = np.flatnonzero(emitters.prob[th] > 0)
             if len(on):
                 t2 = th[on]
+                dn = dh[on].astype(np.float64)
                 cos_e = np.abs(np.einsum("ij,ij->i", d[hit[on]], normal[t2]))
-                pl = emitters.area_pdf[t2] * dh[on] ** 2 / np.maximum(cos_e, 1e-12)
+                pl = emitters.area_pdf[t2] * dn ** 2 / np.maximum(cos_e, 1e-12)
                 pb = cz[hit[on]] / np.pi
                 # weighted once the direct pass has said how many light samples each texel took
                 e_rec = (g[hit[on]], t2, pb, pl)
-        # evaluated here, chunk by chunk, so no record outlives its chunk
-        rows = np.searchsorted(groups, uk // S)
-        cols = uk % S
-        I_chunk = np.stack([np.bincount(rows, weights=cnt * sent[cols, c], minlength=len(groups))
-                            for c in range(3)], 1) / K
+        # evaluated here, chunk by chunk, so no record outlives its chunk: each hit brings
+        # what its patch side sends (one count over (texel, channel) for all three)
+        I_chunk = np.bincount(((3 * lh)[:, None] + np.arange(3)).reshape(-1), weights=sent64[dst].reshape(-1),
+                              minlength=3 * G).reshape(G, 3) / K
         if len(w_x):
-            I_chunk += first_bounce(np.searchsorted(groups, rows_x), src_x, w_x / K, pat_x, result._patch_albedo,
-                                    scene, emission, result.light_scale, len(groups))
-        return I_chunk, sky / K, len(g) + extra + int(first.sum()), inside, inv_d, e_rec
+            I_chunk += first_bounce(rows_x, src_x, w_x / K, pat_x, result._patch_albedo,
+                                    scene, emission, result.light_scale, G)
+        return I_chunk, sky / K, len(g) + extra + G * ni, inside, inv_d, e_rec
 
     chunks = chunks_of(np.arange(m), K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "lightmap gather")
@@ -332,15 +355,18 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         K_of[fine] += K2
         res = res + res2
     idx = np.flatnonzero(ok)
-    ns = n[idx]
     dseq = PaddedLattice(len(idx), (2, 3, 2), M, rng)
 
+    ns32 = n32[idx]
+
     def points(groups, mm, seq=dseq, per=M):
-        # direct() lays its samples out (point, sample 0..per-1): read the lattice by blocks
+        # direct() lays its samples out (point, sample 0..per-1): read the lattice by blocks,
+        # only the dimensions used (the emitter's 2 and the footprint's 2), float32
         t = groups[::per]
-        u = seq.block(t, 0, per).reshape(len(groups), -1)
-        nrm = np.repeat(ns[t], per, axis=0)
-        return foot.points(idx[groups], u[:, 5:7], per) + np.float32(eps) * nrm, nrm, u[:, :5]
+        u = seq.columns(t, per, [0, 1, 5, 6])
+        x = foot.block(idx[t], u[..., 2:])
+        x += eps32 * ns32[t][:, None]
+        return x.reshape(-1, 3), np.repeat(ns32[t], per, axis=0), u[..., :2].reshape(-1, 2)
 
     light, (er, et, ew), nrays, partial = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
                                           K_of[idx], False, settings, tracker, "lightmap direct",

@@ -54,6 +54,36 @@ class Emitters:
         o, e1, e2 = self._edges
         return self.tris[k], o[k] + r1[:, None] * e1[k] + r2[:, None] * e2[k]
 
+    def sample_plane(self, scene, u):
+        """sample_2d in float32 for u (n, 2): (index into tris, point, the triangle's normal,
+        its area pdf), the point and normal laid out (3, n). Per-ray work on (n, 3) arrays
+        runs inner loops of length 3; on (3, n) rows it runs at full speed."""
+        if not hasattr(self, "_table32"):
+            p = scene.vertices[scene.triangles[self.tris]]
+            t = self.tris
+            # rows: origin, edge 1, edge 2, normal (3 each), area pdf
+            self._table32 = np.ascontiguousarray(np.concatenate(
+                [p[:, 0], p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], scene.normal[t], self.area_pdf[t, None]],
+                1).T.astype(np.float32))
+            lo = np.concatenate([[0.0], self.cdf[:-1]])
+            self._cdf32 = self.cdf.astype(np.float32)
+            # each triangle's share of [0, 1): where it starts, and 1 / its width
+            self._lo32 = lo.astype(np.float32)
+            self._inv32 = (1 / np.maximum(self.cdf - lo, 1e-300)).astype(np.float32)
+        u = np.asarray(u, np.float32)
+        u0, b = u[:, 0], u[:, 1]
+        k = np.minimum(np.searchsorted(self._cdf32, u0, side="right"), len(self.tris) - 1)
+        a = (u0 - np.take(self._lo32, k)) * np.take(self._inv32, k)
+        np.clip(a, 0, 1, out=a)
+        first = a < b
+        half = np.float32(0.5)
+        r1 = np.where(first, half * a, a - half * b)
+        r2 = np.where(first, b - half * a, half * b)
+        e = [np.take(row, k) for row in self._table32]  # a row at a time: np.take is fast in 1-d
+        y = np.empty((3, len(k)), np.float32)
+        for c in range(3):
+            y[c] = e[c] + r1 * e[3 + c] + r2 * e[6 + c]
+        return k, y, np.stack(e[9:12]), e[12]
 
 class Sources:
     """Every light object plus the emissive triangles as one source, for one-sample

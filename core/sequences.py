@@ -60,6 +60,13 @@ class PaddedLattice:
         x -= np.floor(x)
         return x
 
+    def columns(self, groups, m1, cols):
+        """block(groups, 0, m1) of the dimensions cols (a list) only: what is not needed for
+        every sample is not made for every sample."""
+        x = self.shift[np.ix_(groups, cols)][:, None, :] + self._base[None, :m1][..., cols]
+        x -= np.floor(x)
+        return x
+
     def __call__(self, groups, m, dims=slice(None)):
         x = self.shift[groups, dims] + self._base[m, dims]
         x -= np.floor(x)
