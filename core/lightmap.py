@@ -112,17 +112,17 @@ class _Footprint:
         self.p0_32, self.centre32 = p32[:, 0].copy(), p32.mean(1)
         self.edges32 = np.ascontiguousarray((p32[:, 1:] - p32[:, :1]))  # (n, 2, 3)
 
-    def block(self, t, r):
-        """points() of texels t (G,) for uniform numbers r (G, per, 2) float32, shaped
-        (G, per, 3), float32: the texel's data is broadcast over its rays, not gathered ray
-        by ray (the costly part)."""
+    def block(self, t, r, lift):
+        """points() of texels t (G,) for uniform numbers r (G, per, 2) float32, plus lift
+        (G, 3) each, shaped (G, per, 3), float32: the texel's data is broadcast over its
+        rays, not gathered ray by ray (the costly part)."""
         if not JITTER:
-            return np.repeat(self.x32[t][:, None], r.shape[1], axis=1)
-        out = np.matmul(r, self.step32[t])
-        out += self.base32[t][:, None]
+            return np.repeat((self.x32[t] + lift)[:, None], r.shape[1], axis=1)
+        out = np.matmul(r, np.take(self.step32, t, 0))
+        out += (np.take(self.base32, t, 0) + lift)[:, None]
         hard = np.flatnonzero(~self.safe[t])
         if len(hard):
-            out[hard] = self._hard_block(t[hard], r[hard])
+            out[hard] = self._hard_block(t[hard], r[hard]) + lift[hard][:, None]
         return out
 
     def points(self, k, r):
@@ -172,10 +172,12 @@ class _Footprint:
         y = np.matmul(ab, self.edges32[t])
         y += self.p0_32[t][:, None]
         towards = self.centre32[t][:, None] - y
-        length = np.sqrt(np.einsum("gpi,gpi->gp", towards, towards))[..., None]
-        y += towards * (np.minimum(np.float32(8 * self.eps), np.float32(0.25) * length) / np.maximum(length, np.float32(1e-30)))
+        length = np.sqrt(np.einsum("gpi,gpi->gp", towards, towards))
+        y += towards * (np.minimum(np.float32(8 * self.eps), np.float32(0.25) * length)
+                        / np.maximum(length, np.float32(1e-30)))[..., None]
         # after the tries, the texel's own point
-        return np.where(todo[..., None], self.x32[t][:, None], y)
+        y[gi, ri] = self.x32[t[gi]]
+        return y
 
 
 def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_samples=None,
@@ -245,7 +247,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     n32 = n.astype(np.float32)
     frame = np.stack([tan_t, tan_b, n], 1).astype(np.float32)  # (m, 3, 3): rows t, b, n
 
-    sent64 = sent.astype(np.float64)
+    sentT = np.ascontiguousarray(sent.T, np.float64)  # a row per channel: 1-d look-ups are fast
     eps32 = np.float32(eps)
 
     def gather(groups, K=K, gseq=gseq, probe=probe_inside):
@@ -263,10 +265,8 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         cz = np.sqrt(1 - u0)
         # the cosine-sampled direction in the texel's frame, turned into the world's
         d = np.matmul(np.stack([r * np.cos(phi), r * np.sin(phi), cz], 1).reshape(G, K, 3),
-                      frame[groups]).reshape(-1, 3)
-        o = foot.block(groups, u[:, 2:4].reshape(G, K, 2))
-        o += eps32 * n32[groups, None]
-        o = o.reshape(-1, 3)
+                      np.take(frame, groups, 0)).reshape(-1, 3)
+        o = foot.block(groups, u[:, 2:4].reshape(G, K, 2), eps32 * np.take(n32, groups, 0)).reshape(-1, 3)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
@@ -319,8 +319,7 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
                 e_rec = (g[hit[on]], t2, pb, pl)
         # evaluated here, chunk by chunk, so no record outlives its chunk: each hit brings
         # what its patch side sends (one count over (texel, channel) for all three)
-        I_chunk = np.bincount(((3 * lh)[:, None] + np.arange(3)).reshape(-1), weights=sent64[dst].reshape(-1),
-                              minlength=3 * G).reshape(G, 3) / K
+        I_chunk = np.stack([np.bincount(lh, weights=np.take(sent_c, dst), minlength=G) for sent_c in sentT], 1) / K
         if len(w_x):
             I_chunk += first_bounce(rows_x, src_x, w_x / K, pat_x, result._patch_albedo,
                                     scene, emission, result.light_scale, G)
@@ -364,9 +363,9 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         # only the dimensions used (the emitter's 2 and the footprint's 2), float32
         t = groups[::per]
         u = seq.columns(t, per, [0, 1, 5, 6])
-        x = foot.block(idx[t], u[..., 2:])
-        x += eps32 * ns32[t][:, None]
-        return x.reshape(-1, 3), np.repeat(ns32[t], per, axis=0), u[..., :2].reshape(-1, 2)
+        nt = np.take(ns32, t, 0)
+        x = foot.block(idx[t], u[..., 2:], eps32 * nt)
+        return x.reshape(-1, 3), np.repeat(nt, per, axis=0), u[..., :2].reshape(-1, 2)
 
     light, (er, et, ew), nrays, partial = direct(scene, caster, emitters, np.arange(len(idx)), len(idx), M, points,
                                           K_of[idx], False, settings, tracker, "lightmap direct",
