@@ -113,9 +113,9 @@ class _Footprint:
         self.edges32 = np.ascontiguousarray((p32[:, 1:] - p32[:, :1]))  # (n, 2, 3)
 
     def block(self, t, r, lift):
-        """points() of texels t (G,) for uniform numbers r (G, per, 2) float32, plus lift
-        (G, 3) each, shaped (G, per, 3), float32: the texel's data is broadcast over its
-        rays, not gathered ray by ray (the costly part)."""
+        """World points of texels t (G,) from uniform numbers r (G, per, 2) float32, plus
+        lift (G, 3) each, shaped (G, per, 3), float32: the texel's data is broadcast over
+        its rays, not gathered ray by ray (the costly part)."""
         if not JITTER:
             return np.repeat((self.x32[t] + lift)[:, None], r.shape[1], axis=1)
         out = np.matmul(r, np.take(self.step32, t, 0))
@@ -125,34 +125,10 @@ class _Footprint:
             out[hard] = self._hard_block(t[hard], r[hard]) + lift[hard][:, None]
         return out
 
-    def points(self, k, r):
-        """World points for texels k (n,) from uniform numbers r (n, 2)."""
-        out = self.x[k].copy()
-        if not JITTER:
-            return out
-        easy = self.safe[k]
-        e = np.flatnonzero(easy)
-        out[e] += np.einsum("nij,nj->ni", self.jac[k[e]], (r[e] - 0.5) * JITTER)
-        rows = np.flatnonzero(~easy)
-        for attempt in range(TRIES):
-            if not len(rows):
-                break
-            off = ((r[rows] + attempt * _GOLDEN) % 1.0 - 0.5) * JITTER
-            dab = np.einsum("nij,nj->ni", self.inv[k[rows]], off)
-            a, b = self.u[k[rows]] + dab[:, 0], self.v[k[rows]] + dab[:, 1]
-            inside = (a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4)
-            hit = rows[inside]
-            p = self.p[k[hit]]
-            x = p[:, 0] + a[inside, None] * (p[:, 1] - p[:, 0]) + b[inside, None] * (p[:, 2] - p[:, 0])
-            towards = p.mean(1) - x
-            length = np.linalg.norm(towards, axis=1, keepdims=True)
-            out[hit] = x + towards / np.maximum(length, 1e-300) * np.minimum(8 * self.eps, 0.25 * length)
-            rows = rows[~inside]
-        return out
-
     def _hard_block(self, t, r):
         """block() for texels t (G,) whose square crosses their triangle's edge, r (G, per, 2):
-        the tries of points(), the first over whole (texel, ray) blocks."""
+        a point inside the triangle moves a hair towards its middle (as the texel's own
+        point does); one outside is tried again, ray by ray, with offsets shifted by _GOLDEN."""
         ab = np.matmul(r, self.ab_step32[t])
         ab += self.ab_base32[t][:, None]
         a, b = ab[..., 0], ab[..., 1]
@@ -224,7 +200,6 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
     emitters = Emitters(scene)
     sources = Sources(scene, emitters)
     gseq = PaddedLattice(m, (2, 1, 3, 2, 2), K, rng)
-    S = 2 * patches.count
     normal = scene.normal
     L = len(scene.lights)
     interior = interior_backs(scene)
