@@ -191,7 +191,14 @@ def write_report(res, args, seconds):
                   f"{b_['raw_rays_per_second'] / 1e6:.2f} M rays/s and our form-factor pass from "
                   f"{a_['transport_rays_per_second'] / 1e6:.2f} to {b_['transport_rays_per_second'] / 1e6:.2f} "
                   f"M rays/s, with {b_['rays'] / b_['patches']:.0f} rays a patch against "
-                  f"{a_['rays'] / a_['patches']:.0f}.", ""]
+                  f"{a_['rays'] / a_['patches']:.0f}."]
+        raw_drop = a_["raw_rays_per_second"] / b_["raw_rays_per_second"]
+        ours_drop = a_["transport_rays_per_second"] / b_["transport_rays_per_second"]
+        if raw_drop >= 0.7 * ours_drop:
+            lines.append(f"The tracing itself slows down {raw_drop:.1f}x (ours {ours_drop:.1f}x): the BVH of a large "
+                         "scene outgrows the caches, and incoherent rays pay for it; the NumPy work around the "
+                         "rays is not what grows.")
+        lines.append("")
     lines += [f"![time and memory against triangles]({os.path.relpath(report_plots.scaling_plot(sc), HERE)})", ""]
     if res.get("pictures"):
         lines += ["## Side by side", "", res["pictures"]["caption"], "",
@@ -206,7 +213,16 @@ def write_report(res, args, seconds):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="one scene, fewer samples (about 3 minutes)")
+    ap.add_argument("--from-json", action="store_true",
+                    help="write report.md and the plots again from bench/results/latest.json, measuring nothing")
     args = ap.parse_args()
+    if args.from_json:
+        with open(os.path.join(HERE, "results", "latest.json")) as f:
+            res = json.load(f)
+        args.quick = res["plan"]["scenes"] == list(QUICK["scenes"])
+        write_report(res, args, res["seconds"])
+        print(f"wrote {os.path.join(HERE, 'report.md')} from bench/results/latest.json")
+        return
     plan = QUICK if args.quick else FULL
     os.makedirs(PICTURES, exist_ok=True)
     t0 = time.perf_counter()
