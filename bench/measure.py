@@ -67,8 +67,8 @@ def cycles_attribute(scene, samples):
     return dict(seconds=seconds, error=rms_relative(stack(got, names), stack(ref, names)))
 
 
-def _lightmap_ref():
-    return np.load(reference_path("cornell_lightmap.npz"))
+def _lightmap_ref(scene):
+    return np.load(reference_path("cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"))
 
 
 def ours_lightmap(scene, quality):
@@ -86,7 +86,7 @@ def ours_lightmap(scene, quality):
 
     sys.modules[standalone.MODULE + ".core"].bake_lightmap = spy
     t0 = time.perf_counter()
-    res = lightmap_agreement(quality)
+    res = lightmap_agreement(quality, scene)
     seconds = time.perf_counter() - t0
     return dict(seconds=seconds, error=res["rms"], gather_rays=stats.get("rays"),
                 lightmap_seconds=stats.get("seconds"),
@@ -96,10 +96,10 @@ def ours_lightmap(scene, quality):
 def cycles_lightmap(scene, samples):
     from agreement import lightmap_rms
     from cycles_reference import lightmap_bake
-    ref = _lightmap_ref()
+    ref = _lightmap_ref(scene)
     uvs = {k[3:]: ref[k] for k in ref.files if k.startswith("uv/")}
     t0 = time.perf_counter()
-    px = lightmap_bake(os.path.join(ROOT, "sample_blends", "cornell_box.blend"), uvs, int(ref["size"]), samples,
+    px = lightmap_bake(os.path.join(ROOT, "sample_blends", f"{scene}.blend"), uvs, int(ref["size"]), samples,
                        seed=7)
     seconds = time.perf_counter() - t0
     return dict(seconds=seconds, error=lightmap_rms(ref, px[..., :3].astype(np.float64))["rms"])

@@ -124,9 +124,11 @@ def write_report(res, args, seconds):
     lines = ["# Radiosity Baker against Cycles", "",
              f"Made by `python -m bench.report{' --quick' if args.quick else ''}` on "
              f"{time.strftime('%Y-%m-%d')}, {os.cpu_count()} cores, in {seconds / 60:.1f} minutes; "
-             "every figure of ours and of Cycles comes from this one run (bench/results/latest.json).", "",
+             "every figure of ours and of Cycles comes from this one run (bench/results/latest.json)"
+             + (", but for rows added later: " + ", ".join(res["added_later"]) if res.get("added_later") else "")
+             + ".", "",
              "Error is the RMS relative error against a converged Cycles reference (bench/refs/): per face "
-             "corner for colour attributes (COMBINED), per texel for the Cornell lightmap (DIFFUSE, the "
+             "corner for colour attributes (COMBINED), per texel for lightmaps at 256 x 256 (DIFFUSE, the "
              "reference's own noise taken out). Time is wall time of the whole bake, each in a fresh process; "
              "memory is that process's peak resident size (Blender included, about 0.3 GB of it).", ""]
     headline = []
@@ -215,11 +217,22 @@ def main():
     ap.add_argument("--quick", action="store_true", help="one scene, fewer samples (about 3 minutes)")
     ap.add_argument("--from-json", action="store_true",
                     help="write report.md and the plots again from bench/results/latest.json, measuring nothing")
+    ap.add_argument("--add-lightmaps", action="store_true",
+                    help="measure the lightmap rows of scenes whose reference is new, into latest.json")
     args = ap.parse_args()
-    if args.from_json:
+    if args.from_json or args.add_lightmaps:
         with open(os.path.join(HERE, "results", "latest.json")) as f:
             res = json.load(f)
         args.quick = res["plan"]["scenes"] == list(QUICK["scenes"])
+        if args.add_lightmaps:
+            plan = QUICK if args.quick else FULL
+            for scene in plan["scenes"]:
+                ref = "cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"
+                if scene not in res["lightmap"] and os.path.exists(os.path.join(HERE, "refs", ref)):
+                    print(f"lightmap: {scene}", flush=True)
+                    res["lightmap"][scene] = curve_rows("lightmap", scene, plan["presets"], plan["lightmap_cycles"])
+                    res.setdefault("added_later", []).append(f"lightmap {scene} ({time.strftime('%Y-%m-%d %H:%M')})")
+            save_json("latest", res)
         write_report(res, args, res["seconds"])
         print(f"wrote {os.path.join(HERE, 'report.md')} from bench/results/latest.json")
         return
@@ -230,8 +243,13 @@ def main():
     for scene in plan["scenes"]:
         print(f"colour attributes: {scene}", flush=True)
         res["attribute"][scene] = curve_rows("attribute", scene, plan["presets"], plan["cycles"])
-    print("lightmap: cornell_box", flush=True)
-    res["lightmap"]["cornell_box"] = curve_rows("lightmap", "cornell_box", plan["presets"], plan["lightmap_cycles"])
+    for scene in plan["scenes"]:
+        ref = "cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"
+        if not os.path.exists(os.path.join(HERE, "refs", ref)):
+            print(f"lightmap: {scene} has no reference in bench/refs/, left out", flush=True)
+            continue
+        print(f"lightmap: {scene}", flush=True)
+        res["lightmap"][scene] = curve_rows("lightmap", scene, plan["presets"], plan["lightmap_cycles"])
     print("ray rates", flush=True)
     res["rays"] = raw_rates()
     med = res["attribute"]["cornell_box"]["ours"].get("medium")

@@ -38,18 +38,20 @@ def corner_agreement(name, content, key):
     return ratios, float(np.concatenate(errs).mean())
 
 
-def lightmap_agreement(quality="medium"):
-    """Bake the Cornell box lightmap (light only) onto the UVs stored with its Cycles
-    reference (tests/data/cornell_lightmap.npz) and compare texel by texel where Cycles
+def lightmap_agreement(quality="medium", scene="cornell_box"):
+    """Bake a sample scene's lightmap (light only; the Cornell box by default) onto the UVs
+    stored with its Cycles reference (tests/data/cornell_lightmap.npz, or
+    <scene>_lightmap.npz) and compare texel by texel where Cycles
     wrote a value. The reference is the mean of two independent Cycles bakes a and b; its
     own noise, ((a - b) / 2)^2 per texel, is taken out of the mean squared error, so what is
     left estimates our error against the converged limit. Texels darker than 2 % of the
     reference's mean are left out. Returns dict(rms, raw_rms, reference_noise, texels,
     ours (H, W, 3), reference (H, W, 3), compared (H, W))."""
     import bpy
-    ref = np.load(os.path.join(ROOT, "tests", "data", "cornell_lightmap.npz"))
+    name = "cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"
+    ref = np.load(os.path.join(ROOT, "tests", "data", name))
     size = int(ref["size"])
-    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", "cornell_box.blend"), load_ui=False)
+    bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{scene}.blend"), load_ui=False)
     for key in ref.files:
         if key.startswith("uv/"):
             mesh = bpy.data.objects[key[3:]].data

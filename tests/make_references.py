@@ -57,8 +57,13 @@ def vertex_reference(name, samples):
                         seconds=time.time() - t0, **arrays)
 
 
-def lightmap_reference(samples, size=256):
-    """tests/data/cornell_lightmap.npz: the extension's own xatlas UVs for the Cornell box at
+def lightmap_file(scene):
+    """The lightmap reference's file name (the Cornell box's came first)."""
+    return "cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"
+
+
+def lightmap_reference(samples, size=256, scene="cornell_box"):
+    """tests/data/cornell_lightmap.npz (or <scene>_lightmap.npz): the extension's own xatlas UVs for a scene at
     size x size (stored per object and loop, so the test bakes onto the very same UVs), and
     two independent Cycles DIFFUSE bakes (direct + indirect, no colour) of that atlas, seeds
     0 and 1: their difference measures the reference's own noise, which the test takes out
@@ -67,7 +72,7 @@ def lightmap_reference(samples, size=256):
     sys.path.insert(0, os.path.join(os.path.dirname(HERE), "addon"))
     import standalone
     standalone.load_extension()
-    blend = os.path.join(os.path.dirname(HERE), "sample_blends", "cornell_box.blend")
+    blend = os.path.join(os.path.dirname(HERE), "sample_blends", f"{scene}.blend")
     bpy.ops.wm.open_mainfile(filepath=blend, load_ui=False)
     s = bpy.context.scene.radiosity
     s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", size, "draft"
@@ -81,7 +86,7 @@ def lightmap_reference(samples, size=256):
     t0 = time.time()
     a = lightmap_bake(blend, uvs, size, samples, seed=0)
     b = lightmap_bake(blend, uvs, size, samples, seed=1)
-    np.savez_compressed(os.path.join(HERE, "data", "cornell_lightmap.npz"), samples=samples, size=size,
+    np.savez_compressed(os.path.join(HERE, "data", lightmap_file(scene)), samples=samples, size=size,
                         seconds=time.time() - t0, image_a=a.astype(np.float16), image_b=b.astype(np.float16),
                         **{f"uv/{k}": v for k, v in uvs.items()})
 
@@ -108,7 +113,7 @@ if __name__ == "__main__":
     ap.add_argument("--samples", type=int, default=2048)
     ap.add_argument("--from-npy", help="store an already computed patch_reference array")
     ap.add_argument("--seconds", type=float, default=0.0)
-    ap.add_argument("--lightmap", action="store_true", help="the Cornell box lightmap reference")
+    ap.add_argument("--lightmap", nargs="*", help="lightmap references of these sample scenes (default: the Cornell box)")
     ap.add_argument("--render", nargs="*", help="camera renders of these sample scenes (default: both Cornell boxes)")
     args = ap.parse_args()
     out = os.path.join(HERE, "data", "cornell_patches.npz")
@@ -116,9 +121,10 @@ if __name__ == "__main__":
         for name in args.render or ["cornell_box", "cornell_spheres"]:
             render_reference(name, args.samples)
             print("wrote the render reference for", name)
-    elif args.lightmap:
-        lightmap_reference(args.samples)
-        print("wrote the Cornell lightmap reference")
+    elif args.lightmap is not None:
+        for name in args.lightmap or ["cornell_box"]:
+            lightmap_reference(args.samples, scene=name)
+            print("wrote the lightmap reference for", name)
     elif args.vertex is not None:
         for name in args.vertex or ["cornell_box"]:
             vertex_reference(name, args.samples)
