@@ -152,6 +152,16 @@ class Texels:
         return out.reshape((self.H, self.W) + values.shape[1:])
 
 
+def neighbour_slices(H, W, radius=1):
+    """(src, dst) slice pairs that line each texel of an H x W image up with its neighbour at
+    every offset within radius (the texel itself left out)."""
+    for dy in range(-radius, radius + 1):
+        for dx in range(-radius, radius + 1):
+            if dx or dy:
+                yield ((slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0))),
+                       (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0))))
+
+
 def dilate(image, valid, passes, region=None):
     """Fill invalid texels from their valid neighbours, one ring per pass, so bilinear
     filtering at chart borders and mip levels read light, not black. With a region (H, W)
@@ -165,15 +175,10 @@ def dilate(image, valid, passes, region=None):
             break
         acc = np.zeros_like(img)
         cnt = np.zeros((H, W))
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                if dx == 0 and dy == 0:
-                    continue
-                src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
-                dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
-                m = ok[src]
-                acc[dst] += img[src] * m[..., None]
-                cnt[dst] += m
+        for src, dst in neighbour_slices(H, W):
+            m = ok[src]
+            acc[dst] += img[src] * m[..., None]
+            cnt[dst] += m
         grow = todo & (cnt > 0)
         if not grow.any():
             break
@@ -186,13 +191,8 @@ def grow(mask, valid, chart):
     """mask (H, W) widened by one texel (8-neighbours) over valid texels of the same chart."""
     H, W = mask.shape
     out = mask & valid
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dx == 0 and dy == 0:
-                continue
-            src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
-            dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
-            out[dst] |= mask[src] & valid[src] & valid[dst] & (chart[src] == chart[dst])
+    for src, dst in neighbour_slices(H, W):
+        out[dst] |= mask[src] & valid[src] & valid[dst] & (chart[src] == chart[dst])
     return out
 
 
@@ -231,16 +231,11 @@ def neighbour_median(values, valid, chart, radius=2):
     `radius` texels; NaN where it has none. values (H, W)."""
     H, W = valid.shape
     stack = []
-    for dy in range(-radius, radius + 1):
-        for dx in range(-radius, radius + 1):
-            if dx == 0 and dy == 0:
-                continue
-            src = (slice(max(dy, 0), H + min(dy, 0)), slice(max(dx, 0), W + min(dx, 0)))
-            dst = (slice(max(-dy, 0), H + min(-dy, 0)), slice(max(-dx, 0), W + min(-dx, 0)))
-            layer = np.full((H, W), np.nan, np.float32)
-            ok = valid[src] & valid[dst] & (chart[src] == chart[dst])
-            layer[dst] = np.where(ok, values[src], np.nan)
-            stack.append(layer[valid])
+    for src, dst in neighbour_slices(H, W, radius):
+        layer = np.full((H, W), np.nan, np.float32)
+        ok = valid[src] & valid[dst] & (chart[src] == chart[dst])
+        layer[dst] = np.where(ok, values[src], np.nan)
+        stack.append(layer[valid])
     # NaNs sort last: the median of each row's first `count` values
     v = np.sort(np.stack(stack, 1), axis=1)
     count = np.sum(~np.isnan(v), axis=1)
