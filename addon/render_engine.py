@@ -46,7 +46,8 @@ class RadiosityPreviewEngine(bpy.types.RenderEngine):
             return
         for level, text in inp.notes:
             self.report({level}, text)
-        inside = core.preview.enclosure(inp.scene, inp.camera.position)
+        caster = core.rays.RayCaster(inp.scene)  # one BVH for the check and the render
+        inside = core.preview.enclosure(inp.scene, inp.camera.position, caster=caster)
         if inside is not None:
             self.report({"WARNING"}, f"the camera is inside a closed mesh ({inside:.0%} of the rays from it hit "
                                      "inner faces): the picture shows that mesh's inside")
@@ -58,7 +59,7 @@ class RadiosityPreviewEngine(bpy.types.RenderEngine):
 
         try:
             img = core.render_preview(inp.scene, inp.camera, inp.surfaces, inp.light, preview_settings(settings),
-                                      inp.region, settings.seed, progress, self.test_break)
+                                      inp.region, settings.seed, progress, self.test_break, caster)
         except core.Cancelled:
             return
         for name, _ in PASSES:

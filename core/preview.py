@@ -62,9 +62,11 @@ def _stratified(samples, pixel, seed):
     return (cell[None] + jitter) / np.array([nx, ny], np.float64)
 
 
-def render(scene, camera, surfaces, light, settings=None, region=None, seed=0, progress=None, cancel=None):
+def render(scene, camera, surfaces, light, settings=None, region=None, seed=0, progress=None, cancel=None,
+           caster=None):
     """Render the scene (core.Scene) from camera (core.camera.Camera) with surfaces
-    (core.surfaces.Surfaces) and the baked diffuse light (core.surfaces.BakedLight)."""
+    (core.surfaces.Surfaces) and the baked diffuse light (core.surfaces.BakedLight);
+    caster: a core.rays.RayCaster of the scene already built, to build its BVH once."""
     t0 = time.perf_counter()
     settings = settings or PreviewSettings()
     x0, y0, x1, y1 = region or (0, 0, camera.width, camera.height)
@@ -75,7 +77,7 @@ def render(scene, camera, surfaces, light, settings=None, region=None, seed=0, p
     w, h = x1 - x0, y1 - y0
     tracker = Tracker(progress, cancel, (("preview", 1),))
     tracker.update("preview", 0.0, force=True)
-    caster = RayCaster(scene)
+    caster = caster or RayCaster(scene)
     eps = caster.eps
     emitters = Emitters(scene) if settings.sharp_shadows else None
     scales = light_scales(scene, light.light_scale if light.light_scale is not None else np.ones(len(scene.lights)))
@@ -217,7 +219,7 @@ def render(scene, camera, surfaces, light, settings=None, region=None, seed=0, p
     return out
 
 
-def enclosure(scene, point, rays=64, threshold=0.75):
+def enclosure(scene, point, rays=64, threshold=0.75, caster=None):
     """The fraction of rays from point that meet the inner faces of closed meshes, when it is
     above threshold (the point is inside a solid), else None."""
     from .topology import interior_backs
@@ -226,7 +228,7 @@ def enclosure(scene, point, rays=64, threshold=0.75):
     phi = np.pi * (1 + 5 ** 0.5) * k
     r = np.sqrt(1 - z * z)
     d = np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)  # a Fibonacci sphere
-    tri, _, _, _, facing = RayCaster(scene).intersect(np.repeat(np.asarray(point, np.float64)[None], rays, 0), d,
+    tri, _, _, _, facing = (caster or RayCaster(scene)).intersect(np.repeat(np.asarray(point, np.float64)[None], rays, 0), d,
                                                       facing=True)
     inner = (tri >= 0) & (facing > 0) & interior_backs(scene)[np.maximum(tri, 0)]
     share = float(inner.mean())
