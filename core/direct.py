@@ -5,12 +5,14 @@ import numpy as np
 from .rays import run_chunks
 from .sampling import emit_records, power_heuristic, tangents
 
-CHUNK_RAYS = 1 << 17
+CHUNK_RAYS = 1 << 16
+MIN_CHUNKS = 8  # so that two threads finish together: a last lone chunk would run on one
 
 
 def chunks_of(groups, rays_each):
-    """Consecutive runs of groups holding about CHUNK_RAYS rays each."""
-    per = max(1, CHUNK_RAYS // max(rays_each, 1))
+    """Consecutive runs of groups holding about CHUNK_RAYS rays each, and at least
+    MIN_CHUNKS runs when there are that many groups."""
+    per = max(1, min(CHUNK_RAYS // max(rays_each, 1), -(-len(groups) // MIN_CHUNKS)))
     return [groups[i:i + per] for i in range(0, len(groups), per)]
 
 

@@ -103,16 +103,36 @@ class Patches:
         self._edges = {}
 
     def locate(self, tri, u, v):
-        """Patch index of hits at barycentric (u, v) of triangles tri (vectorised)."""
-        n = self.n[tri]
-        nf = n.astype(u.dtype)
-        a, b = u * nf, v * nf
-        i = np.clip(np.floor(a), 0, nf - 1).astype(np.int64)
-        j = np.clip(np.floor(b), 0, nf - 1).astype(np.int64)
-        over = i + j > n - 1  # rounding at the hypotenuse
-        i = np.where(over, n - 1 - j, i)
-        upper = ((a - i) + (b - j) > 1) & (i + j < n - 1)
-        return self.offset[tri] + local_index(i, j, upper, n)
+        """Patch index of hits at barycentric (u, v) of triangles tri (vectorised). Runs
+        once per gather hit, so it works in 32 bits: n^2 and the patch count stay far below 2^31."""
+        if not hasattr(self, "_n32"):
+            self._n32 = self.n.astype(np.int32)
+            self._offset32 = self.offset.astype(np.int32)
+        n = np.take(self._n32, tri)
+        nf = n.astype(np.float32)
+        a = np.asarray(u, np.float32) * nf
+        b = np.asarray(v, np.float32) * nf
+        nm1 = n - 1
+        # truncation is floor here (a, b >= 0; a hair below 0 truncates to 0, as the clip did)
+        i = a.astype(np.int32)
+        j = b.astype(np.int32)
+        np.minimum(i, nm1, out=i)
+        np.minimum(j, nm1, out=j)
+        s = i + j
+        over = s > nm1  # rounding at the hypotenuse
+        np.subtract(nm1, j, out=i, where=over)
+        np.minimum(s, nm1, out=s)
+        a -= i
+        a += b
+        a -= j
+        upper = (a > 1) & (s < nm1)
+        # local_index: the upper patch of cell (i, j) sits n (n + 1) / 2 - j past the lower one
+        idx = j * n
+        idx -= (j * (j - 1)) >> 1
+        idx += i
+        idx += np.take(self._offset32, tri)
+        idx += upper * (((n * (n + 1)) >> 1) - j)
+        return idx.astype(np.int64)
 
     def edges(self, dtype=np.float64):
         """(origin, edge 1, edge 2) of every patch, (P, 3) each."""

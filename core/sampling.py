@@ -138,20 +138,26 @@ class Sources:
                 val[sel] = g / self.prob[k]
                 reach[sel] = dist - eps if tgt is not None else np.inf
             else:
-                tri, y = self.emitters.sample(self.scene, uu[sel])
-                dv = y - x[sel]
-                dist = np.linalg.norm(dv, axis=1)
-                dr = dv / np.maximum(dist, 1e-30)[:, None]
-                cos_x = np.maximum(np.einsum("ij,ij->i", n[sel], dr), 0)
-                cos_e = np.abs(np.einsum("ij,ij->i", self.scene.normal[tri], dr))
+                # a component at a time in float32 (these run once per gather hit)
+                f = np.float32
+                ke, yT, neT, apdf = self.emitters.sample_plane(self.scene, uu[sel, :2])
+                tri = self.emitters.tris[ke]
+                dv = yT - x[sel].T
+                nT = n[sel].T
+                dist2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]
+                dist = np.sqrt(dist2)
+                inv = 1 / np.maximum(dist, f(1e-30))
+                cos_x = np.maximum((nT[0] * dv[0] + nT[1] * dv[1] + nT[2] * dv[2]) * inv, 0)
+                cos_e = np.abs(neT[0] * dv[0] + neT[1] * dv[1] + neT[2] * dv[2]) * inv
                 # balanced against one cosine-sampled continuation ray from the same point
-                pl = self.prob[k] * self.emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
-                pb = cos_x / np.pi
+                pl = f(self.prob[k]) * apdf * dist2 / np.maximum(cos_e, f(1e-12))
+                pb = cos_x / f(np.pi)
                 with np.errstate(divide="ignore", invalid="ignore"):
                     g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), 0.0)
                 src[sel] = self.L + tri
                 val[sel] = g
                 reach[sel] = dist * (1 - 1e-4) - eps
+                dr = (dv * inv).T
             dirs[sel] = dr
         live = np.flatnonzero(val > 0)
         if len(live):
@@ -164,11 +170,7 @@ class Sources:
         emitter, weighted by the balance heuristic against sample_one's emitter sample."""
         if not len(self.emitters):
             return np.zeros(0, np.int64), np.zeros(0), np.zeros(0, np.int64)
-        t, b = tangents(n)
-        r = np.sqrt(u[:, 0])
-        phi = 2 * np.pi * u[:, 1]
-        cz = np.sqrt(1 - u[:, 0])
-        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+        d, cz = cosine_directions(n, u[:, 0], u[:, 1])
         tri, _, _, dist = caster.intersect(x + caster.eps * n, d)
         ok = np.flatnonzero(tri >= 0)
         ok = ok[self.emitters.prob[tri[ok]] > 0]
@@ -178,6 +180,27 @@ class Sources:
         pl = self.prob[self.L] * self.emitters.area_pdf[tri_h] * dd * dd / np.maximum(cos_e, 1e-12)
         pb = cz[ok] / np.pi
         return ok, pb / (pb + pl), tri_h
+
+
+def cosine_directions(n, u0, u1):
+    """Cosine-weighted directions about unit normals n (m, 3) from two uniform numbers each:
+    (m, 3) float32 directions and their cosines. Built a component at a time on Duff et al.'s
+    branch-free frame (on (m, 3) arrays NumPy's inner loops would run 3 long)."""
+    f = np.float32
+    nx, ny, nz = (np.ascontiguousarray(n[:, c], f) for c in range(3))
+    sign = np.copysign(f(1), nz)
+    a = -1 / (sign + nz)
+    b = nx * ny * a
+    u0 = np.asarray(u0, f)
+    r = np.sqrt(u0)
+    phi = f(2 * np.pi) * np.asarray(u1, f)
+    cx, cy, cz = r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - u0)
+    d = np.empty((len(nx), 3), f)
+    # frame t = (1 + sign nx^2 a, sign b, -sign nx), s = (b, sign + ny^2 a, -ny)
+    d[:, 0] = cx * (1 + sign * nx * nx * a) + cy * b + cz * nx
+    d[:, 1] = cx * (sign * b) + cy * (sign + ny * ny * a) + cz * ny
+    d[:, 2] = cz * nz - cx * (sign * nx) - cy * ny
+    return d, cz
 
 
 def tangents(n):

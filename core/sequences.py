@@ -25,6 +25,13 @@ class ShiftedLattice:
             self._base = ((m[:, None] * self.alpha[None, :]) % 1.0).astype(np.float32)
         return self._base
 
+    def table_t(self, m_max):
+        """The unshifted samples 0..m_max-1 (at least), one row per dimension."""
+        base = self._table(m_max)
+        if getattr(self, "_base_t", np.zeros((0, 0))).shape[1] != len(base):
+            self._base_t = np.ascontiguousarray(base.T)
+        return self._base_t
+
     def block(self, groups, m0, m1, dims=slice(None)):
         """Samples m0..m1-1 of every group, shaped (groups, m1 - m0, dims)."""
         base = self._table(m1)

@@ -61,6 +61,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     ray_count = [0]
 
     gather_seq = ShiftedLattice(S, 10, rng)
+    gather_seq.table_t(N)  # made once here, not raced for by the workers
     sources = Sources(scene, emitters)
     T = len(scene.triangles)
     light_seq = ShiftedLattice(S, 5, rng)
@@ -163,17 +164,42 @@ def _take(results, k, empty):
     return np.concatenate(parts) if parts else empty
 
 
-def _count_keys(key):
-    """np.unique(key, return_inverse=True, return_counts=True), from one sort."""
-    order = np.argsort(key)
-    sk = key[order]
-    first = np.empty(len(sk), bool)
-    first[:1] = True
-    np.not_equal(sk[1:], sk[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    inv = np.empty(len(sk), np.int64)
-    inv[order] = np.cumsum(first) - 1
-    return sk[starts], inv, np.diff(np.append(starts, len(sk)))
+def _gather_rays(ctx, sides, m0, m1):
+    """Cosine-weighted rays m0..m1-1 of each side: origins and directions (n, 3) and the
+    cosines (n,), laid out (side, ray). Each number is made in a (sides, rays) plane of its
+    own, so NumPy's inner loops run along the rays (on (n, 3) arrays they would run 3 long),
+    and one small matrix product per side turns local coordinates into world ones."""
+    patches, side_n, side_t, side_b, seq, eps = ctx[0], ctx[4], ctx[5], ctx[6], ctx[7], ctx[3]
+    ns, k = len(sides), m1 - m0
+    shift, base = seq.shift[sides], seq.table_t(m1)
+
+    def dim(c):
+        x = shift[:, c, None] + base[c, None, m0:m1]
+        x -= x >= 1
+        return x
+
+    loc = np.empty((ns, 6, k), np.float32)
+    r1, r2 = dim(0), dim(1)
+    fold = r1 + r2 > 1
+    np.subtract(1, r1, out=r1, where=fold)
+    np.subtract(1, r2, out=r2, where=fold)
+    loc[:, 0], loc[:, 1], loc[:, 2] = r1, r2, 1
+    a, phi = dim(2), dim(3)
+    phi *= np.float32(2 * np.pi)
+    r = np.sqrt(a)
+    np.multiply(r, np.cos(phi), out=loc[:, 3])
+    np.multiply(r, np.sin(phi), out=loc[:, 4])
+    np.subtract(1, a, out=loc[:, 5])
+    np.sqrt(loc[:, 5], out=loc[:, 5])
+    o, e1, e2 = patches.edges(np.float32)
+    p = sides >> 1
+    frame = np.empty((ns, 6, 3), np.float32)
+    frame[:, 0], frame[:, 1] = e1[p], e2[p]
+    frame[:, 2] = o[p] + np.float32(eps) * side_n[sides]
+    frame[:, 3], frame[:, 4], frame[:, 5] = side_t[sides], side_b[sides], side_n[sides]
+    origin = np.matmul(loc[:, :3].transpose(0, 2, 1), frame[:, :3])
+    d = np.matmul(loc[:, 3:].transpose(0, 2, 1), frame[:, 3:])
+    return origin.reshape(-1, 3), d.reshape(-1, 3), loc[:, 5].reshape(-1)
 
 
 def _gather(ctx, task):
@@ -183,62 +209,48 @@ def _gather(ctx, task):
      emitters, N, M, S, T, normal32) = ctx
     sides, m0, m1 = task
     k = m1 - m0
-    s = np.repeat(sides, k)
-    m = np.tile(np.arange(m0, m1), len(sides))
-    # rays laid out (side, ray): per-side data is broadcast, not gathered ray by ray
-    u = gather_seq.block(sides, m0, m1, slice(0, 4))  # (sides, k, 4) float32
-    o, e1, e2 = patches.edges(np.float32)
-    p = sides >> 1
-    r1, r2 = u[..., 0], u[..., 1]
-    fold = r1 + r2 > 1
-    r1 = np.where(fold, 1 - r1, r1)[..., None]
-    r2 = np.where(fold, 1 - r2, r2)[..., None]
-    n_s = side_n[sides][:, None]
-    origin = o[p][:, None] + r1 * e1[p][:, None]
-    origin += r2 * e2[p][:, None]
-    origin += np.float32(eps) * n_s
-    r = np.sqrt(u[..., 2])
-    phi = np.float32(2 * np.pi) * u[..., 3]
-    cos_o = np.sqrt(1 - u[..., 2])
-    d = (r * np.cos(phi))[..., None] * side_t[sides][:, None]
-    d += (r * np.sin(phi))[..., None] * side_b[sides][:, None]
-    d += cos_o[..., None] * n_s
-    origin, d, cos_o = origin.reshape(-1, 3), d.reshape(-1, 3), cos_o.reshape(-1)
+    origin, d, cos_o = _gather_rays(ctx, sides, m0, m1)
     tri, hu, hv, dist, facing = caster.intersect(origin, d, facing=True)
-    hit = tri >= 0
+    hit = np.flatnonzero(tri >= 0)
     # rays are laid out (side, ray), so a ray's local side number is its index // k
-    local = np.arange(len(tri)) // k
-    sky = k - np.bincount(local[hit], minlength=len(sides))
+    local = hit // k
+    sky = k - np.bincount(local, minlength=len(sides))
     th = tri[hit]
     facing = facing[hit]
     dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
-    src = s[hit]
-    key = local[hit] * np.int64(S) + dst
+    src = sides[local]
+    key = local * np.int64(S) + dst
     if len(sides) * np.int64(S) < 2**31:
         key = key.astype(np.int32)  # sorts faster
-    uk, inv, cnt = _count_keys(key)
-    uk = uk.astype(np.int64, copy=False)
+    # entries: the distinct (side, patch side) pairs; a value sort, not an argsort (5x faster)
+    sk = np.sort(key)
+    first = np.empty(len(sk), bool)
+    first[:1] = True
+    np.not_equal(sk[1:], sk[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    uk = sk[starts].astype(np.int64)
+    cnt = np.diff(np.append(starts, len(sk))).astype(np.float32)
     rows = sides[uk // S].astype(np.int32)
     cols = (uk % S).astype(np.int32)
-    cnt = cnt.astype(np.float32)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
     sel = np.flatnonzero(uneven[dst])
     extra = 0
-    hit_idx = np.flatnonzero(hit)[sel]
+    hit_idx = hit[sel]
+    ent_sel = np.searchsorted(uk, key[sel])  # each selected hit's entry
     u_sel = np.empty((len(sel), 10), np.float32)
-    u_sel[:, 4:] = gather_seq(s[hit_idx], m[hit_idx], slice(4, 10))
+    u_sel[:, 4:] = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
     y_hit = (origin[hit_idx] + d[hit_idx] * dist[hit_idx, None]).astype(np.float64)
     ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
     nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
     extra += int(np.count_nonzero(val))
     live = val > 0
-    ent, srcs, vals = inv[sel][live], nee_src[live], val[live]
+    ent, srcs, vals = ent_sel[live], nee_src[live], val[live]
     if len(emitters) and len(sel):
         k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 8:10])
         extra += len(sel)
-        ent = np.concatenate([ent, inv[sel][k_ok]])
+        ent = np.concatenate([ent, ent_sel[k_ok]])
         srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
         vals = np.concatenate([vals, w_ok])
     x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
@@ -252,7 +264,7 @@ def _gather(ctx, task):
         on = emitters.prob[th] > 0
         if on.any():
             t2 = th[on]
-            ray = np.flatnonzero(hit)[on]
+            ray = hit[on]
             dd = dist[ray].astype(np.float64)
             cos_e = np.abs(np.einsum("ij,ij->i", d[ray], normal32[t2])).astype(np.float64)
             pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
