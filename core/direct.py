@@ -5,7 +5,7 @@ import numpy as np
 from .rays import run_chunks
 from .sampling import emit_records, power_heuristic, tangents
 
-CHUNK_RAYS = 1 << 16
+CHUNK_RAYS = 1 << 18
 MIN_CHUNKS = 8  # so that two threads finish together: a last lone chunk would run on one
 
 

@@ -1,6 +1,7 @@
 """Embree through embreex: one BVH over the input triangles, batched float32 queries, and a
 two-thread pool (embreex releases the GIL while it traces)."""
-import concurrent.futures as cf
+import itertools
+import queue
 import threading
 
 import numpy as np
@@ -48,39 +49,58 @@ class RayCaster:
 
 
 def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0)):
-    """Run work(task) for each task on a thread pool, in order of results by task index.
+    """Run work(task) for each task on `threads` worker threads; results in task order.
 
     The caller's thread keeps reporting progress and polling cancel; workers stop taking
-    new chunks as soon as a cancel is seen, so a cancel lands within one chunk's time."""
-    stop = threading.Event()
-    results = [None] * len(tasks)
-    weights = [1.0] * len(tasks) if weight_of is None else [weight_of(t) for t in tasks]
+    new chunks as soon as a cancel is seen, so a cancel lands within one chunk's time.
+    Workers take the next task index from a shared counter and report through a queue, so
+    the caller's thread does O(1) work per finished chunk (concurrent.futures.wait re-arms
+    every pending future each time it wakes, and holds the GIL meanwhile)."""
+    n = len(tasks)
+    results = [None] * n
+    if n == 0:
+        return results
+    weights = [1.0] * n if weight_of is None else [weight_of(t) for t in tasks]
     total = float(sum(weights)) or 1.0
+    stop = threading.Event()
+    done = queue.SimpleQueue()
+    next_task = itertools.count()
+    lock = threading.Lock()
 
-    def guarded(k):
-        if stop.is_set():
-            return k, None
-        return k, work(tasks[k])
+    def worker():
+        while not stop.is_set():
+            with lock:
+                k = next(next_task)
+            if k >= n:
+                return
+            try:
+                results[k] = work(tasks[k])
+            except BaseException as e:  # handed to the caller's thread, which re-raises it
+                stop.set()
+                done.put((k, e))
+                return
+            done.put((k, None))
 
-    done_w = 0.0
-    with cf.ThreadPoolExecutor(max_workers=max(1, threads)) as pool:
-        pending = {pool.submit(guarded, k) for k in range(len(tasks))}
-        try:
-            while pending:
-                finished, pending = cf.wait(pending, timeout=0.2, return_when=cf.FIRST_COMPLETED)
-                for f in finished:
-                    k, r = f.result()
-                    results[k] = r
-                    done_w += weights[k]
-                tracker.update(stage, span[0] + (span[1] - span[0]) * done_w / total)
-                if tracker.cancelled():
-                    stop.set()
-                    for f in pending:
-                        f.cancel()
-                    raise Cancelled(f"bake cancelled during {stage}")
-        except BaseException:
-            stop.set()
-            for f in pending:
-                f.cancel()
-            raise
+    pool = [threading.Thread(target=worker, daemon=True) for _ in range(max(1, min(threads, n)))]
+    for t in pool:
+        t.start()
+    finished, done_w = 0, 0.0
+    try:
+        while finished < n:
+            try:
+                k, err = done.get(timeout=0.2)
+            except queue.Empty:
+                k, err = None, None
+            if err is not None:
+                raise err
+            if k is not None:
+                finished += 1
+                done_w += weights[k]
+            tracker.update(stage, span[0] + (span[1] - span[0]) * done_w / total)
+            if tracker.cancelled():
+                raise Cancelled(f"bake cancelled during {stage}")
+    finally:
+        stop.set()
+        for t in pool:
+            t.join()
     return results

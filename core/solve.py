@@ -1,7 +1,7 @@
 """The radiosity solve (B = E + rho F B), split as a renderer splits it:
 
     H = D + I             incident light E/pi at each patch side
-    I = c + F (rho I)     indirect part, solved by Jacobi iteration
+    I = c + F (rho I)     indirect part, solved by GMRES (restarted, per colour channel)
 
 D is the light straight from light objects and emitters (next-event estimation, balanced
 against gather rays that hit emitters). c is what reaches a side after exactly one bounce
@@ -150,20 +150,97 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     even_D = D * (~tr.uneven)[:, None]
     c = c + F @ (side_albedo * even_D)
     c = c * tr.active[:, None]
-    # I = c + F (rho I): Jacobi from I = c, i.e. the Neumann series of the later bounces
-    I = c.copy()
-    residual = 0.0 if not np.any(c) else 1.0
-    it = 0
-    weight = (area_side[:, None] * rho)
-    while residual > tolerance and it < max_iterations:
-        new = c + F @ (rho * I)
-        denom = float(np.sum(weight * np.abs(new)))
-        residual = float(np.sum(weight * np.abs(new - I))) / denom if denom > 0 else 0.0
-        I = new
-        it += 1
-        if tracker is not None:
-            tracker.update("solve", min(1.0, np.log(max(residual, 1e-300)) / np.log(tolerance)))
-            tracker.check("solve")
+    # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported
+    weight = area_side[:, None] * rho
+    I, it, residual = _krylov(lambda v: F @ (rho * v), c, weight, np.maximum(weight, 1e-3 * area_side[:, None]),
+                              tolerance, max_iterations, tracker)
     H = D + I
     R = rho * H
     return R, H, D, Le_g, it, residual
+
+
+KRYLOV_RESTART = 20  # vectors kept per cycle: 20 x (sides, 3) float64
+
+
+def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
+    """x = c + A x for a linear A with spectral radius < 1 (A v = F (rho v)).
+
+    GMRES on (1 - A) x = c, one Krylov space per colour channel, the three sharing each
+    product with A, in the inner product sum(inner * u * v) over sides. The Jacobi iteration
+    x <- c + A x that it replaces needs about log(tol) / log(rho_max) products (15 for the
+    Cornell box at 1e-4); GMRES picks the best combination of the same vectors, and needs
+    6 to 9. Each cycle ends with one Jacobi step, whose area x albedo weighted relative
+    change is the residual reported, so the stopping rule still means what it meant.
+    Returns x, the number of products with A, the residual."""
+    x = np.zeros_like(c)
+    if not np.any(c):
+        return x, 0, 0.0
+    r = c.copy()
+    products = 0
+    norm_c = np.sqrt(np.sum(inner * c * c, 0))
+    while True:
+        budget = max(1, min(KRYLOV_RESTART, max_iterations - products - 1))
+        e, k = _gmres_cycle(apply_A, r, inner, tolerance * norm_c, budget)
+        x += e
+        products += k
+        new = c + apply_A(x)
+        products += 1
+        denom = float(np.sum(weight * np.abs(new)))
+        residual = float(np.sum(weight * np.abs(new - x))) / denom if denom > 0 else 0.0
+        x = new
+        if tracker is not None:
+            tracker.update("solve", min(1.0, np.log(max(residual, 1e-300)) / np.log(tolerance)))
+            tracker.check("solve")
+        if residual <= tolerance or products >= max_iterations:
+            return x, products, residual
+        r = c - (x - apply_A(x))
+        products += 1
+
+
+def _gmres_cycle(apply_A, r, inner, tol_abs, m):
+    """e with (1 - A) e ~ r from at most m products: Arnoldi (modified Gram-Schmidt) and
+    Givens rotations, vectorised over the channels; stops once every channel's residual
+    norm is below tol_abs."""
+    C = r.shape[1]
+    dot = lambda u, v: np.sum(inner * u * v, 0)
+    beta = np.sqrt(dot(r, r))
+    if np.all(beta <= tol_abs):
+        return np.zeros_like(r), 0
+    safe = lambda v: np.where(v > 0, v, 1.0)
+    V = [r / safe(beta)]
+    H = np.zeros((C, m + 1, m))
+    cs, sn = np.zeros((C, m)), np.zeros((C, m))
+    g = np.zeros((C, m + 1))
+    g[:, 0] = beta
+    j = 0
+    for j in range(m):
+        z = V[j] - apply_A(V[j])
+        for i in range(j + 1):
+            h = dot(z, V[i])
+            H[:, i, j] = h
+            z -= h * V[i]
+        hn = np.sqrt(dot(z, z))
+        H[:, j + 1, j] = hn
+        V.append(z / safe(hn))
+        for i in range(j):  # the earlier rotations, on the new column
+            a, b = H[:, i, j].copy(), H[:, i + 1, j].copy()
+            H[:, i, j] = cs[:, i] * a + sn[:, i] * b
+            H[:, i + 1, j] = -sn[:, i] * a + cs[:, i] * b
+        a, b = H[:, j, j], H[:, j + 1, j]
+        rr = np.hypot(a, b)
+        cs[:, j] = np.where(rr > 0, a / safe(rr), 1.0)
+        sn[:, j] = np.where(rr > 0, b / safe(rr), 0.0)
+        H[:, j, j], H[:, j + 1, j] = rr, 0.0
+        g[:, j + 1] = -sn[:, j] * g[:, j]
+        g[:, j] = cs[:, j] * g[:, j]
+        if np.all(np.abs(g[:, j + 1]) <= tol_abs):
+            break
+    k = j + 1
+    y = np.zeros((C, k))
+    for i in range(k - 1, -1, -1):  # back substitution, all channels at once
+        d = H[:, i, i]
+        y[:, i] = np.where(d != 0, (g[:, i] - np.sum(H[:, i, i + 1:k] * y[:, i + 1:k], 1)) / np.where(d != 0, d, 1.0), 0.0)
+    e = np.zeros_like(r)
+    for i in range(k):
+        e += y[:, i] * V[i]
+    return e, k

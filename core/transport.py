@@ -67,14 +67,18 @@ def build(scene, patches, caster, settings, rng, tracker):
     light_seq = ShiftedLattice(S, 5, rng)
 
     # ---- direct light at points spread over each side ----
+    side_n32 = side_n.astype(np.float32)
+
     def side_points(groups, m):
         u = light_seq(groups, m)
-        x = patches.points(groups >> 1, u[:, 0], u[:, 1])
-        return x, side_n[groups], u[:, 2:]
+        x = patches.points(groups >> 1, u[:, 0], u[:, 1], np.float32)
+        return x, side_n32[groups], u[:, 2:]
 
     sides_all = np.flatnonzero(active)
+    # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     light_side, (er, et, ew), nrays, uneven = direct(scene, caster, emitters, sides_all, S, M, side_points,
-                                                     np.full(S, float(N)), False, settings, tracker, "direct light")
+                                                     np.full(S, float(N)), False, settings, tracker, "direct light",
+                                                     plane=True)
     ray_count[0] += nrays
     tr.light_side = light_side
     tr.shadow_edge = uneven  # partly shadowed sides (their samples disagree)

@@ -35,11 +35,14 @@ def test_relight_light_scale_doubles_exactly(room):
     for name in OUTPUTS:
         np.testing.assert_allclose(getattr(r2, name), 2 * getattr(r, name), rtol=1e-6, atol=1e-12)
     assert r2.stats["rays"] == 0
-    # one factor per light
-    only_point = r.relight(light_scale=[1, 0])
-    only_area = r.relight(light_scale=[0, 1])
-    np.testing.assert_allclose(only_point.vertex_radiance + only_area.vertex_radiance, r.vertex_radiance,
-                               rtol=1e-6, atol=1e-12)
+    # one factor per light: the parts add up to the whole to the solve's tolerance (GMRES
+    # picks its combination of vectors per right-hand side: linear only to that accuracy),
+    # and to 1e-6 when the solve is tight
+    for res, rtol in ((r, r._settings.tolerance), (core.bake(scene, "draft", seed=7, tolerance=1e-8), 1e-6)):
+        only_point = res.relight(light_scale=[1, 0])
+        only_area = res.relight(light_scale=[0, 1])
+        np.testing.assert_allclose(only_point.vertex_radiance + only_area.vertex_radiance, res.vertex_radiance,
+                                   rtol=rtol, atol=1e-12)
 
 
 def test_relight_albedo_matches_a_full_rebake(room):
