@@ -105,10 +105,10 @@ class Patches:
     def locate(self, tri, u, v):
         """Patch index of hits at barycentric (u, v) of triangles tri (vectorised). Runs
         once per gather hit, so it works in 32 bits: n^2 and the patch count stay far below 2^31."""
-        if not hasattr(self, "_n32"):
-            self._n32 = self.n.astype(np.int32)
-            self._offset32 = self.offset.astype(np.int32)
-        n = np.take(self._n32, tri)
+        if not hasattr(self, "_split32"):  # one assignment: worker threads may get here together
+            self._split32 = (self.n.astype(np.int32), self.offset.astype(np.int32))
+        n32, offset32 = self._split32
+        n = np.take(n32, tri)
         nf = n.astype(np.float32)
         a = np.asarray(u, np.float32) * nf
         b = np.asarray(v, np.float32) * nf
@@ -130,7 +130,7 @@ class Patches:
         idx = j * n
         idx -= (j * (j - 1)) >> 1
         idx += i
-        idx += np.take(self._offset32, tri)
+        idx += np.take(offset32, tri)
         idx += upper * (((n * (n + 1)) >> 1) - j)
         return idx.astype(np.int64)
 

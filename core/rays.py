@@ -20,6 +20,10 @@ class RayCaster:
         mesh_construction.TriangleMesh(self._embree, verts, scene.triangles[keep].astype(np.int32))
         # offset that lifts ray origins off their surface: relative to the scene's size
         self.eps = 2e-5 * max(scene.extent, 1e-12)
+        # embreex commits the scene (builds the BVH) on its first query and is not guarded
+        # against two threads doing that at once: make the first query here, on one thread
+        one = np.zeros((1, 3), np.float32)
+        self._embree.run(one, one + np.float32(1), output=1)
 
     def intersect(self, origins, dirs, facing=False, far=None):
         """Nearest hits: (triangle or -1, u, v, distance), and with facing=True also

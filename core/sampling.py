@@ -58,28 +58,29 @@ class Emitters:
         """sample_2d in float32 for u (n, 2): (index into tris, point, the triangle's normal,
         its area pdf), the point and normal laid out (3, n). Per-ray work on (n, 3) arrays
         runs inner loops of length 3; on (3, n) rows it runs at full speed."""
-        if not hasattr(self, "_table32"):
+        if not hasattr(self, "_plane32"):
             p = scene.vertices[scene.triangles[self.tris]]
             t = self.tris
             # rows: origin, edge 1, edge 2, normal (3 each), area pdf
-            self._table32 = np.ascontiguousarray(np.concatenate(
+            table = np.ascontiguousarray(np.concatenate(
                 [p[:, 0], p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], scene.normal[t], self.area_pdf[t, None]],
                 1).T.astype(np.float32))
             lo = np.concatenate([[0.0], self.cdf[:-1]])
-            self._cdf32 = self.cdf.astype(np.float32)
-            # each triangle's share of [0, 1): where it starts, and 1 / its width
-            self._lo32 = lo.astype(np.float32)
-            self._inv32 = (1 / np.maximum(self.cdf - lo, 1e-300)).astype(np.float32)
+            # each triangle's share of [0, 1): where it starts, and 1 / its width; set in one
+            # assignment, since worker threads may get here together
+            self._plane32 = (table, self.cdf.astype(np.float32), lo.astype(np.float32),
+                             (1 / np.maximum(self.cdf - lo, 1e-300)).astype(np.float32))
+        table32, cdf32, lo32, inv32 = self._plane32
         u = np.asarray(u, np.float32)
         u0, b = u[:, 0], u[:, 1]
-        k = np.minimum(np.searchsorted(self._cdf32, u0, side="right"), len(self.tris) - 1)
-        a = (u0 - np.take(self._lo32, k)) * np.take(self._inv32, k)
+        k = np.minimum(np.searchsorted(cdf32, u0, side="right"), len(self.tris) - 1)
+        a = (u0 - np.take(lo32, k)) * np.take(inv32, k)
         np.clip(a, 0, 1, out=a)
         first = a < b
         half = np.float32(0.5)
         r1 = np.where(first, half * a, a - half * b)
         r2 = np.where(first, b - half * a, half * b)
-        e = [np.take(row, k) for row in self._table32]  # a row at a time: np.take is fast in 1-d
+        e = [np.take(row, k) for row in table32]  # a row at a time: np.take is fast in 1-d
         y = np.empty((3, len(k)), np.float32)
         for c in range(3):
             y[c] = e[c] + r1 * e[3 + c] + r2 * e[6 + c]
@@ -115,53 +116,56 @@ class Sources:
     def sample_one(self, caster, x, n, u):
         """(source index, weighted value) for one sample per point; value is H per unit of
         the source's power (lights) or emission (source L + triangle), already divided by
-        the selection probability and shadowed."""
+        the selection probability and shadowed. Runs once per gather hit, so the per-point
+        work is done a component at a time, in float32, on (3, m) rows."""
         m = len(x)
         src = np.zeros(m, np.int64)
         val = np.zeros(m)
         if not hasattr(self, "prob") or m == 0:
             return src, val
-        pick = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.prob) - 1)
+        f = np.float32
+        n_src = len(self.prob)
+        pick = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), n_src - 1) if n_src > 1 else None
         uu = u[:, 1:]
         eps = caster.eps
-        origin = x + eps * n
-        x = origin  # directions from the shadow ray's own origin (see direct())
-        reach = np.zeros(m)
-        dirs = np.zeros((m, 3))
-        for k in range(len(self.prob)):
-            sel = np.flatnonzero(pick == k)
-            if len(sel) == 0:
+        # directions from the shadow ray's own origin (see direct())
+        oT = np.empty((3, m), f)
+        for c in range(3):
+            oT[c] = x[:, c] + eps * n[:, c]
+        reach = np.zeros(m, f)
+        dT = np.zeros((3, m), f)
+        for k in range(n_src):
+            sel = slice(None) if pick is None else np.flatnonzero(pick == k)
+            if pick is not None and len(sel) == 0:
                 continue
             if k < self.L:
-                g, tgt, dr, dist = self.scene.lights[k].sample(x[sel], n[sel], uu[sel, :2])
+                g, tgt, dr, dist = self.scene.lights[k].sample(oT[:, sel].T.astype(np.float64), n[sel], uu[sel, :2])
                 src[sel] = k
                 val[sel] = g / self.prob[k]
                 reach[sel] = dist - eps if tgt is not None else np.inf
-            else:
-                # a component at a time in float32 (these run once per gather hit)
-                f = np.float32
-                ke, yT, neT, apdf = self.emitters.sample_plane(self.scene, uu[sel, :2])
-                tri = self.emitters.tris[ke]
-                dv = yT - x[sel].T
-                nT = n[sel].T
-                dist2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]
-                dist = np.sqrt(dist2)
-                inv = 1 / np.maximum(dist, f(1e-30))
-                cos_x = np.maximum((nT[0] * dv[0] + nT[1] * dv[1] + nT[2] * dv[2]) * inv, 0)
-                cos_e = np.abs(neT[0] * dv[0] + neT[1] * dv[1] + neT[2] * dv[2]) * inv
-                # balanced against one cosine-sampled continuation ray from the same point
-                pl = f(self.prob[k]) * apdf * dist2 / np.maximum(cos_e, f(1e-12))
-                pb = cos_x / f(np.pi)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), 0.0)
-                src[sel] = self.L + tri
-                val[sel] = g
-                reach[sel] = dist * (1 - 1e-4) - eps
-                dr = (dv * inv).T
-            dirs[sel] = dr
+                dT[:, sel] = dr.T
+                continue
+            ke, yT, neT, apdf = self.emitters.sample_plane(self.scene, uu[sel, :2])
+            dv = yT - oT[:, sel]
+            nT = n[sel].T
+            dist2 = dv[0] * dv[0] + dv[1] * dv[1] + dv[2] * dv[2]
+            dist = np.sqrt(dist2)
+            inv = 1 / np.maximum(dist, f(1e-30))
+            cos_x = np.maximum((nT[0] * dv[0] + nT[1] * dv[1] + nT[2] * dv[2]) * inv, 0)
+            cos_e = np.abs(neT[0] * dv[0] + neT[1] * dv[1] + neT[2] * dv[2]) * inv
+            # balanced against one cosine-sampled continuation ray from the same point
+            pl = f(self.prob[k]) * apdf * dist2 / np.maximum(cos_e, f(1e-12))
+            pb = cos_x / f(np.pi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                g = np.where((cos_x > 0) & (cos_e > 1e-12), pb / (pb + pl), f(0))
+            src[sel] = self.L + self.emitters.tris[ke]
+            val[sel] = g
+            reach[sel] = dist * f(1 - 1e-4) - f(eps)
+            dv *= inv
+            dT[:, sel] = dv
         live = np.flatnonzero(val > 0)
         if len(live):
-            vis = caster.visible(origin[live], dirs[live], np.maximum(reach[live], 0))
+            vis = caster.visible(np.take(oT, live, 1).T, np.take(dT, live, 1).T, np.maximum(reach[live], 0))
             val[live[~vis]] = 0
         return src, val
 

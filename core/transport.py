@@ -245,8 +245,10 @@ def _gather(ctx, task):
     ent_sel = np.searchsorted(uk, key[sel])  # each selected hit's entry
     u_sel = np.empty((len(sel), 10), np.float32)
     u_sel[:, 4:] = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
-    y_hit = (origin[hit_idx] + d[hit_idx] * dist[hit_idx, None]).astype(np.float64)
-    ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+    y_hit = np.take(origin, hit_idx, 0)
+    y_hit += np.take(d, hit_idx, 0) * np.take(dist, hit_idx)[:, None]
+    ny = np.take(normal32, th[sel], 0)
+    ny *= -np.sign(facing[sel])[:, None]
     nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
     extra += int(np.count_nonzero(val))
     live = val > 0
