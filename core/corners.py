@@ -6,7 +6,7 @@ import numpy as np
 
 from .direct import chunks_of, direct
 from .rays import run_chunks
-from .sampling import near_points, tangents
+from .sampling import cosine_directions, distinct_keys, near_points
 from .sequences import ShiftedLattice
 from .textures import point_albedo
 
@@ -26,12 +26,16 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     Mc = int(settings.corner_samples)
     cseq = ShiftedLattice(len(tr.cpoint), 5, rng)
 
-    def corner_points(groups, m):
-        return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], cseq(groups, m)
+    cpoint32, cnormal32 = tr.cpoint.astype(np.float32), tr.cnormal.astype(np.float32)
+    lifted32 = cpoint32 + np.float32(eps) * cnormal32
 
+    def corner_points(groups, m):
+        return lifted32[groups], cnormal32[groups], cseq(groups, m)
+
+    # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     light_c, (cr, ct, cw), nrays, _ = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
                                           len(tr.cpoint), Mc, corner_points, None, True, settings,
-                                          tracker, "corners")
+                                          tracker, "corners", plane=True)
     rays += nrays
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver
@@ -42,10 +46,11 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         nseq = ShiftedLattice(len(tr.cpoint), 5, rng)
 
         def close_points(groups, m):
-            return tr.cpoint[groups] + eps * tr.cnormal[groups], tr.cnormal[groups], nseq(groups, m)
+            return lifted32[groups], cnormal32[groups], nseq(groups, m)
 
         light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(tr.cpoint), Mn,
-                                                 close_points, None, True, settings, tracker, "corners")
+                                                 close_points, None, True, settings, tracker, "corners",
+                                                 plane=True)
         rays += nrays
         light_c[:, near] = light_n[:, near]
         keep = ~np.isin(cr, near)
@@ -59,29 +64,26 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 
     eseq = ShiftedLattice(len(tr.cpoint), 10, rng)
     uneven = tr.uneven
+    normal32 = scene.normal.astype(np.float32)
 
     def edge_gather(groups):
+        # per-ray work in float32, and on (n, 3) arrays only where embree wants them
         g = np.repeat(groups, K)
         m = np.tile(np.arange(K), len(groups))
         u = eseq(g, m)
-        n = tr.cnormal[g]
-        t, b = tangents(n)
-        r = np.sqrt(u[:, 0])
-        phi = 2 * np.pi * u[:, 1]
-        cz = np.sqrt(1 - u[:, 0])
-        d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
-        o = tr.cpoint[g] + eps * n
-        tri, hu, hv, dist = caster.intersect(o, d)
+        n = np.repeat(cnormal32[groups], K, axis=0)
+        d, _ = cosine_directions(n, u[:, 0], u[:, 1])
+        o = np.repeat(cpoint32[groups] + np.float32(eps) * cnormal32[groups], K, axis=0)
+        tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
-        facing = np.einsum("ij,ij->i", d[hit], scene.normal[th])
+        facing = facing[hit]
         dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
         key = g[hit].astype(np.int64) * S + dst
-        uk, kinv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+        uk, cnt, kinv = distinct_keys(key, True)
         # a crease corner sees the floor beside it from a hair away: the texture where each
         # ray lands, not its patch's mean (a patch straddling two checker squares), is what
         # it reflects, for the first bounce and the later ones alike
-        kinv = kinv.reshape(-1)
         alb = point_albedo(scene, th, np.stack([hu[hit], hv[hit]], 1))
         # hits close by on unevenly lit sides (a floor patch half under a box, a shadow edge)
         # take their indirect light from one more cosine ray at the hit point instead of the
@@ -98,8 +100,10 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         # the far end of the patches beside it, where their light is not their mean (a floor
         # patch half under a block, or a wall patch whose lamp falls off across it)
         sel = np.arange(len(hit))
-        y = o[hit[sel]] + d[hit[sel]] * dist[hit[sel], None]
-        ny = -np.sign(facing[sel])[:, None] * scene.normal[th[sel]]
+        y = np.take(o, hit, 0)
+        y += np.take(d, hit, 0) * np.take(dist, hit)[:, None]
+        ny = np.take(normal32, th, 0)
+        ny *= -np.sign(facing)[:, None]
         src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
         live = val > 0
         rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
@@ -116,12 +120,9 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                 alb_x = np.concatenate([alb_x, alb[sel][k_ok]])
         near = np.flatnonzero(close)
         yn, nn = y[near], ny[near]
-        t2, b2 = tangents(nn)
         u2 = u[hit[near], 8:10]
-        r2 = np.sqrt(u2[:, 0])
-        phi2 = 2 * np.pi * u2[:, 1]
-        d2 = (r2 * np.cos(phi2))[:, None] * t2 + (r2 * np.sin(phi2))[:, None] * b2 + np.sqrt(1 - u2[:, 0])[:, None] * nn
-        tri2, hu2, hv2, _, facing2 = caster.intersect(yn + eps * nn, d2, facing=True)
+        d2, _ = cosine_directions(nn, u2[:, 0], u2[:, 1])
+        tri2, hu2, hv2, _, facing2 = caster.intersect(yn + np.float32(eps) * nn, d2, facing=True)
         ok2 = tri2 >= 0
         side2 = np.full(len(near), -1, np.int64)
         side2[ok2] = 2 * patches.locate(tri2[ok2], hu2[ok2], hv2[ok2]) + (facing2[ok2] > 0)

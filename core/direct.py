@@ -3,7 +3,7 @@ sampled with shadow rays, per unit of each source's power or emission."""
 import numpy as np
 
 from .rays import run_chunks
-from .sampling import emit_records, power_heuristic, tangents
+from .sampling import cosine_directions, emit_records, power_heuristic
 
 CHUNK_RAYS = 1 << 18
 MIN_CHUNKS = 8  # so that two threads finish together: a last lone chunk would run on one
@@ -89,11 +89,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             blocked[lv[~vis]] = True
             lit[lv[vis]] = True
             if own_rays:
-                t, b = tangents(n)
-                r = np.sqrt(u[:, 3])
-                phi = 2 * np.pi * u[:, 4]
-                cz = np.sqrt(1 - u[:, 3])
-                d = (r * np.cos(phi))[:, None] * t + (r * np.sin(phi))[:, None] * b + cz[:, None] * n
+                d, cz = cosine_directions(n, u[:, 3], u[:, 4])
                 htri, _, _, hdist = caster.intersect(origin, d)
                 rays += len(htri)
                 ok = np.flatnonzero(htri >= 0)

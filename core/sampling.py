@@ -279,11 +279,28 @@ def power_heuristic(a, b):
         return np.where(a2 + b2 > 0, a2 / (a2 + b2), 0.0)
 
 
+def distinct_keys(key, inverse=None):
+    """(sorted distinct keys, how often each occurs), and with inverse (indices into key)
+    each of those keys' position among the distinct ones. What np.unique returns, from a
+    value sort and a binary search: NumPy's argsort, which np.unique uses for the inverse,
+    is about 5x slower than its sort."""
+    sk = np.sort(key)
+    first = np.empty(len(sk), bool)
+    first[:1] = True
+    np.not_equal(sk[1:], sk[:-1], out=first[1:])
+    starts = np.flatnonzero(first)
+    uk = sk[starts]
+    counts = np.diff(np.append(starts, len(sk)))
+    if inverse is None:
+        return uk, counts
+    return uk, counts, np.searchsorted(uk, key if inverse is True else key[inverse])
+
+
 def emit_records(groups, tri, w, n_groups):
     keep = w > 0
     key = groups[keep] * np.int64(1 << 32) + tri[keep]
     if key.size == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    uk, inv = np.unique(key, return_inverse=True)
+    uk, _, inv = distinct_keys(key, True)
     ws = np.bincount(inv, weights=w[keep])
     return (uk >> 32).astype(np.int32), (uk & ((1 << 32) - 1)).astype(np.int32), ws.astype(np.float32)

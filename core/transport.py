@@ -14,7 +14,7 @@ import numpy as np
 from .corners import build_corners
 from .direct import chunks_of, direct
 from .rays import run_chunks
-from .sampling import Emitters, Sources, emit_records, near_patches, power_heuristic
+from .sampling import Emitters, Sources, distinct_keys, emit_records, near_patches, power_heuristic
 from .sequences import ShiftedLattice
 from .topology import interior_backs
 
@@ -226,23 +226,18 @@ def _gather(ctx, task):
     key = local * np.int64(S) + dst
     if len(sides) * np.int64(S) < 2**31:
         key = key.astype(np.int32)  # sorts faster
-    # entries: the distinct (side, patch side) pairs; a value sort, not an argsort (5x faster)
-    sk = np.sort(key)
-    first = np.empty(len(sk), bool)
-    first[:1] = True
-    np.not_equal(sk[1:], sk[:-1], out=first[1:])
-    starts = np.flatnonzero(first)
-    uk = sk[starts].astype(np.int64)
-    cnt = np.diff(np.append(starts, len(sk))).astype(np.float32)
-    rows = sides[uk // S].astype(np.int32)
-    cols = (uk % S).astype(np.int32)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
     sel = np.flatnonzero(uneven[dst])
+    # entries: the distinct (side, patch side) pairs, and the entry of each selected hit
+    uk, cnt, ent_sel = distinct_keys(key, sel)
+    uk = uk.astype(np.int64)
+    cnt = cnt.astype(np.float32)
+    rows = sides[uk // S].astype(np.int32)
+    cols = (uk % S).astype(np.int32)
     extra = 0
     hit_idx = hit[sel]
-    ent_sel = np.searchsorted(uk, key[sel])  # each selected hit's entry
     u_sel = np.empty((len(sel), 10), np.float32)
     u_sel[:, 4:] = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
     y_hit = np.take(origin, hit_idx, 0)
