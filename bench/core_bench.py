@@ -55,6 +55,53 @@ def bake_row(scene, **kw):
                 peak_bytes=s["peak_bytes"])
 
 
+def own_rays(scene, limit=2_000_000):
+    """The first `limit` gather rays of a medium bake (origins, directions), recorded on their
+    way into embree: the limit for the bake's own, more coherent rays."""
+    got = []
+    real = RayCaster.intersect
+
+    def record(self, origins, dirs, facing=False, far=None):
+        if facing and sum(len(o) for o, _ in got) < limit:
+            got.append((np.array(origins, np.float32), np.array(dirs, np.float32)))
+        return real(self, origins, dirs, facing, far)
+
+    RayCaster.intersect = record
+    try:
+        core.bake(scene, "medium")
+    finally:
+        RayCaster.intersect = real
+    return np.concatenate([o for o, _ in got])[:limit], np.concatenate([d for _, d in got])[:limit]
+
+
+def traced_rate(scene, o, d, threads=2, batch=1 << 17):
+    caster = RayCaster(scene)
+    chunks = [(o[i:i + batch], d[i:i + batch]) for i in range(0, len(o), batch)]
+    t0 = time.perf_counter()
+    with cf.ThreadPoolExecutor(threads) as pool:
+        list(pool.map(lambda c: caster._embree.run(c[0], c[1], output=1), chunks))
+    return len(o) / (time.perf_counter() - t0)
+
+
+def rate_rows(scene, reps=5):
+    """reps rounds of (raw rate, bake, raw rate on the bake's own rays), interleaved so that
+    the machine's drift hits all alike; the ratios are taken within each round."""
+    o, d = own_rays(scene)
+    rounds = []
+    for _ in range(reps):
+        raw = raw_rate(scene, threads=2)
+        s = core.bake(scene, "medium").stats
+        own = traced_rate(scene, o, d)
+        rounds.append(dict(raw=raw, own=own, rays=s["rays"], seconds=s["seconds"],
+                           transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
+                           iterations=s["iterations"], patches=s["patches"], peak_bytes=s["peak_bytes"],
+                           transport_share=s["rays"] / s["transport_seconds"] / raw,
+                           whole_share=s["rays"] / s["seconds"] / raw,
+                           whole_share_own=s["rays"] / s["seconds"] / own))
+    med = {k: float(np.median([r[k] for r in rounds])) for k in rounds[0]}
+    return med, rounds
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="skip the 100k-patch row")
@@ -62,15 +109,25 @@ def main():
     scene = cornell_scene()
     out = dict(machine=dict(cpus=os.cpu_count(), python=platform.python_version(),
                             processor=platform.processor() or platform.machine()))
-    raw2 = raw_rate(scene, threads=2)
+    core.bake(scene, "draft")  # imports and first-use costs out of the rounds
     raw1 = raw_rate(scene, threads=1)
-    med = bake_row(scene)
-    out["raw_rays_per_second"] = {"1 thread": raw1, "2 threads": raw2}
-    out["cornell_medium"] = med
-    print(f"raw embreex, Cornell box: {raw1 / 1e6:.2f} M rays/s on 1 thread, {raw2 / 1e6:.2f} on 2")
-    print(f"core end to end (rays in stats / transport wall time): {med['rays_per_second'] / 1e6:.2f} M rays/s"
-          f" = {100 * med['rays_per_second'] / raw2:.0f} % of the raw 2-thread rate")
-    print(f"Cornell box at medium: {med['seconds']:.2f} s whole bake, {med['patches']} patches")
+    med, rounds = rate_rows(scene, reps=3 if args.quick else 5)
+    out["raw_rays_per_second"] = {"1 thread": raw1, "2 threads": med["raw"], "2 threads, the bake's own rays": med["own"]}
+    out["cornell_medium"] = dict(patches=int(med["patches"]), rays=int(med["rays"]), seconds=med["seconds"],
+                                 transport_seconds=med["transport_seconds"], solve_seconds=med["solve_seconds"],
+                                 iterations=int(med["iterations"]), peak_bytes=int(med["peak_bytes"]),
+                                 rays_per_second=med["rays"] / med["transport_seconds"],
+                                 whole_rays_per_second=med["rays"] / med["seconds"])
+    out["shares"] = dict(transport=med["transport_share"], whole=med["whole_share"], whole_own_rays=med["whole_share_own"])
+    out["rounds"] = rounds
+    print(f"raw embreex, Cornell box, incoherent rays: {raw1 / 1e6:.2f} M rays/s on 1 thread, "
+          f"{med['raw'] / 1e6:.2f} on 2; the bake's own gather rays: {med['own'] / 1e6:.2f} on 2")
+    print(f"core end to end, medians of {len(rounds)} interleaved rounds: "
+          f"{med['rays'] / med['seconds'] / 1e6:.2f} M rays/s over the whole bake = {100 * med['whole_share']:.0f} % "
+          f"of raw ({100 * med['whole_share_own']:.0f} % of the own-ray rate); over the ray-casting stages "
+          f"(transport) {med['rays'] / med['transport_seconds'] / 1e6:.2f} M rays/s = {100 * med['transport_share']:.0f} %")
+    print(f"Cornell box at medium: {med['seconds']:.2f} s whole bake (transport {med['transport_seconds']:.2f}, "
+          f"solve {med['solve_seconds']:.2f}), {int(med['patches'])} patches, {int(med['rays']):,} rays")
     print()
     print("| patches | rays | bake s | transport s | solve s | iterations | M rays/s | peak MiB |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")

@@ -31,6 +31,16 @@ def rms_relative(ours, ref, noise=None):
     return float(np.sqrt(max(e2, 0.0)))
 
 
+# objects left out of the colour-attribute error: the light, and surfaces whose look is
+# view-dependent (a mirror, a glass ball), which a radiosity bake does not claim to give;
+# their COMBINED bake in Cycles is what the bake's view from the normal reflects
+NOT_DIFFUSE = {"cornell_spheres": ("mirror_sphere", "glass_sphere")}
+
+
+def compared_objects(scene, ref):
+    return [n for n in ref if n != "light" and n not in NOT_DIFFUSE.get(scene, ())]
+
+
 def attribute_reference(scene):
     ref = np.load(reference_path(f"{scene}_vertex.npz"))
     return {k[len("combined/"):]: ref[k] for k in ref.files if k.startswith("combined/")}
@@ -50,7 +60,7 @@ def ours_attribute(scene, quality):
     seconds, job = timed_bake(bpy, job_mod, os.path.join(ROOT, "sample_blends", f"{scene}.blend"),
                               quality=quality, content="COMBINED")
     ref = attribute_reference(scene)
-    names = [n for n in ref if n != "light"]
+    names = compared_objects(scene, ref)
     ours = stack({n: loop_colours(bpy.data.objects[n]) for n in names}, names)
     st = job.result.stats
     return dict(seconds=seconds, error=rms_relative(ours, stack(ref, names)), rays=st["rays"],
@@ -63,7 +73,7 @@ def cycles_attribute(scene, samples):
     got = vertex_bake(os.path.join(ROOT, "sample_blends", f"{scene}.blend"), samples)
     seconds = time.perf_counter() - t0
     ref = attribute_reference(scene)
-    names = [n for n in ref if n != "light"]
+    names = compared_objects(scene, ref)
     return dict(seconds=seconds, error=rms_relative(stack(got, names), stack(ref, names)))
 
 

@@ -27,7 +27,7 @@ from bench.save import save_json  # noqa: E402
 PICTURES = os.path.join(HERE, "report")
 TARGETS = (0.05, 0.02, 0.01)
 
-FULL = dict(scenes=("cornell_box", "lamp_room", "window_room"), presets=("draft", "medium", "high"),
+FULL = dict(scenes=("cornell_box", "lamp_room", "window_room", "cornell_spheres"), presets=("draft", "medium", "high"),
             cycles=(16, 64, 256, 1024, 4096), lightmap_cycles=(16, 64, 256, 1024),
             scaling=(1_000, 10_000, 100_000, 1_000_000))
 QUICK = dict(scenes=("cornell_box",), presets=("draft", "medium"), cycles=(16, 64, 256),

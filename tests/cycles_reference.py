@@ -30,6 +30,23 @@ def converged_cycles(scene, samples):
     scene.render.threads = 2
 
 
+# sample scenes with mirrors or glass: their bake references follow light through them (the
+# true light on the diffuse surfaces around them, caustics included), as the camera renders do
+SPECULAR_SCENES = {"cornell_spheres": 32}
+
+
+def specular_paths(scene, bounces):
+    """Glossy and transmission bounces, caustics on: light through and off mirrors and glass."""
+    c = scene.cycles
+    c.glossy_bounces = c.transmission_bounces = bounces
+    c.caustics_reflective = c.caustics_refractive = bounces > 0
+
+
+def _specular_bounces(blend_path, given):
+    import os
+    return SPECULAR_SCENES.get(os.path.splitext(os.path.basename(blend_path))[0], 0) if given is None else given
+
+
 def make_world(bpy, sky):
     world = bpy.data.worlds.new("World")
     world.use_nodes = True
@@ -118,13 +135,15 @@ def patch_reference(corners, albedo, emission, lights_fn=None, sky=(0, 0, 0), sa
     return px[cy[:, None] + ys[None, :], cx[:, None] + xs[None, :]].mean(1)
 
 
-def vertex_bake(blend_path, samples, bake_type="COMBINED"):
+def vertex_bake(blend_path, samples, bake_type="COMBINED", specular_bounces=None):
     """Cycles' bake to colour attributes for every mesh of a .blend: {object: (loops, 3)}.
-    COMBINED gives outgoing radiance; DIFFUSE (direct + indirect, no colour) gives E/pi."""
+    COMBINED gives outgoing radiance; DIFFUSE (direct + indirect, no colour) gives E/pi.
+    specular_bounces: None = SPECULAR_SCENES' count for this .blend (0 for diffuse scenes)."""
     import bpy
     bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
     scene = bpy.context.scene
     converged_cycles(scene, samples)
+    specular_paths(scene, _specular_bounces(blend_path, specular_bounces))
     meshes = [ob for ob in scene.objects if ob.type == "MESH" and not ob.hide_render]
     for ob in scene.objects:
         ob.select_set(ob in meshes)
@@ -145,14 +164,16 @@ def vertex_bake(blend_path, samples, bake_type="COMBINED"):
     return out
 
 
-def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0, seed=0):
+def lightmap_bake(blend_path, loop_uvs, size, samples, margin=0, seed=0, specular_bounces=None):
     """Cycles' DIFFUSE bake (direct + indirect, no colour: E/pi) into one size x size float
     image, through a "Lightmap" UV map set from loop_uvs {object: (loops, 2)}. Returns the
-    (size, size, 4) pixels, row 0 at the bottom; alpha 0 where Cycles wrote nothing."""
+    (size, size, 4) pixels, row 0 at the bottom; alpha 0 where Cycles wrote nothing.
+    specular_bounces as in vertex_bake."""
     import bpy
     bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
     scene = bpy.context.scene
     converged_cycles(scene, samples)
+    specular_paths(scene, _specular_bounces(blend_path, specular_bounces))
     scene.cycles.seed = seed
     image = bpy.data.images.new("CyclesLightmap", size, size, alpha=True, float_buffer=True)
     image.generated_color = (0, 0, 0, 0)
@@ -192,9 +213,8 @@ def camera_render(blend_path, samples, width, height, seed=0, specular_bounces=3
     bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
     scene = bpy.context.scene
     converged_cycles(scene, samples)
+    specular_paths(scene, specular_bounces)
     c = scene.cycles
-    c.glossy_bounces = c.transmission_bounces = specular_bounces
-    c.caustics_reflective = c.caustics_refractive = True
     c.seed = seed
     c.pixel_filter_type = "BOX"
     c.filter_width = 1.0

@@ -1,0 +1,114 @@
+"""The core's inner parts against independent answers: the solver against a dense solve, the
+patch lookup against the patches' own corners, the distinct-key count against np.unique,
+the cosine directions against their distribution, the thread pool's error handling."""
+import numpy as np
+import pytest
+
+import core
+from core.patches import Patches
+from core.progress import Tracker
+from core.rays import run_chunks
+from core.sampling import cosine_directions, distinct_keys
+from core.solve import CSR, _krylov
+from shapes import box
+
+
+def random_transport(n=300, seed=0, radius=0.9):
+    """A sparse non-negative A = F diag(rho) with spectral radius `radius`, as CSR rows."""
+    rng = np.random.default_rng(seed)
+    rows = np.repeat(np.arange(n), 12)
+    cols = rng.integers(0, n, len(rows))
+    w = rng.random(len(rows))
+    dense = np.zeros((n, n))
+    np.add.at(dense, (rows, cols), w)
+    dense *= radius / np.max(np.abs(np.linalg.eigvals(dense)))
+    r, c = np.nonzero(dense)
+    return CSR([r.astype(np.int32), c.astype(np.int32), dense[r, c].astype(np.float32)], n), dense, rng
+
+
+@pytest.mark.parametrize("radius", [0.5, 0.9, 0.99])
+def test_krylov_solves_the_radiosity_system(radius):
+    F, dense, rng = random_transport(radius=radius)
+    n = len(dense)
+    c = rng.random((n, 3))
+    c[:, 2] = 0.0  # a black channel stays black
+    weight = np.ones((n, 3))
+    x, products, residual = _krylov(lambda v: F @ v, c, weight, weight, 1e-7, 1000)
+    exact = np.linalg.solve(np.eye(n) - dense.astype(np.float32).astype(np.float64), c)
+    assert residual <= 1e-7
+    np.testing.assert_allclose(x, exact, rtol=1e-5, atol=1e-12)
+    assert np.all(x[:, 2] == 0)
+    # far fewer products than the Neumann series would need to reach the same residual
+    assert products < np.log(1e-7) / np.log(radius)
+
+
+def test_krylov_respects_the_iteration_cap():
+    F, dense, rng = random_transport(radius=0.99)
+    c = rng.random((len(dense), 3))
+    w = np.ones_like(c)
+    x, products, residual = _krylov(lambda v: F @ v, c, w, w, 1e-12, 5)
+    assert products <= 6 and residual > 1e-12
+
+
+def test_patch_lookup_finds_the_patch_that_holds_the_point():
+    v, t = box((0, 0, 0), (1, 2, 3), n=1)
+    emission = np.zeros((len(t), 3))
+    emission[0] = 1.0
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), emission)
+    patches = Patches(scene, 0.23)
+    rng = np.random.default_rng(1)
+    m = 20000
+    tri = rng.integers(0, len(t), m)
+    uv = rng.random((m, 2)).astype(np.float32)
+    fold = uv.sum(1) > 1
+    uv[fold] = 1 - uv[fold]
+    uv[:50] = 0  # triangle corners and edges, where rounding decides
+    uv[50:100, 1] = 1 - uv[50:100, 0]
+    p = patches.locate(tri, uv[:, 0], uv[:, 1])
+    assert np.all(patches.tri[p] == tri)
+    # barycentric coordinates of each point within its patch's (u, v) triangle: all >= 0
+    a, b, c = (patches.uv[p, k].astype(np.float64) for k in range(3))
+    e1, e2, d = b - a, c - a, uv - a
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+    s = (d[:, 0] * e2[:, 1] - d[:, 1] * e2[:, 0]) / det
+    r = (e1[:, 0] * d[:, 1] - e1[:, 1] * d[:, 0]) / det
+    assert np.all(s >= -1e-5) and np.all(r >= -1e-5) and np.all(s + r <= 1 + 1e-5)
+
+
+def test_distinct_keys_match_numpy_unique():
+    key = np.random.default_rng(2).integers(0, 500, 10000)
+    uk, counts, inv = distinct_keys(key, True)
+    ref_uk, ref_inv, ref_counts = np.unique(key, return_inverse=True, return_counts=True)
+    np.testing.assert_array_equal(uk, ref_uk)
+    np.testing.assert_array_equal(counts, ref_counts)
+    np.testing.assert_array_equal(inv, ref_inv)
+    some = np.arange(0, 10000, 7)
+    np.testing.assert_array_equal(distinct_keys(key, some)[2], ref_inv[some])
+
+
+def test_cosine_directions_are_cosine_distributed():
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(200000, 3))
+    n[:3] = [(0, 0, 1), (0, 0, -1), (0, -1, 0)]  # the frame's special cases
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    d, cz = cosine_directions(n, rng.random(len(n)), rng.random(len(n)))
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), 1, atol=1e-5)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", d, n), cz, atol=1e-5)
+    assert cz.min() >= 0
+    # E[cos] = 2/3 and E[cos^2] = 1/2 for a cosine-weighted hemisphere
+    assert abs(cz.mean() - 2 / 3) < 3e-3 and abs((cz ** 2).mean() - 0.5) < 3e-3
+    # no preferred azimuth: the tangential part averages out
+    assert np.abs((d - cz[:, None] * n).mean(0)).max() < 5e-3
+
+
+def test_run_chunks_returns_in_order_and_passes_errors_on():
+    tracker = Tracker()
+    assert run_chunks(list(range(20)), lambda k: k * k, 2, tracker, "x") == [k * k for k in range(20)]
+
+    def fails(k):
+        if k == 7:
+            raise ValueError("chunk 7")
+        return k
+
+    with pytest.raises(ValueError, match="chunk 7"):
+        run_chunks(list(range(20)), fails, 2, tracker, "x")
