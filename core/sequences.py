@@ -32,6 +32,14 @@ class ShiftedLattice:
             self._base_t = np.ascontiguousarray(base.T)
         return self._base_t
 
+    def planes(self, groups, m0, m1, dims):
+        """Samples m0..m1-1 of every group, one (groups, m1 - m0) plane per dimension in
+        range(dims): NumPy's inner loops then run along the samples, not 3 to 5 long."""
+        base = self.table_t(m1)
+        x = self.shift[groups, :dims].T[:, :, None] + base[:dims, None, m0:m1]
+        x -= x >= 1
+        return x
+
     def block(self, groups, m0, m1, dims=slice(None)):
         """Samples m0..m1-1 of every group, shaped (groups, m1 - m0, dims)."""
         base = self._table(m1)

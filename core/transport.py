@@ -68,11 +68,24 @@ def build(scene, patches, caster, settings, rng, tracker):
 
     # ---- direct light at points spread over each side ----
     side_n32 = side_n.astype(np.float32)
+    o32, e1_32, e2_32 = patches.edges(np.float32)
+    light_seq.table_t(M)  # made once here, not raced for by the workers
 
     def side_points(groups, m):
-        u = light_seq(groups, m)
-        x = patches.points(groups >> 1, u[:, 0], u[:, 1], np.float32)
-        return x, side_n32[groups], u[:, 2:]
+        # direct() lays its samples out (side, sample 0..M-1): per side, its M points are
+        # one small matrix product of [r1, r2, 1] with (edge 1, edge 2, origin)
+        t = groups[::M]
+        u = light_seq.planes(t, 0, M, 5)
+        r1, r2 = u[0], u[1]
+        fold = r1 + r2 > 1
+        np.subtract(1, r1, out=r1, where=fold)
+        np.subtract(1, r2, out=r2, where=fold)
+        loc = np.ones((len(t), 3, M), np.float32)
+        loc[:, 0], loc[:, 1] = r1, r2
+        p = t >> 1
+        frame = np.stack([e1_32[p], e2_32[p], o32[p]], 1)
+        x = np.matmul(loc.transpose(0, 2, 1), frame).reshape(-1, 3)
+        return x, np.repeat(side_n32[t], M, axis=0), u[2:].reshape(3, -1).T
 
     sides_all = np.flatnonzero(active)
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
@@ -175,20 +188,12 @@ def _gather_rays(ctx, sides, m0, m1):
     and one small matrix product per side turns local coordinates into world ones."""
     patches, side_n, side_t, side_b, seq, eps = ctx[0], ctx[4], ctx[5], ctx[6], ctx[7], ctx[3]
     ns, k = len(sides), m1 - m0
-    shift, base = seq.shift[sides], seq.table_t(m1)
-
-    def dim(c):
-        x = shift[:, c, None] + base[c, None, m0:m1]
-        x -= x >= 1
-        return x
-
+    r1, r2, a, phi = seq.planes(sides, m0, m1, 4)
     loc = np.empty((ns, 6, k), np.float32)
-    r1, r2 = dim(0), dim(1)
     fold = r1 + r2 > 1
     np.subtract(1, r1, out=r1, where=fold)
     np.subtract(1, r2, out=r2, where=fold)
     loc[:, 0], loc[:, 1], loc[:, 2] = r1, r2, 1
-    a, phi = dim(2), dim(3)
     phi *= np.float32(2 * np.pi)
     r = np.sqrt(a)
     np.multiply(r, np.cos(phi), out=loc[:, 3])
