@@ -4,8 +4,8 @@
 
 They are the test suite's own references (bench/refs/ links to tests/data/, one copy of each):
 per-corner COMBINED and DIFFUSE bakes of the four sample scenes, the Cornell lightmap (two
-independent 8192-sample bakes whose difference is the reference's own noise; the other
-scenes' lightmaps have two of 2048 samples) and two camera renders of each Cornell box. tests/make_references.py makes them; this command runs it all.
+independent 8192-sample bakes whose difference is the reference's own noise; the rooms' have
+two of 2048 samples, the spheres' two of 1024) and two camera renders of each Cornell box. tests/make_references.py makes them; this command runs it all.
 """
 import argparse
 import os
@@ -30,9 +30,13 @@ def main():
     ap.add_argument("--samples", type=int, default=16384, help="Cycles samples for the colour-attribute references")
     args = ap.parse_args()
     make = [sys.executable, os.path.join(ROOT, "tests", "make_references.py")]
-    for extra in (["--vertex", "cornell_box", "lamp_room", "window_room", "cornell_spheres", "--samples", str(args.samples)],
+    # cornell_spheres' bake references follow light through glass and off the mirror (caustics
+    # included), several times slower per sample: fewer samples there
+    for extra in (["--vertex", "cornell_box", "lamp_room", "window_room", "--samples", str(args.samples)],
+                  ["--vertex", "cornell_spheres", "--samples", str(args.samples // 4)],
                   ["--lightmap", "--samples", "8192"],
-                  ["--lightmap", "lamp_room", "window_room", "cornell_spheres", "--samples", "2048"],
+                  ["--lightmap", "lamp_room", "window_room", "--samples", "2048"],
+                  ["--lightmap", "cornell_spheres", "--samples", "1024"],
                   ["--render", "--samples", "8192"]):
         subprocess.run(make + extra, check=True)
 

@@ -260,14 +260,21 @@ def near_points(scene, centre, radius, normal, emitters):
         power = emitters.prob[emitters.tris]
         top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
         V, T = scene.vertices, scene.triangles
+        reach = NEAR_RADII * float(np.max(radius)) if len(radius) else 0.0
         for t in top:
             a, b, c = V[T[t]]
-            d = point_triangle_distance(centre, a, b, c)
+            # only points inside the triangle's box grown by the largest reach can be near
+            lo, hi = np.minimum(np.minimum(a, b), c) - reach, np.maximum(np.maximum(a, b), c) + reach
+            k = np.flatnonzero(np.all((centre >= lo) & (centre <= hi), axis=1))
+            if not len(k):
+                continue
+            x = centre[k]
+            d = point_triangle_distance(x, a, b, c)
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
             # emitter in the patch's own plane cannot light it, one across a corner hides nothing
-            facing = np.abs(normal @ scene.normal[t]) > 0.5
-            off_plane = np.abs((centre - a) @ scene.normal[t]) > 1e-3 * radius
-            near |= (d < NEAR_RADII * radius) & facing & off_plane
+            facing = np.abs(normal[k] @ scene.normal[t]) > 0.5
+            off_plane = np.abs((x - a) @ scene.normal[t]) > 1e-3 * radius[k]
+            near[k] |= (d < NEAR_RADII * radius[k]) & facing & off_plane
     return near
 
 
