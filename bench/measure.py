@@ -70,7 +70,8 @@ def ours_attribute(scene, quality):
 def cycles_attribute(scene, samples):
     from cycles_reference import vertex_bake
     t0 = time.perf_counter()
-    got = vertex_bake(os.path.join(ROOT, "sample_blends", f"{scene}.blend"), samples)
+    # seed 7: the reference is seed 0, whose first samples these would otherwise be
+    got = vertex_bake(os.path.join(ROOT, "sample_blends", f"{scene}.blend"), samples, seed=7)
     seconds = time.perf_counter() - t0
     ref = attribute_reference(scene)
     names = compared_objects(scene, ref)

@@ -64,6 +64,12 @@ def time_to_reach(points, target, extrapolate):
 
 
 def curve_rows(kind, scene, presets, counts):
+    if kind == "attribute":
+        # Cycles' bakes at up to a quarter of the reference's samples: beyond that the
+        # reference's own noise (one bake, not two) is a large part of what is measured
+        from bench.refs import reference_path
+        ref_samples = int(np.load(reference_path(f"{scene}_vertex.npz"))["samples"])
+        counts = [n for n in counts if n <= ref_samples // 4]
     ours = {q: measure("ours", kind, scene, q) for q in presets}
     for q, r in ours.items():
         print(f"  ours {kind} {scene} {q}: {r['seconds']:.1f} s, {100 * r['error']:.2f} %, "

@@ -141,16 +141,3 @@ class Patches:
             c = self.corners.astype(dtype)
             self._edges[key] = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
         return self._edges[key]
-
-    def points(self, patch, r1, r2, dtype=np.float64):
-        """Uniform points in the given patches from two uniform numbers each."""
-        self.edges(dtype)
-        key = np.dtype(dtype).str
-        fold = r1 + r2 > 1
-        r1 = np.where(fold, 1 - r1, r1).astype(dtype, copy=False)[:, None]
-        r2 = np.where(fold, 1 - r2, r2).astype(dtype, copy=False)[:, None]
-        o, e1, e2 = self._edges[key]
-        out = e1[patch] * r1
-        out += e2[patch] * r2
-        out += o[patch]
-        return out

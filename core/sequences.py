@@ -40,13 +40,6 @@ class ShiftedLattice:
         x -= x >= 1
         return x
 
-    def block(self, groups, m0, m1, dims=slice(None)):
-        """Samples m0..m1-1 of every group, shaped (groups, m1 - m0, dims)."""
-        base = self._table(m1)
-        x = self.shift[groups, dims][:, None, :] + base[None, m0:m1, dims]
-        x -= np.floor(x)
-        return x
-
     def __call__(self, groups, m, dims=slice(None)):
         base = self._table(int(m.max()) if len(m) else 0)
         x = self.shift[groups, dims] + base[m, dims]
@@ -70,14 +63,9 @@ class PaddedLattice:
         self._base = np.concatenate(cols, 1).astype(np.float32)
         self.shift = rng.random((n_groups, self._base.shape[1])).astype(np.float32)
 
-    def block(self, groups, m0, m1, dims=slice(None)):
-        x = self.shift[groups, dims][:, None, :] + self._base[None, m0:m1, dims]
-        x -= np.floor(x)
-        return x
-
     def columns(self, groups, m1, cols):
-        """block(groups, 0, m1) of the dimensions cols (a list) only: what is not needed for
-        every sample is not made for every sample."""
+        """Samples 0..m1-1 of every group, (groups, m1, len(cols)), of the dimensions cols
+        (a list) only: what is not needed for every sample is not made for every sample."""
         x = self.shift[np.ix_(groups, cols)][:, None, :] + self._base[None, :m1][..., cols]
         x -= np.floor(x)
         return x

@@ -135,15 +135,18 @@ def patch_reference(corners, albedo, emission, lights_fn=None, sky=(0, 0, 0), sa
     return px[cy[:, None] + ys[None, :], cx[:, None] + xs[None, :]].mean(1)
 
 
-def vertex_bake(blend_path, samples, bake_type="COMBINED", specular_bounces=None):
+def vertex_bake(blend_path, samples, bake_type="COMBINED", specular_bounces=None, seed=0):
     """Cycles' bake to colour attributes for every mesh of a .blend: {object: (loops, 3)}.
     COMBINED gives outgoing radiance; DIFFUSE (direct + indirect, no colour) gives E/pi.
-    specular_bounces: None = SPECULAR_SCENES' count for this .blend (0 for diffuse scenes)."""
+    specular_bounces: None = SPECULAR_SCENES' count for this .blend (0 for diffuse scenes).
+    The references use seed 0; a bake measured against one needs another seed, or its
+    samples are the reference's first ones."""
     import bpy
     bpy.ops.wm.open_mainfile(filepath=blend_path, load_ui=False)
     scene = bpy.context.scene
     converged_cycles(scene, samples)
     specular_paths(scene, _specular_bounces(blend_path, specular_bounces))
+    scene.cycles.seed = seed
     meshes = [ob for ob in scene.objects if ob.type == "MESH" and not ob.hide_render]
     for ob in scene.objects:
         ob.select_set(ob in meshes)
