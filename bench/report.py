@@ -114,11 +114,19 @@ def scaling(counts):
 
 
 def raw_rates():
+    """The core's medium Cornell bake against raw embreex on the same scene, in interleaved
+    rounds (bench/core_bench.rate_rows: the machine's speed drifts, so each ratio is taken
+    within its round and the median reported)."""
     import core
-    from bench.core_bench import raw_rate
+    from bench.core_bench import rate_rows
     from sample_blends.scenes import cornell_box
     v, t, a, e, _, _ = cornell_box()
-    return dict(raw_two_threads=raw_rate(core.Scene(v, t, a, e)))
+    scene = core.Scene(v, t, a, e)
+    core.bake(scene, "draft")
+    med, _ = rate_rows(scene, reps=3)
+    return dict(raw_two_threads=med["raw"], raw_own_rays=med["own"], transport_share=med["transport_share"],
+                whole_share=med["whole_share"], whole_share_own=med["whole_share_own"],
+                transport=med["raw"] * med["transport_share"], whole=med["raw"] * med["whole_share"])
 
 
 def fmt_s(x):
@@ -160,10 +168,17 @@ def write_report(res, args, seconds):
             lines.append("")
             lines += [f"![error against time]({os.path.relpath(report_plots.error_plot(kind, scene, r), HERE)})", ""]
     rr = res["rays"]
-    lines += ["## Ray rates (Cornell box, two threads)", "", "| pass | M rays/s | share of raw |", "|---|---:|---:|",
+    lines += ["## Ray rates (Cornell box, two threads)", "",
+              "Rays counted in the bake's stats over its wall time, against embreex alone on the same scene; "
+              "medians of rounds that each measure both back to back (the machine's speed drifts)."
+              if "transport_share" in rr else "", "",
+              "| pass | M rays/s | share of raw |", "|---|---:|---:|",
               f"| raw embreex, incoherent rays | {rr['raw_two_threads'] / 1e6:.2f} | 100 % |"]
-    for name, key in (("form factors and light (bake, medium)", "transport"), ("lightmap gather and light (medium)",
-                                                                                "gather")):
+    if rr.get("raw_own_rays"):
+        lines.append(f"| raw embreex, the bake's own gather rays | {rr['raw_own_rays'] / 1e6:.2f} | "
+                     f"{100 * rr['raw_own_rays'] / rr['raw_two_threads']:.0f} % |")
+    for name, key in (("bake, medium: the ray-casting stages", "transport"), ("bake, medium: the whole bake", "whole"),
+                      ("lightmap gather and light (medium, its own process)", "gather")):
         if rr.get(key):
             lines.append(f"| {name} | {rr[key] / 1e6:.2f} | {100 * rr[key] / rr['raw_two_threads']:.0f} % |")
     lines.append("")
@@ -225,8 +240,9 @@ def main():
                     help="write report.md and the plots again from bench/results/latest.json, measuring nothing")
     ap.add_argument("--add-lightmaps", action="store_true",
                     help="measure the lightmap rows of scenes whose reference is new, into latest.json")
+    ap.add_argument("--rates", action="store_true", help="measure the ray-rate rows again, into latest.json")
     args = ap.parse_args()
-    if args.from_json or args.add_lightmaps:
+    if args.from_json or args.add_lightmaps or args.rates:
         with open(os.path.join(HERE, "results", "latest.json")) as f:
             res = json.load(f)
         args.quick = res["plan"]["scenes"] == list(QUICK["scenes"])
@@ -238,6 +254,11 @@ def main():
                     print(f"lightmap: {scene}", flush=True)
                     res["lightmap"][scene] = curve_rows("lightmap", scene, plan["presets"], plan["lightmap_cycles"])
                     res.setdefault("added_later", []).append(f"lightmap {scene} ({time.strftime('%Y-%m-%d %H:%M')})")
+            save_json("latest", res)
+        if args.rates:
+            gather = res["rays"].get("gather")
+            res["rays"] = dict(raw_rates(), gather=gather)
+            res.setdefault("added_later", []).append(f"ray rates ({time.strftime('%Y-%m-%d %H:%M')})")
             save_json("latest", res)
         write_report(res, args, res["seconds"])
         print(f"wrote {os.path.join(HERE, 'report.md')} from bench/results/latest.json")
@@ -258,8 +279,6 @@ def main():
         res["lightmap"][scene] = curve_rows("lightmap", scene, plan["presets"], plan["lightmap_cycles"])
     print("ray rates", flush=True)
     res["rays"] = raw_rates()
-    med = res["attribute"]["cornell_box"]["ours"].get("medium")
-    res["rays"]["transport"] = med and med["transport_rays_per_second"]
     lmed = res["lightmap"]["cornell_box"]["ours"].get("medium")
     res["rays"]["gather"] = lmed and lmed.get("gather_rays_per_second")
     print("scaling series", flush=True)
