@@ -169,7 +169,7 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
     product with A, in the inner product sum(inner * u * v) over sides. The Jacobi iteration
     x <- c + A x that it replaces needs about log(tol) / log(rho_max) products (15 for the
     Cornell box at 1e-4); GMRES picks the best combination of the same vectors, and needs
-    6 to 9. Each cycle ends with one Jacobi step, whose area x albedo weighted relative
+    7 to 11 with the final step (and lands 7x closer to the exact answer). Each cycle ends with one Jacobi step, whose area x albedo weighted relative
     change is the residual reported, so the stopping rule still means what it meant.
     Returns x, the number of products with A, the residual."""
     x = np.zeros_like(c)
