@@ -32,18 +32,12 @@ def cornell_scene():
 def raw_rate(scene, n_rays=2_000_000, threads=2, batch=1 << 17):
     """Incoherent rays from random points inside the box in random directions, traced by
     embreex alone on `threads` threads (the rays are made before the clock starts)."""
-    caster = RayCaster(scene)
     rng = np.random.default_rng(0)
     lo, hi = scene.vertices.min(0), scene.vertices.max(0)
     o = (lo + (hi - lo) * rng.random((n_rays, 3))).astype(np.float32)
     d = rng.normal(size=(n_rays, 3))
     d = (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
-    chunks = [(o[i:i + batch], d[i:i + batch]) for i in range(0, n_rays, batch)]
-    embree = caster._embree
-    t0 = time.perf_counter()
-    with cf.ThreadPoolExecutor(threads) as pool:
-        list(pool.map(lambda c: embree.run(c[0], c[1], output=1), chunks))
-    return n_rays / (time.perf_counter() - t0)
+    return traced_rate(scene, o, d, threads, batch)
 
 
 def bake_row(scene, **kw):
@@ -75,6 +69,7 @@ def own_rays(scene, limit=2_000_000):
 
 
 def traced_rate(scene, o, d, threads=2, batch=1 << 17):
+    """Rays (o, d) traced by embreex alone on `threads` threads: rays per second."""
     caster = RayCaster(scene)
     chunks = [(o[i:i + batch], d[i:i + batch]) for i in range(0, len(o), batch)]
     t0 = time.perf_counter()

@@ -79,7 +79,8 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         th = tri[hit]
         facing = facing[hit]
         dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
-        key = g[hit].astype(np.int64) * S + dst
+        g_hit = g[hit]
+        key = g_hit.astype(np.int64) * S + dst
         uk, cnt, kinv = distinct_keys(key, True)
         # a crease corner sees the floor beside it from a hair away: the texture where each
         # ray lands, not its patch's mean (a patch straddling two checker squares), is what
@@ -99,25 +100,24 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         # every hit takes the direct light of the hit point itself: a corner at a border sees
         # the far end of the patches beside it, where their light is not their mean (a floor
         # patch half under a block, or a wall patch whose lamp falls off across it)
-        sel = np.arange(len(hit))
         y = np.take(o, hit, 0)
         y += np.take(d, hit, 0) * np.take(dist, hit)[:, None]
         ny = np.take(normal32, th, 0)
         ny *= -np.sign(facing)[:, None]
-        src, val = sources.sample_one(caster, y, ny, u[hit[sel], 2:6])
+        src, val = sources.sample_one(caster, y, ny, u[hit, 2:6])
         live = val > 0
-        rows_x, src_x, w_x, pat_x = g[hit[sel]][live], src[live], val[live], (dst[sel] >> 1)[live]
-        alb_x = alb[sel][live] if alb is not None else None
-        extra = len(sel)
-        if len(emitters) and len(sel):
-            k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit[sel], 6:8])
-            extra += len(sel)
-            rows_x = np.concatenate([rows_x, g[hit[sel]][k_ok]])
+        rows_x, src_x, w_x, pat_x = g_hit[live], src[live], val[live], (dst >> 1)[live]
+        alb_x = alb[live] if alb is not None else None
+        extra = len(hit)
+        if len(emitters) and len(hit):
+            k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit, 6:8])
+            extra += len(hit)
+            rows_x = np.concatenate([rows_x, g_hit[k_ok]])
             src_x = np.concatenate([src_x, len(scene.lights) + t_ok])
             w_x = np.concatenate([w_x, w_ok])
-            pat_x = np.concatenate([pat_x, (dst[sel] >> 1)[k_ok]])
+            pat_x = np.concatenate([pat_x, (dst >> 1)[k_ok]])
             if alb is not None:
-                alb_x = np.concatenate([alb_x, alb[sel][k_ok]])
+                alb_x = np.concatenate([alb_x, alb[k_ok]])
         near = np.flatnonzero(close)
         yn, nn = y[near], ny[near]
         u2 = u[hit[near], 8:10]
@@ -126,7 +126,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         ok2 = tri2 >= 0
         side2 = np.full(len(near), -1, np.int64)
         side2[ok2] = 2 * patches.locate(tri2[ok2], hu2[ok2], hv2[ok2]) + (facing2[ok2] > 0)
-        second = (g[hit[near]], dst[near], side2, alb[near] if alb is not None else None)
+        second = (g_hit[near], dst[near], side2, alb[near] if alb is not None else None)
         return (uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra + len(near), alb_k, alb_x,
                 second, n_far / K)
 

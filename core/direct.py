@@ -23,7 +23,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
     or, with own_rays, against M cosine rays shot here from the same points (for corners,
     which have no gather: an emitter a hair away, like the Cornell lamp under its ceiling,
     is found by those rays, not by area samples). With plane, emitters are sampled from
-    the first two of the numbers points() gives (Emitters.sample_2d) instead of three."""
+    the first two of the numbers points() gives (Emitters.sample_plane) instead of three."""
     lights = scene.lights
     L = len(lights)
     eps = caster.eps

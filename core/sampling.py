@@ -37,27 +37,14 @@ class Emitters:
         o, e1, e2 = self._edges
         return self.tris[k], o[k] + r1 * e1[k] + r2 * e2[k]
 
-    def sample_2d(self, scene, u):
-        """Like sample, from two numbers a point (n, 2): the first picks the triangle and, rescaled
-        within the triangle's share, places the point with the second through Heitz's
-        low-distortion square-to-triangle map, so a lattice over the square stays a lattice
-        over the emitters (sample's fold lays two halves of it on top of each other)."""
-        if not hasattr(self, "_edges"):
-            self.sample(scene, np.zeros((1, 3)))
-        k = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), len(self.tris) - 1)
-        lo = np.where(k > 0, self.cdf[np.maximum(k - 1, 0)], 0.0)
-        a = np.clip((u[:, 0] - lo) / np.maximum(self.cdf[k] - lo, 1e-300), 0.0, 1.0)
-        b = u[:, 1]
-        first = a < b
-        r1 = np.where(first, 0.5 * a, a - 0.5 * b)
-        r2 = np.where(first, b - 0.5 * a, 0.5 * b)
-        o, e1, e2 = self._edges
-        return self.tris[k], o[k] + r1[:, None] * e1[k] + r2[:, None] * e2[k]
-
     def sample_plane(self, scene, u):
-        """sample_2d in float32 for u (n, 2): (index into tris, point, the triangle's normal,
-        its area pdf), the point and normal laid out (3, n). Per-ray work on (n, 3) arrays
-        runs inner loops of length 3; on (3, n) rows it runs at full speed."""
+        """Like sample, from two numbers a point, in float32, for u (n, 2): the first picks
+        the triangle and, rescaled within the triangle's share, places the point with the
+        second through Heitz's low-distortion square-to-triangle map, so a lattice over the
+        square stays a lattice over the emitters (sample's fold lays two halves of it on top
+        of each other). Returns (index into tris, point, the triangle's normal, its area
+        pdf), the point and normal laid out (3, n): per-ray work on (n, 3) arrays runs inner
+        loops of length 3; on (3, n) rows it runs at full speed."""
         if not hasattr(self, "_plane32"):
             p = scene.vertices[scene.triangles[self.tris]]
             t = self.tris
