@@ -1,12 +1,11 @@
 """core.bake: the lecture's pipeline end to end, patches -> form factors -> solve -> reconstruct."""
-import os
 import time
-import tracemalloc
 
 import numpy as np
 
 from . import reconstruct, transport
 from .direct import CHUNK_RAYS
+from .memory import PeakMemory, available_memory
 from .patches import Patches, patch_size_for, split_counts
 from .progress import Tracker
 from .rays import RayCaster
@@ -18,20 +17,6 @@ from .textures import patch_and_corner_albedo
 
 class MemoryEstimateError(MemoryError):
     """The bake would need more memory than the machine has; nothing was computed."""
-
-
-def available_memory():
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (ValueError, OSError, AttributeError):
-        return 8 << 30
 
 
 def estimate_bytes(n_patches, n_triangles, n_lights, settings):
@@ -159,11 +144,7 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
     cfg = BakeSettings.from_quality(quality, **settings)
     tracker = Tracker(progress, cancel, STAGES)
     t0 = time.perf_counter()
-    tracing = tracemalloc.is_tracing()
-    if not tracing:
-        tracemalloc.start()
-    tracemalloc.reset_peak()
-    try:
+    with PeakMemory() as memory:
         tracker.update("patches", 0.0, force=True)
         size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
         n = split_counts(scene, size)
@@ -197,9 +178,6 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
                             np.ones(len(scene.lights)), stats, tracker, patch_albedo=pa, corner_albedo=ca)
         result.stats["seconds"] = time.perf_counter() - t0
         result.stats["rays_per_second"] = tr.ray_count / max(result.stats["transport_seconds"], 1e-9)
-        result.stats["peak_bytes"] = tracemalloc.get_traced_memory()[1]
+        result.stats["peak_bytes"] = memory.read()
         tracker.update("reconstruct", 1.0, force=True)
         return result
-    finally:
-        if not tracing:
-            tracemalloc.stop()

@@ -12,7 +12,8 @@ import time
 
 import numpy as np
 
-from .bake import MemoryEstimateError, available_memory
+from .bake import MemoryEstimateError
+from .memory import available_memory
 from .direct import CHUNK_RAYS, chunks_of, direct
 from .progress import Tracker
 from .rays import RayCaster, run_chunks

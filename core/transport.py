@@ -13,6 +13,7 @@ import numpy as np
 
 from .corners import build_corners
 from .direct import chunks_of, direct
+from .memory import release_free
 from .rays import run_chunks
 from .sampling import Emitters, Sources, distinct_keys, emit_records, near_patches, power_heuristic
 from .sequences import ShiftedLattice
@@ -149,6 +150,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.X_src = _take(results, 8, np.zeros(0, np.int32))
     tr.X_w = _take(results, 9, np.zeros(0, np.float32))
     del results
+    release_free()
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
     tracker.check("form factors")
     allr = [er] + [e[0] for e in eparts]
@@ -178,7 +180,10 @@ def _take(results, k, empty):
     parts = [r[k] for r in results]
     for r in results:
         r[k] = None
-    return np.concatenate(parts) if parts else empty
+    merged = np.concatenate(parts) if parts else empty
+    del parts
+    release_free()
+    return merged
 
 
 def _gather_rays(ctx, sides, m0, m1):

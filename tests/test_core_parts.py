@@ -1,16 +1,24 @@
 """The core's inner parts against independent answers: the solver against a dense solve, the
 patch lookup against the patches' own corners, the distinct-key count against np.unique,
 the cosine directions against their distribution, the thread pool's error handling."""
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 import core
+import core.memory
+from core.memory import PeakMemory, release_free
 from core.patches import Patches
 from core.progress import Tracker
 from core.rays import run_chunks
 from core.sampling import cosine_directions, distinct_keys
 from core.solve import CSR, _krylov
 from shapes import box
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def random_transport(n=300, seed=0, radius=0.9):
@@ -112,3 +120,53 @@ def test_run_chunks_returns_in_order_and_passes_errors_on():
 
     with pytest.raises(ValueError, match="chunk 7"):
         run_chunks(list(range(20)), fails, 2, tracker, "x")
+
+
+def test_peak_memory_sees_a_freed_allocation_of_known_size():
+    with PeakMemory() as m:
+        block = np.ones(25_000_000)  # 200 MB, every page written
+        del block
+    assert 190e6 <= m.bytes <= 260e6
+    with PeakMemory() as m:
+        pass
+    assert m.bytes < 30e6  # the mark was reset: the block above is not counted again
+
+
+FRAGMENTS = """
+import sys
+import numpy as np
+from core.memory import _status_kib, release_free
+warm = np.ones(400_000); del warm  # glibc now serves pieces this size from its heap
+(start,) = _status_kib("VmRSS")
+parts, keep = [], []
+for _ in range(250):
+    parts.append(np.ones(390_000))  # 780 MB in 3.1 MB pieces
+    keep.append(np.ones(2000))      # small survivors pin the heap above each piece
+del parts
+if sys.argv[1] == "trim":
+    release_free()
+(now,) = _status_kib("VmRSS")
+print((now - start) * 1024)
+"""
+
+
+def test_freed_chunks_go_back_to_the_system():
+    # the bake's merge frees many chunk results while it fills their merged copy
+    if core.memory._trim is None:
+        pytest.skip("not glibc: no malloc_trim")
+    kept = {}
+    for how in ("keep", "trim"):
+        out = subprocess.run([sys.executable, "-c", FRAGMENTS, how], cwd=ROOT, capture_output=True, text=True,
+                             check=True)
+        kept[how] = int(out.stdout.split()[-1])
+    if kept["keep"] < 500e6:
+        pytest.skip("this malloc returns such pieces by itself")
+    assert kept["trim"] < 50e6
+
+
+def test_bake_peak_stays_under_its_estimate():
+    v, t = box((0, 0, 0), (1, 1, 1))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), np.ones((len(t), 3)))
+    r = core.bake(scene, "medium", target_patches=4000)
+    need = core.estimate_bytes(r.stats["patches"], len(t), 0, core.BakeSettings.from_quality("medium"))
+    assert 0 < r.stats["peak_bytes"] < need
