@@ -47,7 +47,9 @@ class CSR:
         self.n = n
         self.threads = max(1, threads)
         k = len(self.starts)
-        cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), self.BLOCK)[1:])
+        # at least two blocks per thread, so that the threads finish together
+        block = max(1 << 16, min(self.BLOCK, -(-len(self.w) // (2 * self.threads))))
+        cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), block)[1:])
         bounds = np.unique(np.concatenate([[0], cuts, [k]]))
         self.parts = list(zip(bounds[:-1], bounds[1:]))
 
@@ -57,22 +59,31 @@ class CSR:
         lo = self.starts[a]
         hi = self.starts[b] if b < len(self.starts) else len(self.w)
         # take + in-place product + a float32 reduceat: 4x faster than fancy indexing and a
-        # float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error
-        prod = np.take(x, self.cols[lo:hi], axis=0)
-        prod *= self.w[lo:hi, None]
-        y[self.rows_present[a:b]] = np.add.reduceat(prod, self.starts[a:b] - lo, axis=0)
+        # float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error.
+        # x comes channels first, (3, n): every loop then runs along the entries (on (n, 3)
+        # the product with w[:, None] alone took as long as all three steps do now)
+        prod = np.take(x, self.cols[lo:hi], axis=1)
+        prod *= self.w[lo:hi]
+        y[self.rows_present[a:b]] = np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
 
     def __matmul__(self, x):
-        y = np.zeros((self.n, x.shape[1]))
-        if len(self.w):
-            xf = np.ascontiguousarray(x, dtype=np.float32)
-            if len(self.parts) == 1 or self.threads == 1:
-                for a, b in self.parts:
-                    self._part(xf, a, b, y)
-            else:
-                with cf.ThreadPoolExecutor(self.threads) as pool:
-                    list(pool.map(lambda ab: self._part(xf, ab[0], ab[1], y), self.parts))
-        return y
+        return _products([self], x, self.threads)
+
+
+def _products(matrices, x, threads):
+    """sum of m @ x over matrices, their row blocks spread over `threads` threads."""
+    xf = np.ascontiguousarray(x.T, dtype=np.float32)
+    ys = [np.zeros((m.n, x.shape[1])) for m in matrices]
+    jobs = [(m, a, b, y) for m, y in zip(matrices, ys) if len(m.w) for a, b in m.parts]
+    if len(jobs) <= 1 or threads == 1:
+        for m, a, b, y in jobs:
+            m._part(xf, a, b, y)
+    else:
+        with cf.ThreadPoolExecutor(threads) as pool:
+            list(pool.map(lambda j: j[0]._part(xf, j[1], j[2], j[3]), jobs))
+    for y in ys[1:]:
+        ys[0] += y
+    return ys[0]
 
 
 class RunsCSR:
@@ -90,10 +101,7 @@ class RunsCSR:
         self.runs = [CSR([rows[a:b], cols[a:b], w[a:b]], n, threads) for a, b in zip(edges[:-1], edges[1:])]
 
     def __matmul__(self, x):
-        y = self.runs[0] @ x
-        for run in self.runs[1:]:
-            y += run @ x
-        return y
+        return _products(self.runs, x, self.runs[0].threads)
 
 
 def light_scales(scene, light_scale):
