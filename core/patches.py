@@ -120,7 +120,7 @@ class Patches:
         np.minimum(j, nm1, out=j)
         s = i + j
         over = s > nm1  # rounding at the hypotenuse
-        np.subtract(nm1, j, out=i, where=over)
+        i -= over * (s - nm1)  # i = nm1 - j there (arithmetic: a masked ufunc is slow)
         np.minimum(s, nm1, out=s)
         a -= i
         a += b

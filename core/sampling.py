@@ -173,6 +173,19 @@ class Sources:
         return ok, pb / (pb + pl), tri_h
 
 
+def fold_into_triangle(r1, r2):
+    """Map (r1, r2) uniform on the unit square to uniform on the triangle r1 + r2 <= 1, in
+    place: points past the diagonal are reflected through (1/2, 1/2). Done by arithmetic
+    (r -= f (2 r - 1) with f = 0 or 1): a masked ufunc (out=, where=) was 6x slower."""
+    f = np.add(r1, r2) > 1
+    f = f.astype(r1.dtype)
+    for r in (r1, r2):
+        t = r * 2
+        t -= 1
+        t *= f
+        r -= t
+
+
 def cosine_directions(n, u0, u1):
     """Cosine-weighted directions about unit normals n (m, 3) from two uniform numbers each:
     (m, 3) float32 directions and their cosines. Built a component at a time on Duff et al.'s

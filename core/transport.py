@@ -15,7 +15,8 @@ from .corners import build_corners
 from .direct import chunks_of, direct
 from .memory import release_free
 from .rays import run_chunks
-from .sampling import Emitters, Sources, distinct_keys, emit_records, near_patches, power_heuristic
+from .sampling import (Emitters, Sources, distinct_keys, emit_records, fold_into_triangle, near_patches,
+                       power_heuristic)
 from .sequences import ShiftedLattice
 from .topology import interior_backs
 
@@ -78,9 +79,7 @@ def build(scene, patches, caster, settings, rng, tracker):
         t = groups[::M]
         u = light_seq.planes(t, 0, M, 5)
         r1, r2 = u[0], u[1]
-        fold = r1 + r2 > 1
-        np.subtract(1, r1, out=r1, where=fold)
-        np.subtract(1, r2, out=r2, where=fold)
+        fold_into_triangle(r1, r2)
         loc = np.ones((len(t), 3, M), np.float32)
         loc[:, 0], loc[:, 1] = r1, r2
         p = t >> 1
@@ -195,9 +194,7 @@ def _gather_rays(ctx, sides, m0, m1):
     ns, k = len(sides), m1 - m0
     r1, r2, a, phi = seq.planes(sides, m0, m1, 4)
     loc = np.empty((ns, 6, k), np.float32)
-    fold = r1 + r2 > 1
-    np.subtract(1, r1, out=r1, where=fold)
-    np.subtract(1, r2, out=r2, where=fold)
+    fold_into_triangle(r1, r2)
     loc[:, 0], loc[:, 1], loc[:, 2] = r1, r2, 1
     phi *= np.float32(2 * np.pi)
     r = np.sqrt(a)
