@@ -104,11 +104,10 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         y += np.take(d, hit, 0) * np.take(dist, hit)[:, None]
         ny = np.take(normal32, th, 0)
         ny *= -np.sign(facing)[:, None]
-        src, val = sources.sample_one(caster, y, ny, u[hit, 2:6])
+        src, val, extra = sources.sample_one(caster, y, ny, u[hit, 2:6])
         live = val > 0
         rows_x, src_x, w_x, pat_x = g_hit[live], src[live], val[live], (dst >> 1)[live]
         alb_x = alb[live] if alb is not None else None
-        extra = len(hit)
         if len(emitters) and len(hit):
             k_ok, w_ok, t_ok = sources.continuation(caster, y, ny, u[hit, 6:8])
             extra += len(hit)

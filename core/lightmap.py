@@ -270,10 +270,9 @@ def bake_lightmap(result, triangles, uv, chart, width, height, padding=2, light_
         us = gseq(g[hs], hs % K, slice(2, 8))
         y = o[hs] + d[hs] * dist[hs, None]
         ny = -np.sign(facing[hs])[:, None] * normal[th[sel]]
-        src, val = sources.sample_one(caster, y, ny, us[:, 0:4])
+        src, val, extra = sources.sample_one(caster, y, ny, us[:, 0:4])
         live = val > 0
         rows_x, src_x, w_x, pat_x = lh[sel][live], src[live], val[live], (dst[sel] >> 1)[live]
-        extra = len(sel)
         e_rec = None
         if len(emitters):
             if len(sel):

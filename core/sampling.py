@@ -101,15 +101,15 @@ class Sources:
         self.L = L
 
     def sample_one(self, caster, x, n, u):
-        """(source index, weighted value) for one sample per point; value is H per unit of
-        the source's power (lights) or emission (source L + triangle), already divided by
-        the selection probability and shadowed. Runs once per gather hit, so the per-point
+        """(source index, weighted value, shadow rays cast) for one sample per point; value
+        is H per unit of the source's power (lights) or emission (source L + triangle),
+        already divided by the selection probability and shadowed. Runs once per gather hit, so the per-point
         work is done a component at a time, in float32, on (3, m) rows."""
         m = len(x)
         src = np.zeros(m, np.int64)
         val = np.zeros(m)
         if not hasattr(self, "prob") or m == 0:
-            return src, val
+            return src, val, 0
         f = np.float32
         n_src = len(self.prob)
         pick = np.minimum(np.searchsorted(self.cdf, u[:, 0], side="right"), n_src - 1) if n_src > 1 else None
@@ -154,7 +154,7 @@ class Sources:
         if len(live):
             vis = caster.visible(np.take(oT, live, 1).T, np.take(dT, live, 1).T, np.maximum(reach[live], 0))
             val[live[~vis]] = 0
-        return src, val
+        return src, val, len(live)
 
     def continuation(self, caster, x, n, u):
         """One cosine-sampled ray per point: (triangle, weight) where it reaches a sampled

@@ -243,20 +243,17 @@ def _gather(ctx, task):
     cnt = cnt.astype(np.float32)
     rows = sides[uk // S].astype(np.int32)
     cols = (uk % S).astype(np.int32)
-    extra = 0
     hit_idx = hit[sel]
-    u_sel = np.empty((len(sel), 10), np.float32)
-    u_sel[:, 4:] = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
+    u_sel = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
     y_hit = np.take(origin, hit_idx, 0)
     y_hit += np.take(d, hit_idx, 0) * np.take(dist, hit_idx)[:, None]
     ny = np.take(normal32, th[sel], 0)
     ny *= -np.sign(facing[sel])[:, None]
-    nee_src, val = sources.sample_one(caster, y_hit, ny, u_sel[:, 4:8])
-    extra += int(np.count_nonzero(val))
+    nee_src, val, extra = sources.sample_one(caster, y_hit, ny, u_sel[:, 0:4])
     live = val > 0
     ent, srcs, vals = ent_sel[live], nee_src[live], val[live]
     if len(emitters) and len(sel):
-        k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 8:10])
+        k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 4:6])
         extra += len(sel)
         ent = np.concatenate([ent, ent_sel[k_ok]])
         srcs = np.concatenate([srcs, len(scene.lights) + t_ok])

@@ -170,3 +170,23 @@ def test_bake_peak_stays_under_its_estimate():
     r = core.bake(scene, "medium", target_patches=4000)
     need = core.estimate_bytes(r.stats["patches"], len(t), 0, core.BakeSettings.from_quality("medium"))
     assert 0 < r.stats["peak_bytes"] < need
+
+
+def test_stats_count_every_ray_embree_traces(monkeypatch):
+    # the bench's rays/s divides this count by wall time: it must be the rays really cast
+    import core.rays
+    cast = []
+    for name in ("intersect", "visible"):
+        real = getattr(core.rays.RayCaster, name)
+
+        def counted(self, origins, *a, _real=real, **k):
+            cast.append(len(origins))
+            return _real(self, origins, *a, **k)
+        monkeypatch.setattr(core.rays.RayCaster, name, counted)
+    v, t = box((0, 0, 0), (1, 1, 1))
+    albedo = np.full((len(t), 3), 0.6)
+    emission = np.zeros((len(t), 3))
+    emission[:2] = 5.0  # one face glows, so every kind of ray is cast
+    lights = [core.PointLight((0.5, 0.5, 0.8), 20.0), core.AreaLight((0.3, 0.5, 0.9), (0.2, 0, 0), (0, 0.2, 0), 30.0)]
+    r = core.bake(core.Scene(v, t, albedo, emission, lights=lights), "draft")
+    assert r.stats["rays"] == sum(cast) > 0
