@@ -103,8 +103,9 @@ class Patches:
         self._edges = {}
 
     def locate(self, tri, u, v):
-        """Patch index of hits at barycentric (u, v) of triangles tri (vectorised). Runs
-        once per gather hit, so it works in 32 bits: n^2 and the patch count stay far below 2^31."""
+        """Patch index (int32) of hits at barycentric (u, v) of triangles tri (vectorised).
+        Runs once per gather hit, so it works in 32 bits: n^2 and the patch count stay far
+        below 2^31."""
         if not hasattr(self, "_split32"):  # one assignment: worker threads may get here together
             self._split32 = (self.n.astype(np.int32), self.offset.astype(np.int32))
         n32, offset32 = self._split32
@@ -132,7 +133,7 @@ class Patches:
         idx += i
         idx += np.take(offset32, tri)
         idx += upper * (((n * (n + 1)) >> 1) - j)
-        return idx.astype(np.int64)
+        return idx
 
     def edges(self, dtype=np.float64):
         """(origin, edge 1, edge 2) of every patch, (P, 3) each."""

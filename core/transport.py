@@ -229,10 +229,12 @@ def _gather(ctx, task):
     th = tri[hit]
     facing = facing[hit]
     dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
-    src = sides[local]
-    key = local * np.int64(S) + dst
-    if len(sides) * np.int64(S) < 2**31:
-        key = key.astype(np.int32)  # sorts faster
+    if len(sides) * np.int64(S) < 2**31:  # int32 keys sort faster
+        key = local.astype(np.int32)
+        key *= np.int32(S)
+    else:
+        key = local * np.int64(S)
+    key += dst
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
@@ -275,5 +277,5 @@ def _gather(ctx, task):
             pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
             pb = cos_o[ray].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
-            e_rows, e_tri, e_w = emit_records(src[on], t2, w, S)
+            e_rows, e_tri, e_w = emit_records(sides[local[on]], t2, w, S)
     return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
