@@ -34,12 +34,16 @@ def _glibc_trim():
 _trim = _glibc_trim()
 
 
-def release_free():
-    """Hand memory freed inside the process back to the system. glibc keeps freed blocks of
-    its heaps (one per thread that allocates) for reuse; when many chunk results are freed
-    while their merged copy comes from fresh pages, the process grows by both: at 100k
-    patches this took the bake's peak from 1.3 to 2.0 GiB."""
-    if _trim is not None:
+RELEASE_MIN = 32 << 20  # below this, trimming costs more time (~1 ms a call) than it saves
+
+
+def release_free(freed=None):
+    """Hand memory freed inside the process back to the system (when `freed`, the bytes
+    just freed, is None or large). glibc keeps freed blocks of its heaps (one per thread
+    that allocates) for reuse; when many chunk results are freed while their merged copy
+    comes from fresh pages, the process grows by both: at 100k patches this took the
+    bake's peak from 1.3 to 2.0 GiB."""
+    if _trim is not None and (freed is None or freed >= RELEASE_MIN):
         _trim(0)
 
 

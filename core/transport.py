@@ -131,7 +131,6 @@ def build(scene, patches, caster, settings, rng, tracker):
     results = [list(r) for r in res_probe + res_rest]
     del res_probe, res_rest
     ray_count[0] += sum(r[10] for r in results)
-    lengths = [len(r[0]) for r in results]
     eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
 
     for r in results:
@@ -141,15 +140,12 @@ def build(scene, patches, caster, settings, rng, tracker):
     w = _take(results, 2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
     w /= np.maximum(rays_used, 1).astype(np.float32)[tr.F_rows]
     tr.F_w = w
-    # first-bounce records: (F entry, source, weight); source < L is a light, else L + triangle
-    offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
-    for r, o in zip(results, offsets):
-        r[7] = r[7].astype(np.int64) + o
-    tr.X_entry = _take(results, 7, np.zeros(0, np.int64))
+    # first-bounce records: (side, hit patch, source, weight); source < L is a light, else L + triangle
+    tr.X_rows = _take(results, 7, np.zeros(0, np.int32))
+    tr.X_patch = _take(results, 11, np.zeros(0, np.int32))
     tr.X_src = _take(results, 8, np.zeros(0, np.int32))
     tr.X_w = _take(results, 9, np.zeros(0, np.float32))
     del results
-    release_free()
     tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
     tracker.check("form factors")
     allr = [er] + [e[0] for e in eparts]
@@ -162,10 +158,7 @@ def build(scene, patches, caster, settings, rng, tracker):
 
     ray_count[0] += build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources)
     tr.ray_count = ray_count[0]
-    # resolve first-bounce records to (receiving side, hit triangle), then keep F only as CSR
-    tr.X_rows = tr.F_rows[tr.X_entry].astype(np.int32)
-    tr.X_patch = tr.F_cols[tr.X_entry] >> 1
-    del tr.X_entry
+    # keep F only as CSR
     from .solve import RunsCSR
     tr.nnz = len(tr.F_w)
     triples = [tr.F_rows, tr.F_cols, tr.F_w]
@@ -181,7 +174,7 @@ def _take(results, k, empty):
         r[k] = None
     merged = np.concatenate(parts) if parts else empty
     del parts
-    release_free()
+    release_free(merged.nbytes)
     return merged
 
 
@@ -239,8 +232,8 @@ def _gather(ctx, task):
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
     sel = np.flatnonzero(uneven[dst])
-    # entries: the distinct (side, patch side) pairs, and the entry of each selected hit
-    uk, cnt, ent_sel = distinct_keys(key, sel)
+    # entries: the distinct (side, patch side) pairs
+    uk, cnt = distinct_keys(key)
     uk = uk.astype(np.int64)
     cnt = cnt.astype(np.float32)
     rows = sides[uk // S].astype(np.int32)
@@ -252,19 +245,23 @@ def _gather(ctx, task):
     ny = np.take(normal32, th[sel], 0)
     ny *= -np.sign(facing[sel])[:, None]
     nee_src, val, extra = sources.sample_one(caster, y_hit, ny, u_sel[:, 0:4])
+    # first-bounce records keyed (local side, hit patch, source), summed per key
+    n_src = np.int64(len(scene.lights) + T)
+    rec = local[sel] * np.int64(patches.count) + (dst[sel] >> 1)
     live = val > 0
-    ent, srcs, vals = ent_sel[live], nee_src[live], val[live]
+    recs, srcs, vals = rec[live], nee_src[live], val[live]
     if len(emitters) and len(sel):
         k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 4:6])
         extra += len(sel)
-        ent = np.concatenate([ent, ent_sel[k_ok]])
+        recs = np.concatenate([recs, rec[k_ok]])
         srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
         vals = np.concatenate([vals, w_ok])
-    x_key = ent.astype(np.int64) * np.int64(len(scene.lights) + T) + srcs
-    xk, xinv = np.unique(x_key, return_inverse=True)
+    xk, xinv = np.unique(recs * n_src + srcs, return_inverse=True)
     x_w = (np.bincount(xinv, weights=vals) / N).astype(np.float32)
-    x_entry = (xk // (len(scene.lights) + T)).astype(np.int32)
-    x_src = (xk % (len(scene.lights) + T)).astype(np.int32)
+    x_src = (xk % n_src).astype(np.int32)
+    xk //= n_src
+    x_rows = sides[xk // patches.count].astype(np.int32)
+    x_patch = (xk % patches.count).astype(np.int32)
     # emitter hits, weighted by the balance heuristic against the light samples
     e_rows = e_tri = e_w = None
     if len(emitters):
@@ -278,4 +275,4 @@ def _gather(ctx, task):
             pb = cos_o[ray].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(sides[local[on]], t2, w, S)
-    return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_entry, x_src, x_w, extra
+    return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch
