@@ -19,6 +19,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
 
 import core  # noqa: E402
+from core.memory import release_free  # noqa: E402
 from core.rays import RayCaster  # noqa: E402
 from bench.save import save_json  # noqa: E402
 from sample_blends.scenes import cornell_box  # noqa: E402
@@ -41,6 +42,7 @@ def raw_rate(scene, n_rays=2_000_000, threads=2, batch=1 << 17):
 
 
 def bake_row(scene, **kw):
+    release_free()  # the row's peak then counts the memory earlier rows freed and this one reuses
     r = core.bake(scene, "medium", **kw)
     s = r.stats
     return dict(patches=s["patches"], rays=s["rays"], seconds=s["seconds"],

@@ -89,11 +89,13 @@ def curve_rows(kind, scene, presets, counts):
 
 def scaling(counts):
     import core
+    from core.memory import release_free
     from bench.level import level
     rows = []
     for target in counts:
         v, t, a, e, rooms = level(target)
         scene = core.Scene(v, t, a, e)
+        release_free()  # so that the peak counts what earlier levels freed and this one reuses
         r = core.bake(scene, "draft", seed=0)
         s = r.stats
         # embreex alone on this scene: does the tracing itself slow down as the scene grows?

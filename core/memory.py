@@ -64,6 +64,9 @@ class PeakMemory:
     /proc/self/clear_refs): it counts everything, Embree's BVH and Python objects included,
     and costs nothing while the bake runs. Elsewhere tracemalloc, which sees Python's and
     NumPy's allocations only and slowed a medium Cornell bake by a fifth on this machine.
+    Memory the process freed earlier but still holds is reused without being counted: for
+    the whole figure in a process that has done other work, call release_free() first
+    (not done here, since the bake then has to fault its pages in afresh: 9 % slower).
     Two bakes running at once in one process share the kernel's mark: each then reports
     the larger peak."""
 

@@ -167,6 +167,7 @@ def test_freed_chunks_go_back_to_the_system():
 def test_bake_peak_stays_under_its_estimate():
     v, t = box((0, 0, 0), (1, 1, 1))
     scene = core.Scene(v, t, np.full((len(t), 3), 0.5), np.ones((len(t), 3)))
+    release_free()  # what earlier tests freed would otherwise be reused uncounted
     r = core.bake(scene, "medium", target_patches=4000)
     need = core.estimate_bytes(r.stats["patches"], len(t), 0, core.BakeSettings.from_quality("medium"))
     assert 0 < r.stats["peak_bytes"] < need
