@@ -7,7 +7,7 @@ from . import reconstruct, transport
 from .direct import CHUNK_RAYS
 from .memory import PeakMemory, available_memory
 from .patches import Patches, patch_size_for, split_counts
-from .progress import Tracker
+from .progress import Beside, Tracker
 from .rays import RayCaster
 from .scene import Scene
 from .settings import BakeSettings
@@ -44,7 +44,7 @@ class BakeResult:
     """
 
     def __init__(self, scene, patches, tr, settings, albedo, emission, light_scale, stats, tracker=None,
-                 patch_albedo=None, corner_albedo=None):
+                 patch_albedo=None, corner_albedo=None, solved=None):
         self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
         self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
         # the bake's textures apply unless a relight replaced the albedo
@@ -54,8 +54,10 @@ class BakeResult:
             corner_albedo = np.repeat(albedo[:, None, :], 3, axis=1)
         self._patch_albedo, self._corner_albedo = patch_albedo, corner_albedo
         t0 = time.perf_counter()
-        R, H, D, Le_g, it, residual = solve(tr, patches, scene, patch_albedo, emission, light_scale,
-                                      settings.tolerance, settings.max_iterations, tracker)
+        if solved is None:  # else solved by the caller (bake runs the solve beside the corners)
+            solved = solve(tr, patches, scene, patch_albedo, emission, light_scale, settings.tolerance,
+                           settings.max_iterations, tracker)
+        R, H, D, Le_g, it, residual = solved
         self._side_direct, self._side_unsampled_emission = D, Le_g  # for lightmaps' final gather
         tri_side = np.repeat(patches.tri, 2)
         L = emission[tri_side] + R
@@ -160,7 +162,19 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
         patches = Patches(scene, size)
         caster = RayCaster(scene)
         rng = np.random.default_rng(seed)
-        tr = transport.build(scene, patches, caster, cfg, rng, tracker)
+        tr, corners = transport.build(scene, patches, caster, cfg, rng, tracker)
+        pa, ca = patch_and_corner_albedo(scene, patches)
+        lights_on = np.ones(len(scene.lights))
+        # the solve needs nothing of the corners: it runs on its own thread while the corners'
+        # rays are traced (on this 2-core machine 30 ms of a 0.8 s Cornell bake)
+        beside = Beside(lambda flag: solve(tr, patches, scene, pa, scene.emission, lights_on, cfg.tolerance,
+                                           cfg.max_iterations, flag))
+        try:
+            corners()
+            t_rays = time.perf_counter() - t0
+            solved = beside.result(tracker, "solve")
+        finally:
+            beside.stop()
         stats = dict(
             patches=patches.count,
             patch_size=size,
@@ -172,11 +186,12 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
             quality=quality,
             seed=seed,
         )
-        stats["transport_seconds"] = time.perf_counter() - t0
-        pa, ca = patch_and_corner_albedo(scene, patches)
-        result = BakeResult(scene, patches, tr, cfg, scene.albedo, scene.emission,
-                            np.ones(len(scene.lights)), stats, tracker, patch_albedo=pa, corner_albedo=ca)
+        stats["transport_seconds"] = t_rays  # until the last ray
+        result = BakeResult(scene, patches, tr, cfg, scene.albedo, scene.emission, lights_on, stats, tracker,
+                            patch_albedo=pa, corner_albedo=ca, solved=solved)
         result.stats["seconds"] = time.perf_counter() - t0
+        # what the solve and the reconstruction add after the last ray
+        result.stats["solve_seconds"] = result.stats["seconds"] - t_rays
         result.stats["rays_per_second"] = tr.ray_count / max(result.stats["transport_seconds"], 1e-9)
         result.stats["peak_bytes"] = memory.read()
         tracker.update("reconstruct", 1.0, force=True)

@@ -1,4 +1,5 @@
 """Progress reporting and cancellation, polled only from the caller's thread."""
+import threading
 import time
 
 
@@ -35,3 +36,51 @@ class Tracker:
     def check(self, stage):
         if self.cancelled():
             raise Cancelled(f"bake cancelled during {stage}")
+
+
+class StopFlag:
+    """A Tracker's stand-in for work on another thread: callbacks stay on the caller's
+    thread, so this one only records the fraction and raises Cancelled once stop is set."""
+
+    def __init__(self, stop):
+        self._stop = stop
+        self.stage, self.fraction = None, 0.0
+
+    def update(self, stage, fraction=0.0, force=False):
+        self.stage, self.fraction = stage, fraction
+
+    def check(self, stage):
+        if self._stop.is_set():
+            raise Cancelled(f"bake cancelled during {stage}")
+
+
+class Beside:
+    """job(flag) on a thread of its own while the caller's thread does other work. The job
+    polls flag (a StopFlag) where it would poll the tracker; result() waits for it on the
+    caller's thread, passing its progress on and polling cancel; stop() ends it early."""
+
+    def __init__(self, job):
+        self._stop = threading.Event()
+        self.flag = StopFlag(self._stop)
+        self._out = self._err = None
+        self._thread = threading.Thread(target=self._run, args=(job,), daemon=True)
+        self._thread.start()
+
+    def _run(self, job):
+        try:
+            self._out = job(self.flag)
+        except BaseException as e:  # re-raised on the caller's thread by result()
+            self._err = e
+
+    def result(self, tracker, stage):
+        while self._thread.is_alive():
+            self._thread.join(0.1)
+            tracker.update(stage, self.flag.fraction)
+            tracker.check(stage)
+        if self._err is not None:
+            raise self._err
+        return self._out
+
+    def stop(self):
+        self._stop.set()
+        self._thread.join()

@@ -8,8 +8,6 @@ against gather rays that hit emitters). c is what reaches a side after exactly o
 (plus the sky), gathered with each hit point's own direct light. The reflected radiance is
 R = rho H and the outgoing L = Le + R.
 """
-import concurrent.futures as cf
-
 import numpy as np
 
 
@@ -22,12 +20,13 @@ def spmv(rows, cols, w, x, n):
 
 class CSR:
     """The form factors sorted by row once, for the many products of the solve. A product
-    runs over blocks of rows on two threads (NumPy releases the GIL), small enough that the
-    per-block temporaries stay a fraction of the matrix."""
+    runs over blocks of rows small enough that each block's temporaries stay in cache, on
+    one thread: two threads were slower at every block size on this 2-core machine (the
+    product is bound by memory traffic, and a float32 reduceat holds the GIL)."""
 
-    BLOCK = 1 << 20  # entries per block
+    BLOCK = 1 << 16  # entries per block: 6.7 ms a product at 2^15-2^16, 9.4 ms at 2^20
 
-    def __init__(self, triples, n, threads=2):
+    def __init__(self, triples, n):
         """triples: a list [rows, cols, w]; emptied as the arrays are consumed. Rows that
         arrive sorted are taken as they are."""
         rows = triples.pop(0)
@@ -45,63 +44,53 @@ class CSR:
         self.rows_present = rows[self.starts]
         del rows
         self.n = n
-        self.threads = max(1, threads)
         k = len(self.starts)
-        # at least two blocks per thread, so that the threads finish together
-        block = max(1 << 16, min(self.BLOCK, -(-len(self.w) // (2 * self.threads))))
-        cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), block)[1:])
+        cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), self.BLOCK)[1:])
         bounds = np.unique(np.concatenate([[0], cuts, [k]]))
         self.parts = list(zip(bounds[:-1], bounds[1:]))
 
-    def _part(self, x, a, b, y):
-        if a == b:
-            return
-        lo = self.starts[a]
-        hi = self.starts[b] if b < len(self.starts) else len(self.w)
-        # take + in-place product + a float32 reduceat: 4x faster than fancy indexing and a
-        # float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error.
-        # x comes channels first, (3, n): every loop then runs along the entries (on (n, 3)
-        # the product with w[:, None] alone took as long as all three steps do now)
-        prod = np.take(x, self.cols[lo:hi], axis=1)
-        prod *= self.w[lo:hi]
-        y[self.rows_present[a:b]] = np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
+    def add_product(self, x, y):
+        """y += self @ x for x channels first, (3, n) float32: every loop then runs along
+        the entries (on (n, 3) the product with w[:, None] alone took as long as all three
+        steps do now)."""
+        for a, b in self.parts:
+            if a == b:
+                continue
+            lo = self.starts[a]
+            hi = self.starts[b] if b < len(self.starts) else len(self.w)
+            # take + in-place product + a float32 reduceat: 4x faster than fancy indexing and
+            # a float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error
+            prod = np.take(x, self.cols[lo:hi], axis=1)
+            prod *= self.w[lo:hi]
+            y[self.rows_present[a:b]] += np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
 
     def __matmul__(self, x):
-        return _products([self], x, self.threads)
-
-
-def _products(matrices, x, threads):
-    """sum of m @ x over matrices, their row blocks spread over `threads` threads."""
-    xf = np.ascontiguousarray(x.T, dtype=np.float32)
-    ys = [np.zeros((m.n, x.shape[1])) for m in matrices]
-    jobs = [(m, a, b, y) for m, y in zip(matrices, ys) if len(m.w) for a, b in m.parts]
-    if len(jobs) <= 1 or threads == 1:
-        for m, a, b, y in jobs:
-            m._part(xf, a, b, y)
-    else:
-        with cf.ThreadPoolExecutor(threads) as pool:
-            list(pool.map(lambda j: j[0]._part(xf, j[1], j[2], j[3]), jobs))
-    for y in ys[1:]:
-        ys[0] += y
-    return ys[0]
+        y = np.zeros((self.n, x.shape[1]))
+        self.add_product(np.ascontiguousarray(x.T, dtype=np.float32), y)
+        return y
 
 
 class RunsCSR:
     """A sparse matrix kept as the sorted runs its rows arrived in (the gather's passes each
     come out sorted by row), so building it sorts nothing; products add up the runs."""
 
-    def __init__(self, triples, n, threads=2):
+    def __init__(self, triples, n):
         rows, cols, w = triples
         triples.clear()
+        self.n = n
         breaks = np.flatnonzero(rows[1:] < rows[:-1]) + 1 if len(rows) > 1 else np.zeros(0, np.int64)
         if len(breaks) > 16:  # no useful run structure: sort once
-            self.runs = [CSR([rows, cols, w], n, threads)]
+            self.runs = [CSR([rows, cols, w], n)]
             return
         edges = np.concatenate([[0], breaks, [len(rows)]])
-        self.runs = [CSR([rows[a:b], cols[a:b], w[a:b]], n, threads) for a, b in zip(edges[:-1], edges[1:])]
+        self.runs = [CSR([rows[a:b], cols[a:b], w[a:b]], n) for a, b in zip(edges[:-1], edges[1:])]
 
     def __matmul__(self, x):
-        return _products(self.runs, x, self.runs[0].threads)
+        y = np.zeros((self.n, x.shape[1]))
+        xf = np.ascontiguousarray(x.T, dtype=np.float32)
+        for run in self.runs:
+            run.add_product(xf, y)
+        return y
 
 
 def light_scales(scene, light_scale):
@@ -160,7 +149,12 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     c = c * tr.active[:, None]
     # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported
     weight = area_side[:, None] * rho
-    I, it, residual = _krylov(lambda v: F @ (rho * v), c, weight, np.maximum(weight, 1e-3 * area_side[:, None]),
+    def apply_A(v):
+        if tracker is not None:  # a product at 100k patches takes 0.3 s: cancel between products
+            tracker.check("solve")
+        return F @ (rho * v)
+
+    I, it, residual = _krylov(apply_A, c, weight, np.maximum(weight, 1e-3 * area_side[:, None]),
                               tolerance, max_iterations, tracker)
     H = D + I
     R = rho * H

@@ -47,6 +47,9 @@ def _sides_geometry(patches):
 
 
 def build(scene, patches, caster, settings, rng, tracker):
+    """The sides' transport: direct light, form factors and first-bounce records. Returns
+    it with a function that adds the corners' arrays (build_corners): the solve needs
+    none of them, so the caller can run it meanwhile."""
     tr = Transport()
     P = patches.count
     S = 2 * P
@@ -155,16 +158,17 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.emit_tri = np.concatenate(allt)
     tr.emit_w = np.concatenate(allw)
 
-
-    ray_count[0] += build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources)
     tr.ray_count = ray_count[0]
     # keep F only as CSR
     from .solve import RunsCSR
     tr.nnz = len(tr.F_w)
     triples = [tr.F_rows, tr.F_cols, tr.F_w]
     del tr.F_rows, tr.F_cols, tr.F_w
-    tr.F_csr = RunsCSR(triples, S, settings.threads)
-    return tr
+    tr.F_csr = RunsCSR(triples, S)
+
+    def corners():
+        tr.ray_count += build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources)
+    return tr, corners
 
 
 def _take(results, k, empty):
