@@ -1,4 +1,5 @@
 """The core's contract: relight, reproducibility, progress and cancel, bad input."""
+import threading
 import time
 
 import numpy as np
@@ -104,6 +105,23 @@ def test_progress_at_least_once_a_second_and_cancel_within_a_second():
         core.bake(scene, "high", cancel=cancel)
     assert time.monotonic() - (start[0] + 0.3) < 1.0
     assert time.monotonic() - t0 < r.stats["seconds"] * 20
+
+
+def test_cancel_while_the_solve_runs_beside_the_corners():
+    # the solve runs on a thread of its own during the corners (core.bake): a cancel in the
+    # solve stage must stop it within a second and leave no thread behind
+    scene = lamp_room()
+    threads_before = threading.active_count()
+    seen = {}
+
+    def progress(f, stage):
+        if stage == "solve" and "solve" not in seen:
+            seen["solve"] = time.monotonic()
+
+    with pytest.raises(core.Cancelled, match="solve"):
+        core.bake(scene, "medium", target_patches=40000, progress=progress, cancel=lambda: "solve" in seen)
+    assert time.monotonic() - seen["solve"] < 1.0
+    assert threading.active_count() == threads_before
 
 
 def tri_scene(**kw):
