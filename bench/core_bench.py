@@ -82,13 +82,15 @@ def traced_rate(scene, o, d, threads=2, batch=1 << 17):
 
 def rate_rows(scene, reps=5):
     """reps rounds of (raw rate, bake, raw rate on the bake's own rays), interleaved so that
-    the machine's drift hits all alike; the ratios are taken within each round."""
+    the machine's drift hits all alike; the ratios are taken within each round. A raw
+    measurement takes 0.15 s, a sixth of the bake: one burst of the machine's neighbours
+    can halve it, so each round takes the median of three."""
     o, d = own_rays(scene)
     rounds = []
     for _ in range(reps):
-        raw = raw_rate(scene, threads=2)
+        raw = float(np.median([raw_rate(scene, threads=2) for _ in range(3)]))
         s = core.bake(scene, "medium").stats
-        own = traced_rate(scene, o, d)
+        own = float(np.median([traced_rate(scene, o, d) for _ in range(3)]))
         rounds.append(dict(raw=raw, own=own, rays=s["rays"], seconds=s["seconds"],
                            transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
                            iterations=s["iterations"], patches=s["patches"], peak_bytes=s["peak_bytes"],

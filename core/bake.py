@@ -162,15 +162,20 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
         patches = Patches(scene, size)
         caster = RayCaster(scene)
         rng = np.random.default_rng(seed)
-        tr, corners = transport.build(scene, patches, caster, cfg, rng, tracker)
+        tr, merge, corners = transport.build(scene, patches, caster, cfg, rng, tracker)
         pa, ca = patch_and_corner_albedo(scene, patches)
         lights_on = np.ones(len(scene.lights))
-        # the solve needs nothing of the corners: it runs on its own thread while the corners'
-        # rays are traced (on this 2-core machine 30 ms of a 0.8 s Cornell bake)
-        beside = Beside(lambda flag: solve(tr, patches, scene, pa, scene.emission, lights_on, cfg.tolerance,
-                                           cfg.max_iterations, flag))
+
+        def merge_and_solve(flag):
+            merge(flag)
+            return solve(tr, patches, scene, pa, scene.emission, lights_on, cfg.tolerance, cfg.max_iterations, flag)
+
+        # the merge and the solve need nothing of the corners: they run on their own thread
+        # while the corners' rays are traced (on this 2-core machine ~60 ms of a 0.8 s
+        # Cornell bake that one thread or one core would otherwise spend alone)
+        beside = Beside(merge_and_solve)
         try:
-            corners()
+            tr.ray_count += corners()
             t_rays = time.perf_counter() - t0
             solved = beside.result(tracker, "solve")
         finally:

@@ -48,8 +48,9 @@ def _sides_geometry(patches):
 
 def build(scene, patches, caster, settings, rng, tracker):
     """The sides' transport: direct light, form factors and first-bounce records. Returns
-    it with a function that adds the corners' arrays (build_corners): the solve needs
-    none of them, so the caller can run it meanwhile."""
+    it with two functions the caller runs on two threads at once: merge(flag), which turns
+    the gather's chunks into the solve's arrays, and corners(), which adds the corners'
+    arrays (build_corners) and returns their ray count. The solve needs only merge's."""
     tr = Transport()
     P = patches.count
     S = 2 * P
@@ -129,46 +130,47 @@ def build(scene, patches, caster, settings, rng, tracker):
     for (sides, m0, m1), r in zip(tasks2, res_rest):
         sky_count[sides] += r[3]
     ray_count[0] += len(rest) * (N - probe)
-    # merge the chunks field by field, dropping each chunk's copy as it goes, so the peak is
-    # one field's worth above the records rather than twice all of them
     results = [list(r) for r in res_probe + res_rest]
     del res_probe, res_rest
     ray_count[0] += sum(r[10] for r in results)
-    eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
-
-    for r in results:
-        r[4] = r[5] = r[6] = None
-    tr.F_rows = _take(results, 0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-    tr.F_cols = _take(results, 1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-    w = _take(results, 2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
-    w /= np.maximum(rays_used, 1).astype(np.float32)[tr.F_rows]
-    tr.F_w = w
-    # first-bounce records: (side, hit patch, source, weight); source < L is a light, else L + triangle
-    tr.X_rows = _take(results, 7, np.zeros(0, np.int32))
-    tr.X_patch = _take(results, 11, np.zeros(0, np.int32))
-    tr.X_src = _take(results, 8, np.zeros(0, np.int32))
-    tr.X_w = _take(results, 9, np.zeros(0, np.float32))
-    del results
-    tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    tracker.check("form factors")
-    allr = [er] + [e[0] for e in eparts]
-    allt = [et] + [e[1] for e in eparts]
-    allw = [ew] + [e[2] for e in eparts]
-    tr.emit_rows = np.concatenate(allr)
-    tr.emit_tri = np.concatenate(allt)
-    tr.emit_w = np.concatenate(allw)
-
     tr.ray_count = ray_count[0]
-    # keep F only as CSR
-    from .solve import RunsCSR
-    tr.nnz = len(tr.F_w)
-    triples = [tr.F_rows, tr.F_cols, tr.F_w]
-    del tr.F_rows, tr.F_cols, tr.F_w
-    tr.F_csr = RunsCSR(triples, S)
+    tr.sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
+
+    def merge(flag):
+        """The chunks' records into the solve's arrays. Only the solve needs them, so this
+        runs on its thread while the corners are traced; flag (Tracker or StopFlag) is
+        polled between fields."""
+        # field by field, dropping each chunk's copy as it goes, so the peak is one field's
+        # worth above the records rather than twice all of them
+        eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
+        for r in results:
+            r[4] = r[5] = r[6] = None
+        rows = _take(results, 0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+        cols = _take(results, 1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
+        flag.check("form factors")
+        w = _take(results, 2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
+        w /= np.maximum(rays_used, 1).astype(np.float32)[rows]
+        flag.check("form factors")
+        # first-bounce records: (side, hit patch, source, weight); source < L is a light,
+        # else L + triangle
+        tr.X_rows = _take(results, 7, np.zeros(0, np.int32))
+        tr.X_patch = _take(results, 11, np.zeros(0, np.int32))
+        tr.X_src = _take(results, 8, np.zeros(0, np.int32))
+        tr.X_w = _take(results, 9, np.zeros(0, np.float32))
+        results.clear()
+        flag.check("form factors")
+        tr.emit_rows = np.concatenate([er] + [e[0] for e in eparts])
+        tr.emit_tri = np.concatenate([et] + [e[1] for e in eparts])
+        tr.emit_w = np.concatenate([ew] + [e[2] for e in eparts])
+        # keep F only as CSR
+        from .solve import RunsCSR
+        tr.nnz = len(w)
+        tr.F_csr = RunsCSR([rows, cols, w], S)
 
     def corners():
-        tr.ray_count += build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources)
-    return tr, corners
+        """Adds the corners' arrays to tr; returns the rays they cast."""
+        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources)
+    return tr, merge, corners
 
 
 def _take(results, k, empty):
