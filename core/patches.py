@@ -117,16 +117,13 @@ class Patches:
         # truncation is floor here (a, b >= 0; a hair below 0 truncates to 0, as the clip did)
         i = a.astype(np.int32)
         j = b.astype(np.int32)
-        np.minimum(i, nm1, out=i)
         np.minimum(j, nm1, out=j)
-        s = i + j
-        over = s > nm1  # rounding at the hypotenuse
-        i -= over * (s - nm1)  # i = nm1 - j there (arithmetic: a masked ufunc is slow)
-        np.minimum(s, nm1, out=s)
+        room = nm1 - j
+        np.minimum(i, room, out=i)  # i + j <= n - 1: the clip, and rounding at the hypotenuse
         a -= i
         a += b
         a -= j
-        upper = (a > 1) & (s < nm1)
+        upper = (a > 1) & (i < room)
         # local_index: the upper patch of cell (i, j) sits n (n + 1) / 2 - j past the lower one
         idx = j * n
         idx -= (j * (j - 1)) >> 1
