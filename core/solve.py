@@ -8,6 +8,9 @@ against gather rays that hit emitters). c is what reaches a side after exactly o
 (plus the sky), gathered with each hit point's own direct light. The reflected radiance is
 R = rho H and the outgoing L = Le + R.
 """
+import concurrent.futures as cf
+import threading
+
 import numpy as np
 
 
@@ -19,12 +22,10 @@ def spmv(rows, cols, w, x, n):
 
 
 class CSR:
-    """The form factors sorted by row once, for the many products of the solve. A product
-    runs over blocks of rows small enough that each block's temporaries stay in cache, on
-    one thread: two threads were slower at every block size on this 2-core machine (the
-    product is bound by memory traffic, and a float32 reduceat holds the GIL)."""
+    """Sparse rows, sorted by row once, for the many products of the solve, which run over
+    blocks of rows (each block a few NumPy calls on its entries)."""
 
-    BLOCK = 1 << 16  # entries per block: 6.7 ms a product at 2^15-2^16, 9.4 ms at 2^20
+    BLOCK = 1 << 20  # entries per block (the gather's pieces are smaller still)
 
     def __init__(self, triples, n):
         """triples: a list [rows, cols, w]; emptied as the arrays are consumed. Rows that
@@ -47,50 +48,61 @@ class CSR:
         k = len(self.starts)
         cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), self.BLOCK)[1:])
         bounds = np.unique(np.concatenate([[0], cuts, [k]]))
-        self.parts = list(zip(bounds[:-1], bounds[1:]))
+        self.parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if a < b]
 
-    def add_product(self, x, y):
-        """y += self @ x for x channels first, (3, n) float32: every loop then runs along
-        the entries (on (n, 3) the product with w[:, None] alone took as long as all three
-        steps do now)."""
-        for a, b in self.parts:
-            if a == b:
-                continue
-            lo = self.starts[a]
-            hi = self.starts[b] if b < len(self.starts) else len(self.w)
-            # take + in-place product + a float32 reduceat: 4x faster than fancy indexing and
-            # a float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error
-            prod = np.take(x, self.cols[lo:hi], axis=1)
-            prod *= self.w[lo:hi]
-            y[self.rows_present[a:b]] += np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
+    def add_block(self, x, a, b, y):
+        """y += rows a..b-1 of self @ x, for x channels first, (3, n) float32: every loop
+        then runs along the entries (on (n, 3) the product with w[:, None] alone took as
+        long as all three steps do now)."""
+        lo = self.starts[a]
+        hi = self.starts[b] if b < len(self.starts) else len(self.w)
+        # take + in-place product + a float32 reduceat: 4x faster than fancy indexing and a
+        # float64 reduction; a row's few hundred float32 terms keep 1e-7 relative error
+        prod = np.take(x, self.cols[lo:hi], axis=1)
+        prod *= self.w[lo:hi]
+        y[self.rows_present[a:b]] += np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
 
     def __matmul__(self, x):
-        y = np.zeros((self.n, x.shape[1]))
-        self.add_product(np.ascontiguousarray(x.T, dtype=np.float32), y)
-        return y
+        return PiecesCSR([self], self.n) @ x
 
 
-class RunsCSR:
-    """A sparse matrix kept as the sorted runs its rows arrived in (the gather's passes each
-    come out sorted by row), so building it sorts nothing; products add up the runs."""
+class PiecesCSR:
+    """A sparse matrix kept as the pieces it was made in, each sorted by row (the gather's
+    chunks), so building it copies and sorts nothing: at 100k patches concatenating the
+    chunks took seconds on this machine, whose fresh memory is slow to touch. Products add
+    up the pieces; rows may repeat across pieces."""
 
-    def __init__(self, triples, n):
-        rows, cols, w = triples
-        triples.clear()
-        self.n = n
-        breaks = np.flatnonzero(rows[1:] < rows[:-1]) + 1 if len(rows) > 1 else np.zeros(0, np.int64)
-        if len(breaks) > 16:  # no useful run structure: sort once
-            self.runs = [CSR([rows, cols, w], n)]
-            return
-        edges = np.concatenate([[0], breaks, [len(rows)]])
-        self.runs = [CSR([rows[a:b], cols[a:b], w[a:b]], n) for a, b in zip(edges[:-1], edges[1:])]
+    PARALLEL_MIN = 1 << 22  # entries: two threads for larger products (71 M entries: 0.3 s
+    #                         a product, 0.5 s on one), one below (1.7 M: no faster, it is bound by
+    #                         memory traffic and the reduceat holds the GIL)
+
+    def __init__(self, pieces, n):
+        self.pieces, self.n = pieces, n
+        self.nnz = sum(len(p.w) for p in pieces)
+        self.blocks = [(p, a, b) for p in pieces for a, b in p.parts]
 
     def __matmul__(self, x):
-        y = np.zeros((self.n, x.shape[1]))
         xf = np.ascontiguousarray(x.T, dtype=np.float32)
-        for run in self.runs:
-            run.add_product(xf, y)
-        return y
+        if self.nnz < self.PARALLEL_MIN or len(self.blocks) < 2:
+            y = np.zeros((self.n, x.shape[1]))
+            for p, a, b in self.blocks:
+                p.add_block(xf, a, b, y)
+            return y
+        # blocks handed out as threads come free; each thread sums into its own y
+        mine, ys, lock = threading.local(), [], threading.Lock()
+
+        def add(block):
+            if not hasattr(mine, "y"):
+                mine.y = np.zeros((self.n, x.shape[1]))
+                with lock:
+                    ys.append(mine.y)
+            block[0].add_block(xf, block[1], block[2], mine.y)
+
+        with cf.ThreadPoolExecutor(2) as pool:
+            list(pool.map(add, self.blocks))
+        for y in ys[1:]:
+            ys[0] += y
+        return ys[0]
 
 
 def light_scales(scene, light_scale):

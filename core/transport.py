@@ -23,7 +23,7 @@ from .topology import interior_backs
 
 class Transport:
     """Arrays, all for a fixed scene geometry and a fixed seed:
-    F_csr                 form factors side -> side, sorted by row (solve.CSR)
+    F_csr                 form factors side -> side, in pieces sorted by row (solve.PiecesCSR)
     sky                   (S,) fraction of each side's hemisphere that sees the sky
     light_side            (L, S) H per unit light power (white) at each side, shadowed
     emit_rows, emit_tri, emit_w   H at side rows per unit emission of triangle emit_tri
@@ -140,17 +140,22 @@ def build(scene, patches, caster, settings, rng, tracker):
         """The chunks' records into the solve's arrays. Only the solve needs them, so this
         runs on its thread while the corners are traced; flag (Tracker or StopFlag) is
         polled between fields."""
-        # field by field, dropping each chunk's copy as it goes, so the peak is one field's
-        # worth above the records rather than twice all of them
+        from .solve import CSR, PiecesCSR
         eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
         for r in results:
             r[4] = r[5] = r[6] = None
-        rows = _take(results, 0, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-        cols = _take(results, 1, np.zeros(0, np.int32)).astype(np.int32, copy=False)
-        flag.check("form factors")
-        w = _take(results, 2, np.zeros(0, np.float32)).astype(np.float32, copy=False)
-        w /= np.maximum(rays_used, 1).astype(np.float32)[rows]
-        flag.check("form factors")
+        # F stays in the chunks' pieces (each sorted by row): no copy of all of it is made
+        per_ray = (1 / np.maximum(rays_used, 1)).astype(np.float32)
+        pieces = []
+        for c, r in enumerate(results):
+            w = r[2].astype(np.float32, copy=False)
+            w *= per_ray[r[0]]
+            pieces.append(CSR([r[0], r[1], w], S))
+            r[0] = r[1] = r[2] = None
+            if c % 64 == 63:
+                flag.check("form factors")
+        tr.F_csr = PiecesCSR(pieces, S)
+        tr.nnz = tr.F_csr.nnz
         # first-bounce records: (side, hit patch, source, weight); source < L is a light,
         # else L + triangle
         tr.X_rows = _take(results, 7, np.zeros(0, np.int32))
@@ -162,10 +167,6 @@ def build(scene, patches, caster, settings, rng, tracker):
         tr.emit_rows = np.concatenate([er] + [e[0] for e in eparts])
         tr.emit_tri = np.concatenate([et] + [e[1] for e in eparts])
         tr.emit_w = np.concatenate([ew] + [e[2] for e in eparts])
-        # keep F only as CSR
-        from .solve import RunsCSR
-        tr.nnz = len(w)
-        tr.F_csr = RunsCSR([rows, cols, w], S)
 
     def corners():
         """Adds the corners' arrays to tr; returns the rays they cast."""

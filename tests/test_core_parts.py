@@ -191,3 +191,26 @@ def test_stats_count_every_ray_embree_traces(monkeypatch):
     lights = [core.PointLight((0.5, 0.5, 0.8), 20.0), core.AreaLight((0.3, 0.5, 0.9), (0.2, 0, 0), (0, 0.2, 0), 30.0)]
     r = core.bake(core.Scene(v, t, albedo, emission, lights=lights), "draft")
     assert r.stats["rays"] == sum(cast) > 0
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_pieces_product_matches_a_dense_product(parallel, monkeypatch):
+    # the gather's chunks stay separate pieces, sorted by row, whose rows repeat across them
+    # (the probe pass and the rest); the product adds them up, on two threads when large
+    from core.solve import PiecesCSR
+    monkeypatch.setattr(CSR, "BLOCK", 1000)  # several blocks per piece
+    monkeypatch.setattr(PiecesCSR, "PARALLEL_MIN", 0 if parallel else 1 << 40)
+    rng = np.random.default_rng(3)
+    n = 500
+    dense = np.zeros((n, n))
+    pieces = []
+    for _ in range(7):
+        rows = np.sort(rng.integers(0, n, 4000))
+        cols = rng.integers(0, n, 4000)
+        w = rng.random(4000).astype(np.float32)
+        np.add.at(dense, (rows, cols), w.astype(np.float64))
+        pieces.append(CSR([rows.astype(np.int32), cols.astype(np.int32), w], n))
+    F = PiecesCSR(pieces, n)
+    assert len(F.blocks) > len(pieces)
+    x = rng.random((n, 3))
+    np.testing.assert_allclose(F @ x, dense @ x.astype(np.float32).astype(np.float64), rtol=2e-5)
