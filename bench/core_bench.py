@@ -93,7 +93,7 @@ def rate_rows(scene, reps=5):
         own = float(np.median([traced_rate(scene, o, d) for _ in range(3)]))
         rounds.append(dict(raw=raw, own=own, rays=s["rays"], seconds=s["seconds"],
                            transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
-                           iterations=s["iterations"], patches=s["patches"], peak_bytes=s["peak_bytes"],
+                           iterations=s["iterations"], patches=s["patches"],
                            transport_share=s["rays"] / s["transport_seconds"] / raw,
                            whole_share=s["rays"] / s["seconds"] / raw,
                            whole_share_own=s["rays"] / s["seconds"] / own))
@@ -114,7 +114,9 @@ def main():
     out["raw_rays_per_second"] = {"1 thread": raw1, "2 threads": med["raw"], "2 threads, the bake's own rays": med["own"]}
     out["cornell_medium"] = dict(patches=int(med["patches"]), rays=int(med["rays"]), seconds=med["seconds"],
                                  transport_seconds=med["transport_seconds"], solve_seconds=med["solve_seconds"],
-                                 iterations=int(med["iterations"]), peak_bytes=int(med["peak_bytes"]),
+                                 iterations=int(med["iterations"]),
+                                 # from a bake of its own: the rounds' bakes reuse each other's memory
+                                 peak_bytes=bake_row(scene)["peak_bytes"],
                                  rays_per_second=med["rays"] / med["transport_seconds"],
                                  whole_rays_per_second=med["rays"] / med["seconds"])
     out["shares"] = dict(transport=med["transport_share"], whole=med["whole_share"], whole_own_rays=med["whole_share_own"])

@@ -104,14 +104,13 @@ def scaling(counts):
         rows.append(dict(triangles=len(t), rooms=rooms, patches=s["patches"], rays=s["rays"], seconds=s["seconds"],
                          raw_rays_per_second=raw, transport_rays_per_second=s["rays_per_second"],
                          transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
-                         other_seconds=s["seconds"] - s["transport_seconds"] - s["solve_seconds"],
                          peak_bytes=s["peak_bytes"]))
         print(f"  level {len(t):,} triangles: {s['seconds']:.1f} s, {s['peak_bytes'] / 2**20:.0f} MiB", flush=True)
     # how each stage grows: the exponent k of time ~ triangles^k between neighbouring sizes
     for a_, b_ in zip(rows, rows[1:]):
         f = np.log(b_["triangles"] / a_["triangles"])
         b_["growth"] = {k: float(np.log(max(b_[k], 1e-9) / max(a_[k], 1e-9)) / f)
-                        for k in ("seconds", "transport_seconds", "solve_seconds", "other_seconds", "peak_bytes")}
+                        for k in ("seconds", "transport_seconds", "solve_seconds", "peak_bytes")}
     return rows
 
 
@@ -186,27 +185,27 @@ def write_report(res, args, seconds):
     lines.append("")
     sc = res["scaling"]
     lines += ["## Scaling series (bench/level.py, draft)", "",
-              "| triangles | rooms | patches | rays | bake s | form factors s | solve s | other s | peak MiB "
+              "| triangles | rooms | patches | rays | bake s | rays cast s | solve s after | peak MiB "
               "| form-factor M rays/s | raw embreex M rays/s |",
-              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in sc:
         lines.append(f"| {r['triangles']:,} | {r['rooms']} | {r['patches']:,} | {r['rays']:,} | {r['seconds']:.1f} | "
-                     f"{r['transport_seconds']:.1f} | {r['solve_seconds']:.1f} | {r['other_seconds']:.1f} | "
+                     f"{r['transport_seconds']:.1f} | {r['solve_seconds']:.1f} | "
                      f"{r['peak_bytes'] / 2**20:.0f} | {r['transport_rays_per_second'] / 1e6:.2f} | "
                      f"{r['raw_rays_per_second'] / 1e6:.2f} |")
     lines += ["", "Growth exponent k (time ~ triangles^k) between neighbouring sizes:", "",
-              "| from -> to | bake | form factors | solve | other | memory |", "|---|---:|---:|---:|---:|---:|"]
+              "| from -> to | bake | rays cast | solve after | memory |", "|---|---:|---:|---:|---:|"]
     worst = None
     for a_, b_ in zip(sc, sc[1:]):
         g = b_["growth"]
         lines.append(f"| {a_['triangles']:,} -> {b_['triangles']:,} | {g['seconds']:.2f} | {g['transport_seconds']:.2f} "
-                     f"| {g['solve_seconds']:.2f} | {g['other_seconds']:.2f} | {g['peak_bytes']:.2f} |")
-        for stage in ("transport_seconds", "solve_seconds", "other_seconds"):
+                     f"| {g['solve_seconds']:.2f} | {g['peak_bytes']:.2f} |")
+        for stage in ("transport_seconds", "solve_seconds"):
             # a stage under 5 % of the bake is timer noise, whatever its exponent
             if b_[stage] >= 0.05 * b_["seconds"] and (worst is None or g[stage] > worst[0]):
                 worst = (g[stage], stage, a_["triangles"], b_["triangles"])
-    names = dict(transport_seconds="the form factors", solve_seconds="the solve (with the corners)",
-                 other_seconds="the rest (patches, checks, reconstruction)")
+    names = dict(transport_seconds="the ray casting (direct light, form factors, corners)",
+                 solve_seconds="the solve (what it adds after the last ray)")
     if worst is not None:
         verdict = ("grows faster than linearly" if worst[0] > 1.1 else "grows no faster than linearly")
         lines += ["", f"The fastest-growing stage is {names[worst[1]]}, k = {worst[0]:.2f} between "

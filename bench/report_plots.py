@@ -52,8 +52,8 @@ def scaling_plot(rows):
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.6))
     T = [r["triangles"] for r in rows]
-    for key, label in (("seconds", "whole bake"), ("transport_seconds", "form factors"), ("solve_seconds", "solve"),
-                       ("other_seconds", "other")):
+    for key, label in (("seconds", "whole bake"), ("transport_seconds", "rays cast"),
+                       ("solve_seconds", "solve after the last ray")):
         a.loglog(T, [max(r[key], 1e-3) for r in rows], "o-", label=label)
     lin = np.array(T, float) / T[0] * rows[0]["seconds"]
     a.loglog(T, lin, ":", color="#999999", label="linear")
