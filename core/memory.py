@@ -41,8 +41,8 @@ def release_free(freed=None):
     """Hand memory freed inside the process back to the system (when `freed`, the bytes
     just freed, is None or large). glibc keeps freed blocks of its heaps (one per thread
     that allocates) for reuse; when many chunk results are freed while their merged copy
-    comes from fresh pages, the process grows by both: at 100k patches this took the
-    bake's peak from 1.3 to 2.0 GiB."""
+    comes from fresh pages, the process grows by both (at 100k patches, when the form
+    factors were still concatenated, 2.0 GiB at that moment instead of 1.3)."""
     if _trim is not None and (freed is None or freed >= RELEASE_MIN):
         _trim(0)
 
