@@ -73,12 +73,17 @@ class Beside:
             self._err = e
 
     def result(self, tracker, stage):
+        # the stage is reported even when the job is done already (the caller's progress
+        # then still passes through it)
+        tracker.update(stage, self.flag.fraction, force=True)
+        tracker.check(stage)
         while self._thread.is_alive():
             self._thread.join(0.1)
             tracker.update(stage, self.flag.fraction)
             tracker.check(stage)
         if self._err is not None:
             raise self._err
+        tracker.update(stage, 1.0, force=True)
         return self._out
 
     def stop(self):
