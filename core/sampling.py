@@ -103,8 +103,9 @@ class Sources:
     def sample_one(self, caster, x, n, u):
         """(source index, weighted value, shadow rays cast) for one sample per point; value
         is H per unit of the source's power (lights) or emission (source L + triangle),
-        already divided by the selection probability and shadowed. Runs once per gather hit, so the per-point
-        work is done a component at a time, in float32, on (3, m) rows."""
+        already divided by the selection probability and shadowed. Runs once per gather
+        hit, so the per-point work is done a component at a time, in float32, on (3, m)
+        rows."""
         m = len(x)
         src = np.zeros(m, np.int64)
         val = np.zeros(m)

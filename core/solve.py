@@ -28,19 +28,14 @@ class CSR:
     BLOCK = 1 << 20  # entries per block (the gather's pieces are smaller still)
 
     def __init__(self, triples, n):
-        """triples: a list [rows, cols, w]; emptied as the arrays are consumed. Rows that
-        arrive sorted are taken as they are."""
+        """triples: a list [rows, cols, w], rows sorted (as the gather's chunks come out);
+        emptied as the arrays are consumed."""
         rows = triples.pop(0)
         if len(rows) > 1 and np.any(rows[1:] < rows[:-1]):
-            order = np.argsort(rows.astype(np.int32, copy=False), kind="stable")
-            rows = rows[order]
-            self.cols = triples.pop(0)[order].astype(np.int32, copy=False)
-            self.w = triples.pop(0)[order].astype(np.float32, copy=False)
-            del order
-        else:
-            self.cols = triples.pop(0).astype(np.int32, copy=False)
-            self.w = triples.pop(0).astype(np.float32, copy=False)
-        # rows are sorted now: each run of equal rows starts where the row changes
+            raise ValueError("CSR wants its rows sorted")
+        self.cols = triples.pop(0).astype(np.int32, copy=False)
+        self.w = triples.pop(0).astype(np.float32, copy=False)
+        # each run of equal rows starts where the row changes
         self.starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]) if len(rows) else np.zeros(0, np.int64)
         self.rows_present = rows[self.starts]
         del rows
@@ -76,14 +71,14 @@ class PiecesCSR:
     #                         a product, 0.5 s on one), one below (1.7 M: no faster, it is bound by
     #                         memory traffic and the reduceat holds the GIL)
 
-    def __init__(self, pieces, n):
-        self.pieces, self.n = pieces, n
+    def __init__(self, pieces, n, threads=2):
+        self.pieces, self.n, self.threads = pieces, n, threads
         self.nnz = sum(len(p.w) for p in pieces)
         self.blocks = [(p, a, b) for p in pieces for a, b in p.parts]
 
     def __matmul__(self, x):
         xf = np.ascontiguousarray(x.T, dtype=np.float32)
-        if self.nnz < self.PARALLEL_MIN or len(self.blocks) < 2:
+        if self.nnz < self.PARALLEL_MIN or len(self.blocks) < 2 or self.threads < 2:
             y = np.zeros((self.n, x.shape[1]))
             for p, a, b in self.blocks:
                 p.add_block(xf, a, b, y)
@@ -98,7 +93,7 @@ class PiecesCSR:
                     ys.append(mine.y)
             block[0].add_block(xf, block[1], block[2], mine.y)
 
-        with cf.ThreadPoolExecutor(2) as pool:
+        with cf.ThreadPoolExecutor(self.threads) as pool:
             list(pool.map(add, self.blocks))
         for y in ys[1:]:
             ys[0] += y
@@ -183,8 +178,9 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
     product with A, in the inner product sum(inner * u * v) over sides. The Jacobi iteration
     x <- c + A x that it replaces needs about log(tol) / log(rho_max) products (15 for the
     Cornell box at 1e-4); GMRES picks the best combination of the same vectors, and needs
-    7 to 11 with the final step (and lands 7x closer to the exact answer). Each cycle ends with one Jacobi step, whose area x albedo weighted relative
-    change is the residual reported, so the stopping rule still means what it meant.
+    7 to 11 with the final step (and lands 7x closer to the exact answer). Each cycle ends
+    with one Jacobi step, whose area x albedo weighted relative change is the residual
+    reported, so the stopping rule still means what it meant.
     Returns x, the number of products with A, the residual."""
     x = np.zeros_like(c)
     if not np.any(c):
@@ -253,7 +249,8 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
     y = np.zeros((C, k))
     for i in range(k - 1, -1, -1):  # back substitution, all channels at once
         d = H[:, i, i]
-        y[:, i] = np.where(d != 0, (g[:, i] - np.sum(H[:, i, i + 1:k] * y[:, i + 1:k], 1)) / np.where(d != 0, d, 1.0), 0.0)
+        rest = g[:, i] - np.sum(H[:, i, i + 1:k] * y[:, i + 1:k], 1)
+        y[:, i] = np.where(d != 0, rest / np.where(d != 0, d, 1.0), 0.0)
     e = np.zeros_like(r)
     for i in range(k):
         e += y[:, i] * V[i]

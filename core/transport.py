@@ -154,7 +154,7 @@ def build(scene, patches, caster, settings, rng, tracker):
             r[0] = r[1] = r[2] = None
             if c % 64 == 63:
                 flag.check("form factors")
-        tr.F_csr = PiecesCSR(pieces, S)
+        tr.F_csr = PiecesCSR(pieces, S, settings.threads)
         tr.nnz = tr.F_csr.nnz
         # first-bounce records: (side, hit patch, source, weight); source < L is a light,
         # else L + triangle
