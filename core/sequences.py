@@ -1,5 +1,6 @@
 """Low-discrepancy sample sequences with a random shift per group (Cranley-Patterson)."""
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 
 def _kronecker_alpha(d):
@@ -8,6 +9,44 @@ def _kronecker_alpha(d):
     for _ in range(60):
         g -= (g ** (d + 1) - g - 1) / ((d + 1) * g ** d - 1)
     return np.array([g ** -(k + 1) for k in range(d)]) % 1.0
+
+
+def lattice_points(dims, count, first=None):
+    """The R_d lattice's points 0..count-1, unshifted, in its first `first` dimensions (all
+    by default): (count, first) float64."""
+    x = np.arange(count, dtype=np.float64)[:, None] * _kronecker_alpha(dims)[None, :first]
+    x -= np.floor(x)  # what % 1.0 gives, without its costly fmod per number
+    return x
+
+
+class OffsetLattice:
+    """Samples of group s are the lattice points offset[s] + m, m = 0, 1, ...: the same as a
+    Cranley-Patterson shift by frac(offset[s] alpha), i.e. a shift drawn from PERIOD lattice
+    points instead of from the whole cube. What a sample turns into (a point on a triangle,
+    a direction) is then worked out once per lattice point, in a table every bake shares,
+    and a group's samples are a run of that table's rows. The shift being one of 2^17
+    evenly spread points leaves the estimate biased by the lattice's own error over that
+    many points, far below the sampling noise of a few hundred samples."""
+
+    PERIOD = 1 << 17
+
+    def __init__(self, n_groups, rng):
+        self.offset = rng.integers(0, self.PERIOD, n_groups).astype(np.int32)
+
+    def runs(self, table, groups, m0, m1, axis=0):
+        """The entries of a 2-d table for samples m0..m1-1 of every group, copied a run at a
+        time (each group's rows are consecutive, so through a sliding window view the copy
+        is one block per group: twice as fast as a take of every row). axis 0: table
+        (rows, c) gives (groups, m1 - m0, c); axis 1: table (c, rows) gives (c, groups, m1 - m0)."""
+        first = self.offset[groups] + m0
+        if axis == 0:
+            return sliding_window_view(table, (m1 - m0, table.shape[1]))[:, 0][first]
+        return sliding_window_view(table, m1 - m0, axis=1)[:, first]
+
+    @classmethod
+    def length(cls, m_max):
+        """Rows a table needs for samples 0..m_max-1 (rounded up, so tables are shared)."""
+        return cls.PERIOD + -(-max(int(m_max), 1) // 1024) * 1024
 
 
 class ShiftedLattice:

@@ -17,7 +17,7 @@ from .memory import release_free
 from .rays import run_chunks
 from .sampling import (Emitters, Sources, distinct_keys, emit_records, fold_into_triangle, near_patches,
                        power_heuristic)
-from .sequences import ShiftedLattice
+from .sequences import OffsetLattice, ShiftedLattice, lattice_points
 from .topology import interior_backs
 
 
@@ -66,30 +66,30 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.emitter_tris = emitters.tris
     ray_count = [0]
 
+    # a side's gather rays: dimensions 0-3 of an R_10 lattice from a table (OffsetLattice),
+    # 4-9 (the hit points' light samples) shifted per side
     gather_seq = ShiftedLattice(S, 10, rng)
     gather_seq.table_t(N)  # made once here, not raced for by the workers
+    gather_rows = OffsetLattice(S, rng)
+    gather_tables = _gather_tables(OffsetLattice.length(N))
     sources = Sources(scene, emitters)
     T = len(scene.triangles)
-    light_seq = ShiftedLattice(S, 5, rng)
+    light_rows = OffsetLattice(S, rng)
+    point_tables = _point_tables(OffsetLattice.length(M))
 
     # ---- direct light at points spread over each side ----
     side_n32 = side_n.astype(np.float32)
     o32, e1_32, e2_32 = patches.edges(np.float32)
-    light_seq.table_t(M)  # made once here, not raced for by the workers
 
     def side_points(groups, m):
         # direct() lays its samples out (side, sample 0..M-1): per side, its M points are
         # one small matrix product of [r1, r2, 1] with (edge 1, edge 2, origin)
         t = groups[::M]
-        u = light_seq.planes(t, 0, M, 5)
-        r1, r2 = u[0], u[1]
-        fold_into_triangle(r1, r2)
-        loc = np.ones((len(t), 3, M), np.float32)
-        loc[:, 0], loc[:, 1] = r1, r2
+        tab_p, tab_u = point_tables
         p = t >> 1
         frame = np.stack([e1_32[p], e2_32[p], o32[p]], 1)
-        x = np.matmul(loc.transpose(0, 2, 1), frame).reshape(-1, 3)
-        return x, np.repeat(side_n32[t], M, axis=0), u[2:].reshape(3, -1).T
+        x = np.matmul(light_rows.runs(tab_p, t, 0, M), frame).reshape(-1, 3)
+        return x, np.repeat(side_n32[t], M, axis=0), light_rows.runs(tab_u, t, 0, M, axis=1).reshape(3, -1).T
 
     sides_all = np.flatnonzero(active)
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
@@ -105,9 +105,13 @@ def build(scene, patches, caster, settings, rng, tracker):
     # ---- form factors: cosine-weighted gather rays from every active side ----
     probe = min(N, max(16, N // 16))
 
+    # per destination (patch side, or S for rays that hit nothing), per triangle and a last
+    # entry for misses (triangle -1)
+    uneven_dst = np.append(uneven, False)
+    emitting = np.append(emitters.prob > 0, False)
     ctx = (patches, scene, caster, eps, side_n.astype(np.float32), side_t.astype(np.float32),
-           side_b.astype(np.float32), gather_seq, uneven, sources, emitters, N, M, S, T,
-           scene.normal.astype(np.float32))
+           side_b.astype(np.float32), gather_seq, uneven_dst, sources, emitters, N, M, S, T,
+           scene.normal.astype(np.float32), gather_rows, gather_tables, emitting)
     gather = functools.partial(_gather, ctx)
 
     tasks = [(c, 0, probe) for c in chunks_of(sides_all, probe)]
@@ -185,76 +189,102 @@ def _take(results, k, empty):
     return merged
 
 
+@functools.lru_cache(maxsize=4)
+def _gather_tables(length):
+    """Per lattice point (R_10, dimensions 0-3): where on a patch a gather ray starts,
+    [r1, r2, 1] folded into the triangle, and its cosine-weighted direction in the side's
+    frame, [x, y, cos]: (length, 3) float32 each, shared by every bake (seed-independent)."""
+    u = lattice_points(10, length, 4)
+    r1, r2 = u[:, 0].copy(), u[:, 1].copy()
+    fold_into_triangle(r1, r2)
+    start = np.stack([r1, r2, np.ones(length)], 1).astype(np.float32)
+    # float32 from here: NumPy's float32 sin and cos are vectorised, its float64 ones not
+    a, phi = u[:, 2].astype(np.float32), (2 * np.pi * u[:, 3]).astype(np.float32)
+    r = np.sqrt(a)
+    way = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - a)], 1)
+    start.flags.writeable = way.flags.writeable = False
+    return start, way
+
+
+@functools.lru_cache(maxsize=4)
+def _point_tables(length):
+    """Per lattice point (R_5): a light sample's point on a patch, [r1, r2, 1] folded into
+    the triangle, (length, 3), and its three numbers for the light, (3, length); float32."""
+    u = lattice_points(5, length)
+    r1, r2 = u[:, 0].copy(), u[:, 1].copy()
+    fold_into_triangle(r1, r2)
+    point = np.stack([r1, r2, np.ones(length)], 1).astype(np.float32)
+    light = np.ascontiguousarray(u[:, 2:].T, np.float32)
+    point.flags.writeable = light.flags.writeable = False
+    return point, light
+
+
 def _gather_rays(ctx, sides, m0, m1):
     """Cosine-weighted rays m0..m1-1 of each side: origins and directions (n, 3) and the
-    cosines (n,), laid out (side, ray). Each number is made in a (sides, rays) plane of its
-    own, so NumPy's inner loops run along the rays (on (n, 3) arrays they would run 3 long),
-    and one small matrix product per side turns local coordinates into world ones."""
-    patches, side_n, side_t, side_b, seq, eps = ctx[0], ctx[4], ctx[5], ctx[6], ctx[7], ctx[3]
-    ns, k = len(sides), m1 - m0
-    r1, r2, a, phi = seq.planes(sides, m0, m1, 4)
-    loc = np.empty((ns, 6, k), np.float32)
-    fold_into_triangle(r1, r2)
-    loc[:, 0], loc[:, 1], loc[:, 2] = r1, r2, 1
-    phi *= np.float32(2 * np.pi)
-    r = np.sqrt(a)
-    np.multiply(r, np.cos(phi), out=loc[:, 3])
-    np.multiply(r, np.sin(phi), out=loc[:, 4])
-    np.subtract(1, a, out=loc[:, 5])
-    np.sqrt(loc[:, 5], out=loc[:, 5])
+    local directions (n, 3) (the last column the cosine), laid out (side, ray). Each side's
+    samples are a run of rows of the shared tables; one small matrix product per side
+    turns them into world coordinates."""
+    patches, side_n, side_t, side_b, eps = ctx[0], ctx[4], ctx[5], ctx[6], ctx[3]
+    rows_of, (start, way) = ctx[16], ctx[17]  # OffsetLattice, _gather_tables
+    ns = len(sides)
     o, e1, e2 = patches.edges(np.float32)
     p = sides >> 1
     frame = np.empty((ns, 6, 3), np.float32)
     frame[:, 0], frame[:, 1] = e1[p], e2[p]
     frame[:, 2] = o[p] + np.float32(eps) * side_n[sides]
     frame[:, 3], frame[:, 4], frame[:, 5] = side_t[sides], side_b[sides], side_n[sides]
-    origin = np.matmul(loc[:, :3].transpose(0, 2, 1), frame[:, :3])
-    d = np.matmul(loc[:, 3:].transpose(0, 2, 1), frame[:, 3:])
-    return origin.reshape(-1, 3), d.reshape(-1, 3), loc[:, 5].reshape(-1)
+    local = rows_of.runs(way, sides, m0, m1)
+    origin = np.matmul(rows_of.runs(start, sides, m0, m1), frame[:, :3])
+    d = np.matmul(local, frame[:, 3:])
+    return origin.reshape(-1, 3), d.reshape(-1, 3), local.reshape(-1, 3)
 
 
 def _gather(ctx, task):
     """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
     emitter hits (MIS records) and first-bounce records for one chunk."""
     (patches, scene, caster, eps, side_n, side_t, side_b, gather_seq, uneven, sources,
-     emitters, N, M, S, T, normal32) = ctx
+     emitters, N, M, S, T, normal32) = ctx[:16]
+    emitting = ctx[18]
     sides, m0, m1 = task
     k = m1 - m0
-    origin, d, cos_o = _gather_rays(ctx, sides, m0, m1)
+    origin, d, local_d = _gather_rays(ctx, sides, m0, m1)
     tri, hu, hv, dist, facing = caster.intersect(origin, d, facing=True)
-    hit = np.flatnonzero(tri >= 0)
-    # rays are laid out (side, ray), so a ray's local side number is its index // k
-    local = hit // k
-    sky = k - np.bincount(local, minlength=len(sides))
-    th = tri[hit]
-    facing = facing[hit]
-    dst = 2 * patches.locate(th, hu[hit], hv[hit]) + (facing > 0)
-    if len(sides) * np.int64(S) < 2**31:  # int32 keys sort faster
-        key = local.astype(np.int32)
-        key *= np.int32(S)
-    else:
-        key = local * np.int64(S)
-    key += dst
+    ns = len(sides)
+    # every ray, hit or not, gets a destination: the patch side it hit, or S for the sky
+    # (one pass each over all rays instead of gathers down to the hits; locate gives a
+    # miss, triangle -1, some patch, replaced here)
+    dst = patches.locate(tri, hu, hv)
+    dst *= 2
+    dst += facing > 0
+    dst[tri < 0] = S
+    # entries: the distinct (side, destination) pairs; rays are laid out (side, ray)
+    W = S + 1
+    wide = ns * np.int64(W) >= 2**31  # else int32 keys, which sort faster
+    key = dst.reshape(ns, k) + (np.arange(ns, dtype=np.int64 if wide else np.int32) * W)[:, None]
+    uk, cnt = distinct_keys(key.reshape(-1))
+    uk = uk.astype(np.int64)
+    lk = uk // W
+    col = uk - lk * W
+    to_sky = col == S
+    sky = np.bincount(lk[to_sky], weights=cnt[to_sky], minlength=ns).astype(np.int64)
+    on_patch = ~to_sky
+    rows = sides[lk[on_patch]].astype(np.int32)
+    cols = col[on_patch].astype(np.int32)
+    cnt = cnt[on_patch].astype(np.float32)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
-    sel = np.flatnonzero(uneven[dst])
-    # entries: the distinct (side, patch side) pairs
-    uk, cnt = distinct_keys(key)
-    uk = uk.astype(np.int64)
-    cnt = cnt.astype(np.float32)
-    rows = sides[uk // S].astype(np.int32)
-    cols = (uk % S).astype(np.int32)
-    hit_idx = hit[sel]
-    u_sel = gather_seq(sides[hit_idx // k], m0 + hit_idx % k, slice(4, 10))
-    y_hit = np.take(origin, hit_idx, 0)
-    y_hit += np.take(d, hit_idx, 0) * np.take(dist, hit_idx)[:, None]
-    ny = np.take(normal32, th[sel], 0)
+    sel = np.flatnonzero(uneven[dst])  # uneven has S + 1 entries, the last (sky) False
+    local = sel // k
+    u_sel = gather_seq(sides[local], m0 + sel % k, slice(4, 10))
+    y_hit = np.take(origin, sel, 0)
+    y_hit += np.take(d, sel, 0) * np.take(dist, sel)[:, None]
+    ny = np.take(normal32, tri[sel], 0)
     ny *= -np.sign(facing[sel])[:, None]
     nee_src, val, extra = sources.sample_one(caster, y_hit, ny, u_sel[:, 0:4])
     # first-bounce records keyed (local side, hit patch, source), summed per key
     n_src = np.int64(len(scene.lights) + T)
-    rec = local[sel] * np.int64(patches.count) + (dst[sel] >> 1)
+    rec = local * np.int64(patches.count) + (dst[sel] >> 1)
     live = val > 0
     recs, srcs, vals = rec[live], nee_src[live], val[live]
     if len(emitters) and len(sel):
@@ -272,14 +302,13 @@ def _gather(ctx, task):
     # emitter hits, weighted by the balance heuristic against the light samples
     e_rows = e_tri = e_w = None
     if len(emitters):
-        on = emitters.prob[th] > 0
-        if on.any():
-            t2 = th[on]
-            ray = hit[on]
+        ray = np.flatnonzero(emitting[tri])  # emitting[-1], a miss, is False
+        if len(ray):
+            t2 = tri[ray]
             dd = dist[ray].astype(np.float64)
             cos_e = np.abs(np.einsum("ij,ij->i", d[ray], normal32[t2])).astype(np.float64)
             pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
-            pb = cos_o[ray].astype(np.float64) / np.pi
+            pb = local_d[ray, 2].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
-            e_rows, e_tri, e_w = emit_records(sides[local[on]], t2, w, S)
+            e_rows, e_tri, e_w = emit_records(sides[ray // k], t2, w, S)
     return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch

@@ -15,7 +15,9 @@ from core.patches import Patches
 from core.progress import Tracker
 from core.rays import run_chunks
 from core.sampling import cosine_directions, distinct_keys
+from core.sequences import OffsetLattice, _kronecker_alpha, lattice_points
 from core.solve import CSR, _krylov
+from core.transport import _gather_tables
 from shapes import box
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -107,6 +109,36 @@ def test_cosine_directions_are_cosine_distributed():
     assert abs(cz.mean() - 2 / 3) < 3e-3 and abs((cz ** 2).mean() - 0.5) < 3e-3
     # no preferred azimuth: the tangential part averages out
     assert np.abs((d - cz[:, None] * n).mean(0)).max() < 5e-3
+
+
+def test_offset_lattice_runs_are_shifted_lattices():
+    """A group's run of table rows is its samples m0..m1-1 of the R_d lattice shifted by
+    frac(offset alpha), whichever layout the table has."""
+    lat = OffsetLattice(40, np.random.default_rng(4))
+    assert lat.offset.min() >= 0 and lat.offset.max() < OffsetLattice.PERIOD
+    table = lattice_points(10, OffsetLattice.length(64))
+    groups = np.array([0, 7, 39, 7])
+    got = lat.runs(table, groups, 5, 37)
+    alpha = _kronecker_alpha(10)
+    shift = (lat.offset[groups, None] * alpha) % 1.0
+    want = (shift[:, None, :] + (np.arange(5, 37)[:, None] * alpha) % 1.0) % 1.0
+    wrap = np.abs(got - want)
+    np.testing.assert_allclose(np.minimum(wrap, 1 - wrap), 0, atol=1e-8)
+    np.testing.assert_array_equal(lat.runs(np.ascontiguousarray(table.T), groups, 5, 37, axis=1),
+                                  got.transpose(2, 0, 1))
+
+
+def test_gather_tables_start_on_the_triangle_and_point_cosine_weighted():
+    start, way = _gather_tables(OffsetLattice.length(768))
+    r1, r2 = start[:, 0], start[:, 1]
+    assert r1.min() >= 0 and r2.min() >= 0 and (r1 + r2).max() <= 1 + 1e-6
+    np.testing.assert_array_equal(start[:, 2], 1)
+    # uniform over the triangle: mean barycentric 1/3 each
+    assert abs(r1.mean() - 1 / 3) < 1e-3 and abs(r2.mean() - 1 / 3) < 1e-3
+    np.testing.assert_allclose(np.linalg.norm(way, axis=1), 1, atol=1e-5)
+    cz = way[:, 2]
+    assert cz.min() >= 0 and abs(cz.mean() - 2 / 3) < 1e-3 and abs((cz ** 2).mean() - 0.5) < 1e-3
+    assert np.abs(way[:, :2].mean(0)).max() < 1e-3
 
 
 def test_run_chunks_returns_in_order_and_passes_errors_on():
