@@ -16,7 +16,7 @@ from .corners import build_corners
 from .direct import chunks_of, direct
 from .memory import release_free
 from .rays import run_chunks
-from .sampling import (Emitters, Sources, distinct_keys, emit_records, fold_into_triangle, near_patches,
+from .sampling import (Emitters, Sources, distinct_per_row, emit_records, fold_into_triangle, near_patches,
                        power_heuristic)
 from .sequences import OffsetLattice, ShiftedLattice, lattice_points
 from .topology import interior_backs
@@ -261,13 +261,7 @@ def _gather(ctx, task):
     dst += facing > 0
     dst[tri < 0] = S
     # entries: the distinct (side, destination) pairs; rays are laid out (side, ray)
-    W = S + 1
-    wide = ns * np.int64(W) >= 2**31  # else int32 keys, which sort faster
-    key = dst.reshape(ns, k) + (np.arange(ns, dtype=np.int64 if wide else np.int32) * W)[:, None]
-    uk, cnt = distinct_keys(key.reshape(-1))
-    uk = uk.astype(np.int64)
-    lk = uk // W
-    col = uk - lk * W
+    lk, col, cnt = distinct_per_row(dst.reshape(ns, k))
     to_sky = col == S
     sky = np.bincount(lk[to_sky], weights=cnt[to_sky], minlength=ns).astype(np.int64)
     on_patch = ~to_sky

@@ -107,7 +107,10 @@ def test_requests_beyond_the_limits_are_refused_with_the_estimate():
 
 def test_lightmap_agrees_with_the_patch_solution_on_average(cornell):
     """Mean light per wall from the texels equals the bake's own triangle means (the same
-    solution, sampled differently) within the noise of a draft bake."""
+    solution, sampled differently) within the noise of a draft bake: over 40 seeds the
+    worst of the five walls was off by 2.0 % in the median and 3.9 % at most, so 3 % failed
+    one seed in twenty (before this session's sampling changes too); 4 % fails on a bias
+    beyond that noise."""
     scene, r = cornell
     u = core.unwrap([(scene.vertices, scene.triangles)], resolution=256, padding=2)
     lm = bake_lightmap(r, np.arange(len(scene.triangles)), u.uv[0], u.chart[0], 256, 256)
@@ -119,7 +122,7 @@ def test_lightmap_agrees_with_the_patch_solution_on_average(cornell):
         sel = ok & np.isin(tex.tri, pair)
         area = scene.area[list(pair)]
         expect = (r.triangle_irradiance[list(pair)] * area[:, None]).sum(0) / area.sum()
-        np.testing.assert_allclose(vals[sel].mean(0), expect, rtol=0.03)
+        np.testing.assert_allclose(vals[sel].mean(0), expect, rtol=0.04)
     assert lm.stats["valid_texels"] > 0.9 * len(tex)
     # radiance is emission + albedo x incident light
     rad = lm.radiance.reshape(-1, 3)[tex.pixel][ok]

@@ -14,7 +14,7 @@ from core.memory import PeakMemory, release_free
 from core.patches import Patches
 from core.progress import Tracker
 from core.rays import run_chunks
-from core.sampling import cosine_directions, distinct_keys
+from core.sampling import cosine_directions, distinct_keys, distinct_per_row
 from core.sequences import OffsetLattice, _kronecker_alpha, lattice_points
 from core.solve import CSR, _krylov
 from core.transport import _gather_tables
@@ -94,6 +94,17 @@ def test_distinct_keys_match_numpy_unique():
     np.testing.assert_array_equal(inv, ref_inv)
     some = np.arange(0, 10000, 7)
     np.testing.assert_array_equal(distinct_keys(key, some)[2], ref_inv[some])
+
+
+def test_distinct_per_row_matches_numpy_unique_row_by_row():
+    a = np.random.default_rng(5).integers(0, 40, (30, 64)).astype(np.int32)
+    a[3] = 7  # a row of one value
+    row, value, count = distinct_per_row(a)
+    for r in range(len(a)):
+        ref_v, ref_c = np.unique(a[r], return_counts=True)
+        np.testing.assert_array_equal(value[row == r], ref_v)
+        np.testing.assert_array_equal(count[row == r], ref_c)
+    assert np.all(np.diff(row) >= 0)
 
 
 def test_cosine_directions_are_cosine_distributed():
