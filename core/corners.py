@@ -4,6 +4,7 @@ interpolated from the patches around the vertex on the same smooth surface, or g
 the corner itself on creases and open borders, where surfaces meet."""
 import numpy as np
 
+from .arrays import repeat_rows, tile_range
 from .direct import chunks_of, direct
 from .rays import run_chunks
 from .sampling import cosine_directions, distinct_keys, near_points
@@ -68,12 +69,12 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 
     def edge_gather(groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
-        g = np.repeat(groups, K)
-        m = np.tile(np.arange(K), len(groups))
+        g = repeat_rows(groups, K)
+        m = tile_range(K, len(groups))
         u = eseq(g, m)
-        n = np.repeat(cnormal32[groups], K, axis=0)
+        n = repeat_rows(cnormal32[groups], K)
         d, _ = cosine_directions(n, u[:, 0], u[:, 1])
-        o = np.repeat(cpoint32[groups] + np.float32(eps) * cnormal32[groups], K, axis=0)
+        o = repeat_rows(cpoint32[groups] + np.float32(eps) * cnormal32[groups], K)
         tri, hu, hv, dist, facing = caster.intersect(o, d, facing=True)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]

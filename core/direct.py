@@ -2,6 +2,7 @@
 sampled with shadow rays, per unit of each source's power or emission."""
 import numpy as np
 
+from .arrays import repeat_rows, tile_range
 from .rays import run_chunks
 from .sampling import cosine_directions, emit_records, power_heuristic
 
@@ -36,8 +37,8 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
     def work(groups):
         # samples are laid out (group, sample 0..M-1): per-group sums are row sums
         G = len(groups)
-        g = np.repeat(groups, M)
-        m = np.tile(np.arange(M), G)
+        g = repeat_rows(groups, M)
+        m = tile_range(M, G)
         x, n, u = points(g, m)
         origin = x + n * n.dtype.type(eps)
         per_light = []
@@ -107,7 +108,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
             elif k is not None and G * len(emitters) <= 4 * len(g):
                 # few emitters: sum per (group, emitter) by counting, not by sorting; the
                 # records come out in emit_records' order, (group, triangle) ascending
-                acc = np.bincount(np.repeat(np.arange(G) * len(emitters), M) + k, weights=w,
+                acc = np.bincount(repeat_rows(np.arange(G) * len(emitters), M) + k, weights=w,
                                   minlength=G * len(emitters))
                 nz = np.flatnonzero(acc > 0)
                 rec = (groups[nz // len(emitters)].astype(np.int32), emitters.tris[nz % len(emitters)].astype(np.int32),
@@ -151,7 +152,7 @@ def _emitter_weights(caster, origin, n, k, yT, neT, apdf, M, rays_used, groups, 
     cos_x = nT[0] * d[0] + nT[1] * d[1] + nT[2] * d[2]  # both times dist
     cos_e = np.abs(neT[0] * d[0] + neT[1] * d[1] + neT[2] * d[2])
     dist = np.sqrt(dist2)
-    nb = np.repeat(rays_used[groups].astype(f), M) if rays_used is not None else f(M if own_rays else 0)
+    nb = repeat_rows(rays_used[groups].astype(f), M) if rays_used is not None else f(M if own_rays else 0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         inv = 1 / dist
         cos_x *= inv

@@ -7,6 +7,7 @@ import threading
 import numpy as np
 from embreex import rtcore_scene, mesh_construction
 
+from .arrays import row_dot
 from .progress import Cancelled
 
 
@@ -41,15 +42,8 @@ class RayCaster:
             tri[hit] = self._tri_of_prim[prim[hit]]
         if not facing:
             return tri, out["u"], out["v"], out["tfar"]
-        # embree's Ng points the way of the right-hand-rule normal (checked in the tests); the
-        # row dot products as one product and two sums of its columns: 1.6x faster than
-        # einsum (a matrix-vector product would be faster still, but OpenBLAS runs it on
-        # threads of its own beside the workers)
-        p = out["Ng"]
-        p *= dirs
-        facing = p[:, 0] + p[:, 1]
-        facing += p[:, 2]
-        return tri, out["u"], out["v"], out["tfar"], facing
+        # embree's Ng points the way of the right-hand-rule normal (checked in the tests)
+        return tri, out["u"], out["v"], out["tfar"], row_dot(dirs, out["Ng"])
 
     def visible(self, origins, dirs, dists):
         """True where nothing blocks the ray within dists."""

@@ -3,6 +3,8 @@ estimation, the multiple-importance weights that balance them against cosine-sam
 and which patches and points have a source so close that its light varies across them."""
 import numpy as np
 
+from .arrays import row_dot
+
 # a light or emitter closer than this many patch radii makes the patch's direct light uneven
 NEAR_RADII = 4.0
 # emitter triangles tested for nearness, brightest first
@@ -168,7 +170,7 @@ class Sources:
         ok = ok[self.emitters.prob[tri[ok]] > 0]
         tri_h = tri[ok]
         dd = dist[ok].astype(np.float64)
-        cos_e = np.abs(np.einsum("ij,ij->i", d[ok], self.scene.normal[tri_h]))
+        cos_e = np.abs(row_dot(d[ok], self.scene.normal[tri_h]))
         pl = self.prob[self.L] * self.emitters.area_pdf[tri_h] * dd * dd / np.maximum(cos_e, 1e-12)
         pb = cz[ok] / np.pi
         return ok, pb / (pb + pl), tri_h

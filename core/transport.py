@@ -12,6 +12,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from .arrays import repeat_rows, row_dot
 from .corners import build_corners
 from .direct import chunks_of, direct
 from .memory import release_free
@@ -90,7 +91,7 @@ def build(scene, patches, caster, settings, rng, tracker):
         p = t >> 1
         frame = np.stack([e1_32[p], e2_32[p], o32[p]], 1)
         x = np.matmul(light_rows.runs(tab_p, t, 0, M), frame).reshape(-1, 3)
-        return x, np.repeat(side_n32[t], M, axis=0), light_rows.runs(tab_u, t, 0, M, axis=1).reshape(3, -1).T
+        return x, repeat_rows(side_n32[t], M), light_rows.runs(tab_u, t, 0, M, axis=1).reshape(3, -1).T
 
     sides_all = np.flatnonzero(active)
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
@@ -303,7 +304,7 @@ def _gather(ctx, task):
         if len(ray):
             t2 = tri[ray]
             dd = dist[ray].astype(np.float64)
-            cos_e = np.abs(np.einsum("ij,ij->i", d[ray], normal32[t2])).astype(np.float64)
+            cos_e = np.abs(row_dot(d[ray], normal32[t2])).astype(np.float64)
             pl = emitters.area_pdf[t2] * dd * dd / np.maximum(cos_e, 1e-12)
             pb = local_d[ray, 2].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N

@@ -109,7 +109,7 @@ def test_lightmap_agrees_with_the_patch_solution_on_average(cornell):
     """Mean light per wall from the texels equals the bake's own triangle means (the same
     solution, sampled differently) within the noise of a draft bake: over 40 seeds the
     worst of the five walls was off by 2.0 % in the median and 3.9 % at most, so 3 % failed
-    one seed in twenty (before this session's sampling changes too); 4 % fails on a bias
+    one seed in twenty (with the earlier per-side shifts as well); 4 % fails on a bias
     beyond that noise."""
     scene, r = cornell
     u = core.unwrap([(scene.vertices, scene.triangles)], resolution=256, padding=2)
