@@ -50,30 +50,41 @@ class Emitters:
         if not hasattr(self, "_plane32"):
             p = scene.vertices[scene.triangles[self.tris]]
             t = self.tris
-            # rows: origin, edge 1, edge 2, normal (3 each), area pdf
-            table = np.ascontiguousarray(np.concatenate(
-                [p[:, 0], p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], scene.normal[t], self.area_pdf[t, None]],
-                1).T.astype(np.float32))
             lo = np.concatenate([[0.0], self.cdf[:-1]])
-            # each triangle's share of [0, 1): where it starts, and 1 / its width; set in one
-            # assignment, since worker threads may get here together
-            self._plane32 = (table, self.cdf.astype(np.float32), lo.astype(np.float32),
-                             (1 / np.maximum(self.cdf - lo, 1e-300)).astype(np.float32))
-        table32, cdf32, lo32, inv32 = self._plane32
+            # per triangle, two rows of 8 (32 bytes: one of np.take's fast sizes): origin, edge
+            # 1, where its share of [0, 1) starts and 1 / its width; edge 2, normal, area pdf
+            first = np.concatenate([p[:, 0], p[:, 1] - p[:, 0], lo[:, None],
+                                    1 / np.maximum(self.cdf - lo, 1e-300)[:, None]], 1)
+            second = np.concatenate([p[:, 2] - p[:, 0], scene.normal[t], self.area_pdf[t, None],
+                                     np.zeros((len(t), 1))], 1)
+            # one assignment, since worker threads may get here together
+            self._plane32 = (first.astype(np.float32), second.astype(np.float32), self.cdf.astype(np.float32))
+        first, second, cdf32 = self._plane32
         u = np.asarray(u, np.float32)
         u0, b = u[:, 0], u[:, 1]
         k = np.minimum(np.searchsorted(cdf32, u0, side="right"), len(self.tris) - 1)
-        a = (u0 - np.take(lo32, k)) * np.take(inv32, k)
+        A = np.take(first, k, axis=0)
+        B = np.take(second, k, axis=0)
+        a = u0 - A[:, 6]
+        a *= A[:, 7]
         np.clip(a, 0, 1, out=a)
-        first = a < b
+        # Heitz: (a/2, b - a/2) where a < b, else (a - b/2, b/2), as a/2 and b/2 plus the
+        # positive part of the half difference (no masks)
         half = np.float32(0.5)
-        r1 = np.where(first, half * a, a - half * b)
-        r2 = np.where(first, b - half * a, half * b)
-        e = [np.take(row, k) for row in table32]  # a row at a time: np.take is fast in 1-d
+        d = a - b
+        d *= half
+        r1 = a * half
+        r1 += np.maximum(d, 0)
+        r2 = b * half
+        d *= -1
+        r2 += np.maximum(d, 0)
         y = np.empty((3, len(k)), np.float32)
         for c in range(3):
-            y[c] = e[c] + r1 * e[3 + c] + r2 * e[6 + c]
-        return k, y, np.stack(e[9:12]), e[12]
+            np.multiply(r1, A[:, 3 + c], out=y[c])
+            y[c] += A[:, c]
+            y[c] += r2 * B[:, c]
+        return k, y, B[:, 3:6].T, B[:, 6]
+
 
 class Sources:
     """Every light object plus the emissive triangles as one source, for one-sample

@@ -107,6 +107,35 @@ def test_distinct_per_row_matches_numpy_unique_row_by_row():
     assert np.all(np.diff(row) >= 0)
 
 
+def test_emitter_plane_samples_are_uniform_over_the_emitters():
+    """Emitters.sample_plane: a triangle picked by its share of the power, a point uniform
+    over it (mean barycentric 1/3, inside), that triangle's normal and area pdf."""
+    from core.sampling import Emitters
+    v, t = box((0, 0, 0), (1, 2, 3), n=1)
+    emission = np.zeros((len(t), 3))
+    emission[0], emission[5], emission[7] = 1.0, 3.0, (0.5, 2.0, 0.0)
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), emission)
+    em = Emitters(scene)
+    u = np.random.default_rng(6).random((200000, 2))
+    k, y, nT, apdf = em.sample_plane(scene, u)
+    tri = em.tris[k]
+    share = np.bincount(k, minlength=len(em)) / len(k)
+    np.testing.assert_allclose(share, em.prob[em.tris], atol=4e-3)
+    np.testing.assert_allclose(nT.T, scene.normal[tri], atol=1e-6)
+    np.testing.assert_allclose(apdf, em.area_pdf[tri], rtol=1e-6)
+    p = scene.vertices[scene.triangles[tri]]
+    e1, e2, d = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], y.T - p[:, 0]
+    # barycentric (s, r) of each point: inside, and 1/3 on average per triangle
+    g11, g12, g22 = (e1 * e1).sum(1), (e1 * e2).sum(1), (e2 * e2).sum(1)
+    d1, d2 = (d * e1).sum(1), (d * e2).sum(1)
+    det = g11 * g22 - g12 * g12
+    sb, rb = (g22 * d1 - g12 * d2) / det, (g11 * d2 - g12 * d1) / det
+    assert sb.min() > -1e-5 and rb.min() > -1e-5 and (sb + rb).max() < 1 + 1e-5
+    assert np.abs((d * scene.normal[tri]).sum(1)).max() < 1e-5  # in the plane
+    for j in range(len(em)):
+        assert abs(sb[k == j].mean() - 1 / 3) < 0.01 and abs(rb[k == j].mean() - 1 / 3) < 0.01
+
+
 def test_cosine_directions_are_cosine_distributed():
     rng = np.random.default_rng(3)
     n = rng.normal(size=(200000, 3))
