@@ -20,6 +20,7 @@ from .rays import run_chunks
 from .sampling import (Emitters, Sources, distinct_per_row, emit_records, fold_into_triangle, near_patches,
                        power_heuristic)
 from .sequences import OffsetLattice, lattice_points
+from .solve import CSR, PiecesCSR
 from .topology import interior_backs
 
 
@@ -144,20 +145,14 @@ def build(scene, patches, caster, settings, rng, tracker):
         """The chunks' records into the solve's arrays. Only the solve needs them, so this
         runs on its thread while the corners are traced; flag (Tracker or StopFlag) is
         polled between fields."""
-        from .solve import CSR, PiecesCSR
         eparts = [tuple(r[4:7]) for r in results if r[4] is not None]
         for r in results:
             r[4] = r[5] = r[6] = None
-        # F stays in the chunks' pieces (each sorted by row): no copy of all of it is made
-        per_ray = (1 / np.maximum(rays_used, 1)).astype(np.float32)
-        pieces = []
-        for c, r in enumerate(results):
-            w = r[2].astype(np.float32, copy=False)
-            w *= per_ray[r[0]]
-            pieces.append(CSR([r[0], r[1], w], S))
-            r[0] = r[1] = r[2] = None
-            if c % 64 == 63:
-                flag.check("form factors")
+        # F stays in the chunks' pieces (each sorted by row, made by the workers): no copy of
+        # all of it is made
+        pieces = [r[0] for r in results]
+        for r in results:
+            r[0] = None
         tr.F_csr = PiecesCSR(pieces, S, settings.threads)
         tr.nnz = tr.F_csr.nnz
         # first-bounce records: (side, hit patch, source, weight); source < L is a light,
@@ -268,9 +263,9 @@ def _gather(ctx, task):
     to_sky = col == S
     sky = np.bincount(lk[to_sky], weights=cnt[to_sky], minlength=ns).astype(np.int64)
     on_patch = ~to_sky
-    rows = sides[lk[on_patch]].astype(np.int32)
-    cols = col[on_patch].astype(np.int32)
-    cnt = cnt[on_patch].astype(np.float32)
+    # a side with any hit had all N rays (its probe rays and the rest): F = hits / N
+    piece = CSR([sides[lk[on_patch]].astype(np.int32), col[on_patch].astype(np.int32),
+                 cnt[on_patch].astype(np.float32) * np.float32(1 / N)], S)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
@@ -312,4 +307,4 @@ def _gather(ctx, task):
             pb = local_d[ray, 2].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(sides[ray // k], t2, w, S)
-    return rows, cols, cnt, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch
+    return piece, None, None, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch
