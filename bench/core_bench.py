@@ -81,15 +81,17 @@ def traced_rate(scene, o, d, threads=2, batch=1 << 17):
 
 
 def rate_rows(scene, reps=5):
-    """reps rounds of (raw rate, bake, raw rate on the bake's own rays), interleaved so that
-    the machine's drift hits all alike; the ratios are taken within each round. A raw
-    measurement takes 0.15 s, a sixth of the bake: one burst of the machine's neighbours
-    can halve it, so each round takes the median of three."""
+    """reps rounds of (raw rate, bake, raw rate, raw rate on the bake's own rays),
+    interleaved so that the machine's drift hits all alike; the ratios are taken within
+    each round. A raw measurement takes 0.15 s, a sixth of the bake: one burst of the
+    machine's neighbours can halve it, so each round takes the median of three before the
+    bake and three after it (the bake's speed drifts with the machine's between them)."""
     o, d = own_rays(scene)
     rounds = []
     for _ in range(reps):
-        raw = float(np.median([raw_rate(scene, threads=2) for _ in range(3)]))
+        before = [raw_rate(scene, threads=2) for _ in range(3)]
         s = core.bake(scene, "medium").stats
+        raw = float(np.median(before + [raw_rate(scene, threads=2) for _ in range(3)]))
         own = float(np.median([traced_rate(scene, o, d) for _ in range(3)]))
         rounds.append(dict(raw=raw, own=own, rays=s["rays"], seconds=s["seconds"],
                            transport_seconds=s["transport_seconds"], solve_seconds=s["solve_seconds"],
@@ -110,7 +112,7 @@ def main():
                             processor=platform.processor() or platform.machine()))
     core.bake(scene, "draft")  # imports and first-use costs out of the rounds
     raw1 = raw_rate(scene, threads=1)
-    med, rounds = rate_rows(scene, reps=3 if args.quick else 5)
+    med, rounds = rate_rows(scene, reps=3 if args.quick else 7)
     out["raw_rays_per_second"] = {"1 thread": raw1, "2 threads": med["raw"], "2 threads, the bake's own rays": med["own"]}
     out["cornell_medium"] = dict(patches=int(med["patches"]), rays=int(med["rays"]), seconds=med["seconds"],
                                  transport_seconds=med["transport_seconds"], solve_seconds=med["solve_seconds"],

@@ -124,7 +124,7 @@ def raw_rates():
     v, t, a, e, _, _ = cornell_box()
     scene = core.Scene(v, t, a, e)
     core.bake(scene, "draft")
-    med, _ = rate_rows(scene, reps=3)
+    med, _ = rate_rows(scene, reps=5)
     return dict(raw_two_threads=med["raw"], raw_own_rays=med["own"], transport_share=med["transport_share"],
                 whole_share=med["whole_share"], whole_share_own=med["whole_share_own"],
                 transport=med["raw"] * med["transport_share"], whole=med["raw"] * med["whole_share"])
