@@ -173,11 +173,12 @@ def bake(scene, quality="medium", seed=0, progress=None, cancel=None, **settings
         # the merge and the solve need nothing of the corners: they run on their own thread
         # while the corners' rays are traced (on this 2-core machine ~60 ms of a 0.8 s
         # Cornell bake that one thread or one core would otherwise spend alone), and keep a
-        # core to themselves: the solve is the longer of the two, and the corners' workers
-        # taking both cores made it wait (a medium Cornell bake 4 % slower)
+        # core to themselves until they are done: the solve is the longer of the two at
+        # medium, and the corners' workers taking both cores made it wait (a medium Cornell
+        # bake 4 % slower); a small scene's solve ends first and gives its core back
         beside = Beside(merge_and_solve)
         try:
-            tr.ray_count += corners(threads=max(1, cfg.threads - 1))
+            tr.ray_count += corners(grow=beside.done)
             t_rays = time.perf_counter() - t0
             solved = beside.result(tracker, "solve")
         finally:

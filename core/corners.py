@@ -17,8 +17,9 @@ NEAR_CORNER_FACTOR = 16
 OPEN_BORDER_GATHER = True
 
 
-def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources):
-    """Fill tr's corner arrays; returns the number of rays cast."""
+def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow=None):
+    """Fill tr's corner arrays; returns the number of rays cast. grow: run_chunks' (one
+    thread fewer until it is set)."""
     eps = caster.eps
     N = int(settings.rays_per_patch)
     S = 2 * patches.count
@@ -36,7 +37,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     light_c, (cr, ct, cw), nrays, _ = direct(scene, caster, emitters, np.arange(len(tr.cpoint)),
                                           len(tr.cpoint), Mc, corner_points, None, True, settings,
-                                          tracker, "corners", plane=True)
+                                          tracker, "corners", plane=True, grow=grow)
     rays += nrays
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver
@@ -51,7 +52,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 
         light_n, (nr, nt, nw), nrays, _ = direct(scene, caster, emitters, near, len(tr.cpoint), Mn,
                                                  close_points, None, True, settings, tracker, "corners",
-                                                 plane=True)
+                                                 plane=True, grow=grow)
         rays += nrays
         light_c[:, near] = light_n[:, near]
         keep = ~np.isin(cr, near)
@@ -131,7 +132,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                 second, n_far / K)
 
     res = run_chunks(chunks_of(edge, K), edge_gather, settings.threads, tracker, "corners",
-                     span=(0.5, 1.0)) if len(edge) else []
+                     span=(0.5, 1.0), grow=grow) if len(edge) else []
     rays += len(edge) * K + sum(r[8] for r in res)
     tr.cg_rows = np.concatenate([r[0] for r in res]) if res else np.zeros(0, np.int64)
     tr.cg_cols = np.concatenate([r[1] for r in res]) if res else np.zeros(0, np.int64)

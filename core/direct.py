@@ -18,13 +18,14 @@ def chunks_of(groups, rays_each):
 
 
 def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, own_rays,
-           settings, tracker, stage, plane=False):
+           settings, tracker, stage, plane=False, grow=None):
     """H per unit power of each light object, and emitter records, averaged over M samples
     per group. Emitter samples are weighted against the gather rays (rays_used per group)
     or, with own_rays, against M cosine rays shot here from the same points (for corners,
     which have no gather: an emitter a hair away, like the Cornell lamp under its ceiling,
     is found by those rays, not by area samples). With plane, emitters are sampled from
-    the first two of the numbers points() gives (Emitters.sample_plane) instead of three."""
+    the first two of the numbers points() gives (Emitters.sample_plane) instead of three.
+    grow: run_chunks' (one thread fewer until it is set)."""
     lights = scene.lights
     L = len(lights)
     eps = caster.eps
@@ -120,7 +121,7 @@ def direct(scene, caster, emitters, groups_all, n_groups, M, points, rays_used, 
         return per_light, rec, rays, uneven
 
     chunks = chunks_of(groups_all, M * n_src)
-    res = run_chunks(chunks, work, settings.threads, tracker, stage, weight_of=len)
+    res = run_chunks(chunks, work, settings.threads, tracker, stage, weight_of=len, grow=grow)
     rays = 0
     recs = []
     uneven = np.zeros(n_groups, bool)

@@ -61,6 +61,7 @@ class Beside:
 
     def __init__(self, job):
         self._stop = threading.Event()
+        self.done = threading.Event()  # set when the job has ended, however it ended
         self.flag = StopFlag(self._stop)
         self._out = self._err = None
         self._thread = threading.Thread(target=self._run, args=(job,), daemon=True)
@@ -71,6 +72,8 @@ class Beside:
             self._out = job(self.flag)
         except BaseException as e:  # re-raised on the caller's thread by result()
             self._err = e
+        finally:
+            self.done.set()
 
     def result(self, tracker, stage):
         # the stage is reported even when the job is done already (the caller's progress

@@ -53,8 +53,10 @@ class RayCaster:
         return occ == -1
 
 
-def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0)):
+def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None):
     """Run work(task) for each task on `threads` worker threads; results in task order.
+    With grow (a threading.Event), one thread fewer until grow is set (another thread
+    has a core busy until then).
 
     The caller's thread keeps reporting progress and polling cancel; workers stop taking
     new chunks as soon as a cancel is seen, so a cancel lands within one chunk's time.
@@ -70,12 +72,14 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 
     stop = threading.Event()
     done = queue.SimpleQueue()
     next_task = itertools.count()
+    taken = [0]
     lock = threading.Lock()
 
     def worker():
         while not stop.is_set():
             with lock:
                 k = next(next_task)
+                taken[0] = k + 1
             if k >= n:
                 return
             try:
@@ -86,14 +90,19 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 
                 return
             done.put((k, None))
 
-    pool = [threading.Thread(target=worker, daemon=True) for _ in range(max(1, min(threads, n)))]
+    most = max(1, min(threads, n))
+    first = most if grow is None or grow.is_set() else max(1, most - 1)
+    pool = [threading.Thread(target=worker, daemon=True) for _ in range(first)]
     for t in pool:
         t.start()
     finished, done_w = 0, 0.0
     try:
         while finished < n:
+            if len(pool) < most and grow.is_set() and taken[0] < n:
+                pool.append(threading.Thread(target=worker, daemon=True))
+                pool[-1].start()
             try:
-                k, err = done.get(timeout=0.2)
+                k, err = done.get(timeout=0.2 if len(pool) == most else 0.01)
             except queue.Empty:
                 k, err = None, None
             if err is not None:

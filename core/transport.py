@@ -8,7 +8,6 @@ Notation: a patch side s = 2 p + b (b = 0 front, 1 back) has normal (1 - 2 b) n_
 Incident light is kept as H = E / pi (what a Cycles DIFFUSE bake with no colour gives).
 """
 import functools
-from dataclasses import replace
 
 import numpy as np
 
@@ -52,7 +51,7 @@ def _sides_geometry(patches):
 def build(scene, patches, caster, settings, rng, tracker):
     """The sides' transport: direct light, form factors and first-bounce records. Returns
     it with two functions the caller runs on two threads at once: merge(flag), which turns
-    the gather's chunks into the solve's arrays, and corners(threads), which adds the corners'
+    the gather's chunks into the solve's arrays, and corners(grow), which adds the corners'
     arrays (build_corners) and returns their ray count. The solve needs only merge's."""
     tr = Transport()
     P = patches.count
@@ -167,11 +166,10 @@ def build(scene, patches, caster, settings, rng, tracker):
         tr.emit_tri = np.concatenate([et] + [e[1] for e in eparts])
         tr.emit_w = np.concatenate([ew] + [e[2] for e in eparts])
 
-    def corners(threads=settings.threads):
-        """Adds the corners' arrays to tr, tracing on `threads` threads; returns the rays
-        they cast."""
-        return build_corners(tr, scene, patches, caster, replace(settings, threads=threads), rng, tracker,
-                             emitters, sources)
+    def corners(grow=None):
+        """Adds the corners' arrays to tr; returns the rays they cast. With grow (an Event),
+        they trace on one thread fewer until it is set."""
+        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow)
     return tr, merge, corners
 
 
