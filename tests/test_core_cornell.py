@@ -56,7 +56,7 @@ def test_medium_quality_stats(baked):
     s = result.stats
     assert s["patches"] == len(result._patches.tri) and s["rays"] > 0
     assert s["residual"] <= 1e-4 and s["iterations"] > 1
-    # the peak is what the bake took beyond what the process already held: after the other
-    # tests it can be 0 (all of it reused); test_bake_peak_stays_under_its_estimate hands
-    # freed memory back first and checks it is positive
-    assert s["peak_bytes"] >= 0 and s["seconds"] > 0
+    assert s["seconds"] > 0
+    # (no check of peak_bytes here: it is what the bake took beyond what the process already
+    # held, 0 after other tests when all of it is reused; test_bake_peak_stays_under_its_estimate
+    # hands freed memory back first and bounds it from both sides)
