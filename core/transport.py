@@ -18,7 +18,7 @@ from .memory import release_free
 from .rays import run_chunks
 from .sampling import (Emitters, Sources, distinct_per_row, emit_records, fold_into_triangle, near_patches,
                        power_heuristic)
-from .sequences import OffsetLattice, lattice_points
+from .sequences import OffsetLattice, ShiftedLattice, lattice_points
 from .solve import CSR, PiecesCSR
 from .topology import interior_backs
 
@@ -68,13 +68,19 @@ def build(scene, patches, caster, settings, rng, tracker):
     tr.emitter_tris = emitters.tris
     ray_count = [0]
 
-    # a side's gather rays and their hit points' light samples: the R_10 lattice's points
-    # from tables (OffsetLattice), dimensions 0-3 the ray, 4-9 the hit point's samples
-    gather_rows = OffsetLattice(S, rng)
+    # a side's gather rays: an R_10 lattice shifted per side. Dimensions 0-1 (where on the
+    # patch a ray starts) and 2-3 (its direction) come from tables (OffsetLattice), each
+    # block with an offset of its own; 4-9 (the hit point's light samples) from a shift
+    # drawn from the whole cube. Blocks sharing one offset tie what each block draws to
+    # the others' the same way on every side: the hit points' light samples tied to the
+    # rays' directions made the draft Cornell box's corners 30 % off Cycles instead of 12 %
+    gather_seq = ShiftedLattice(S, 10, rng)
+    gather_seq.table_t(N)  # made once here, not raced for by the workers
+    gather_rows = (OffsetLattice(S, rng), OffsetLattice(S, rng))
     gather_tables = _gather_tables(OffsetLattice.length(N))
     sources = Sources(scene, emitters)
     T = len(scene.triangles)
-    light_rows = OffsetLattice(S, rng)
+    light_rows = (OffsetLattice(S, rng), OffsetLattice(S, rng))  # the point, the light's numbers
     point_tables = _point_tables(OffsetLattice.length(M))
 
     # ---- direct light at points spread over each side ----
@@ -88,8 +94,8 @@ def build(scene, patches, caster, settings, rng, tracker):
         tab_p, tab_u = point_tables
         p = t >> 1
         frame = np.stack([e1_32[p], e2_32[p], o32[p]], 1)
-        x = np.matmul(light_rows.runs(tab_p, t, 0, M), frame).reshape(-1, 3)
-        return x, repeat_rows(side_n32[t], M), light_rows.runs(tab_u, t, 0, M, axis=1).reshape(3, -1).T
+        x = np.matmul(light_rows[0].runs(tab_p, t, 0, M), frame).reshape(-1, 3)
+        return x, repeat_rows(side_n32[t], M), light_rows[1].runs(tab_u, t, 0, M, axis=1).reshape(3, -1).T
 
     sides_all = np.flatnonzero(active)
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
@@ -110,7 +116,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     uneven_dst = np.append(uneven, False)
     emitting = np.append(emitters.prob > 0, False)
     ctx = (patches, scene, caster, eps, side_n.astype(np.float32), side_t.astype(np.float32),
-           side_b.astype(np.float32), None, uneven_dst, sources, emitters, N, M, S, T,
+           side_b.astype(np.float32), gather_seq, uneven_dst, sources, emitters, N, M, S, T,
            scene.normal.astype(np.float32), gather_rows, gather_tables, emitting)
     gather = functools.partial(_gather, ctx)
 
@@ -186,12 +192,10 @@ def _take(results, k, empty):
 
 @functools.lru_cache(maxsize=4)
 def _gather_tables(length):
-    """Per lattice point (R_10): where on a patch a gather ray starts, [r1, r2, 1] folded
-    into the triangle, and its cosine-weighted direction in the side's frame, [x, y, cos],
-    from dimensions 0-3, (length, 3) each; dimensions 4-9 as they are, for the hit point's
-    light samples, (length, 8) (two columns of padding: 32-byte rows are one of np.take's
-    fast sizes). float32, shared by every bake (seed-independent)."""
-    u = lattice_points(10, length)
+    """Per lattice point (R_10, dimensions 0-3): where on a patch a gather ray starts,
+    [r1, r2, 1] folded into the triangle, and its cosine-weighted direction in the side's
+    frame, [x, y, cos]: (length, 3) float32 each, shared by every bake (seed-independent)."""
+    u = lattice_points(10, length, 4)
     r1, r2 = u[:, 0].copy(), u[:, 1].copy()
     fold_into_triangle(r1, r2)
     start = np.stack([r1, r2, np.ones(length)], 1).astype(np.float32)
@@ -199,10 +203,8 @@ def _gather_tables(length):
     a, phi = u[:, 2].astype(np.float32), (2 * np.pi * u[:, 3]).astype(np.float32)
     r = np.sqrt(a)
     way = np.stack([r * np.cos(phi), r * np.sin(phi), np.sqrt(1 - a)], 1)
-    nee = np.zeros((length, 8), np.float32)
-    nee[:, :6] = u[:, 4:]
-    start.flags.writeable = way.flags.writeable = nee.flags.writeable = False
-    return start, way, nee
+    start.flags.writeable = way.flags.writeable = False
+    return start, way
 
 
 @functools.lru_cache(maxsize=4)
@@ -224,7 +226,7 @@ def _gather_rays(ctx, sides, m0, m1):
     samples are a run of rows of the shared tables; one small matrix product per side
     turns them into world coordinates."""
     patches, side_n, side_t, side_b, eps = ctx[0], ctx[4], ctx[5], ctx[6], ctx[3]
-    rows_of, (start, way, _) = ctx[16], ctx[17]  # OffsetLattice, _gather_tables
+    (start_rows, way_rows), (start, way) = ctx[16], ctx[17]  # OffsetLattices, _gather_tables
     ns = len(sides)
     o, e1, e2 = patches.edges(np.float32)
     p = sides >> 1
@@ -232,8 +234,8 @@ def _gather_rays(ctx, sides, m0, m1):
     frame[:, 0], frame[:, 1] = e1[p], e2[p]
     frame[:, 2] = o[p] + np.float32(eps) * side_n[sides]
     frame[:, 3], frame[:, 4], frame[:, 5] = side_t[sides], side_b[sides], side_n[sides]
-    local = rows_of.runs(way, sides, m0, m1)
-    origin = np.matmul(rows_of.runs(start, sides, m0, m1), frame[:, :3])
+    local = way_rows.runs(way, sides, m0, m1)
+    origin = np.matmul(start_rows.runs(start, sides, m0, m1), frame[:, :3])
     d = np.matmul(local, frame[:, 3:])
     return origin.reshape(-1, 3), d.reshape(-1, 3), local.reshape(-1, 3)
 
@@ -241,7 +243,7 @@ def _gather_rays(ctx, sides, m0, m1):
 def _gather(ctx, task):
     """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
     emitter hits (MIS records) and first-bounce records for one chunk."""
-    (patches, scene, caster, eps, side_n, side_t, side_b, _, uneven, sources,
+    (patches, scene, caster, eps, side_n, side_t, side_b, gather_seq, uneven, sources,
      emitters, N, M, S, T, normal32) = ctx[:16]
     emitting = ctx[18]
     sides, m0, m1 = task
@@ -269,8 +271,7 @@ def _gather(ctx, task):
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
     sel = np.flatnonzero(uneven[dst])  # uneven has S + 1 entries, the last (sky) False
     local = sel // k
-    first_row = ctx[16].offset[sides] + m0  # each side's table row of sample m0
-    u_sel = np.take(ctx[17][2], first_row[local] + sel % k, axis=0)
+    u_sel = gather_seq(sides[local], m0 + sel % k, slice(4, 10))
     y_hit = np.take(origin, sel, 0)
     y_hit += np.take(d, sel, 0) * np.take(dist, sel)[:, None]
     ny = np.take(normal32, tri[sel], 0)

@@ -15,9 +15,10 @@ def loop_colours(ob, name="Radiosity"):
     return px.reshape(-1, 4)[:, :3].astype(np.float64)
 
 
-def corner_agreement(name, content, key):
-    """Bake sample_blends/<name>.blend at medium and compare every mesh's corners with the
-    Cycles bake in tests/data: (per-object mean ratios, mean relative error over corners).
+def corner_agreement(name, content, key, quality=None):
+    """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`) and
+    compare every mesh's corners with the Cycles bake in tests/data: (per-object mean
+    ratios, mean relative error over corners).
     Corners darker than 2 % of the scene's mean reference are left out of the relative error
     (they sit under the blocks, where any absolute error is a large relative one)."""
     import bpy
@@ -25,6 +26,8 @@ def corner_agreement(name, content, key):
     bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
     scene = bpy.context.scene
     scene.radiosity.content = content
+    if quality is not None:
+        scene.radiosity.quality = quality
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     meshes = [ob for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
     allref = np.concatenate([ref[f"{key}/{ob.name}"] for ob in meshes])
@@ -35,7 +38,21 @@ def corner_agreement(name, content, key):
         lit = cyc.mean(1) > dark
         errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
         ratios[ob.name] = ours.mean(0) / cyc.mean(0)
-    return ratios, float(np.concatenate(errs).mean())
+    errs = np.concatenate(errs)
+    return ratios, float(errs.mean())
+
+
+def corner_rms(name, quality):
+    """RMS of the corners' relative COMBINED error (lit corners, as corner_agreement):
+    unlike the mean, it is led by the worst corners (a few far off)."""
+    corner_agreement(name, "COMBINED", "combined", quality)
+    import bpy
+    ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
+    meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH" and ob.name != "light"]
+    ours = np.concatenate([loop_colours(ob) for ob in meshes])
+    cyc = np.concatenate([ref[f"combined/{ob.name}"] for ob in meshes])
+    lit = cyc.mean(1) > 0.02 * cyc.mean()
+    return float(np.sqrt((((ours - cyc)[lit] / cyc[lit]) ** 2).mean()))
 
 
 def lightmap_agreement(quality="medium", scene="cornell_box"):

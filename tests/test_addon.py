@@ -14,7 +14,7 @@ VREF = os.path.join(ROOT, "tests", "data", "cornell_box_vertex.npz")
 bpy = pytest.importorskip("bpy")
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
-from agreement import corner_agreement, loop_colours  # noqa: E402
+from agreement import corner_agreement, corner_rms, loop_colours  # noqa: E402
 
 LTS = bpy.app.version < (5, 0, 0)
 if LTS:
@@ -189,6 +189,19 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
     bad = {k: v.round(3).tolist() for k, v in ratios.items() if np.any(np.abs(v - 1) > bound)}
     assert not bad, bad
     assert err <= err_bound, err
+
+
+# RMS of the corners' relative error at "draft" (the mean hides a few corners far off):
+# measured 9.6 / 4.0 / 6.7 %, 12.7 / 4.0 / 6.8 % before the gather's sampling tables; the
+# bound caught those tables' first version, whose hit-point light samples were tied to the
+# rays' directions the same way on every side (the Cornell box's corners 29.6 %)
+DRAFT_RMS = {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09}
+
+
+@pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
+@pytest.mark.parametrize("name", sorted(DRAFT_RMS))
+def test_draft_corners_have_no_far_outliers(name):
+    assert corner_rms(name, "draft") <= DRAFT_RMS[name]
 
 
 def plane_scene():

@@ -169,7 +169,7 @@ def test_offset_lattice_runs_are_shifted_lattices():
 
 
 def test_gather_tables_start_on_the_triangle_and_point_cosine_weighted():
-    start, way, nee = _gather_tables(OffsetLattice.length(768))
+    start, way = _gather_tables(OffsetLattice.length(768))
     r1, r2 = start[:, 0], start[:, 1]
     assert r1.min() >= 0 and r2.min() >= 0 and (r1 + r2).max() <= 1 + 1e-6
     np.testing.assert_array_equal(start[:, 2], 1)
@@ -179,9 +179,6 @@ def test_gather_tables_start_on_the_triangle_and_point_cosine_weighted():
     cz = way[:, 2]
     assert cz.min() >= 0 and abs(cz.mean() - 2 / 3) < 1e-3 and abs((cz ** 2).mean() - 0.5) < 1e-3
     assert np.abs(way[:, :2].mean(0)).max() < 1e-3
-    # the hit points' numbers: the lattice's dimensions 4-9 of the same points
-    np.testing.assert_allclose(nee[:, :6], lattice_points(10, len(nee))[:, 4:], atol=1e-7)
-    np.testing.assert_array_equal(nee[:, 6:], 0)
 
 
 def test_run_chunks_returns_in_order_and_passes_errors_on():
