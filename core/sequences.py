@@ -26,7 +26,10 @@ class OffsetLattice:
     a direction) is then worked out once per lattice point, in a table every bake shares,
     and a group's samples are a run of that table's rows. The shift being one of 2^17
     evenly spread points leaves the estimate biased by the lattice's own error over that
-    many points, far below the sampling noise of a few hundred samples."""
+    many points, far below the sampling noise of a few hundred samples. Give each block of
+    dimensions with a purpose of its own (where a ray starts, its direction, a light
+    sample) an OffsetLattice of its own: blocks read at one offset are tied to each other
+    the same way in every group, so their errors no longer average out across groups."""
 
     PERIOD = 1 << 17
 
