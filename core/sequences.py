@@ -67,20 +67,9 @@ class ShiftedLattice:
             self._base = ((m[:, None] * self.alpha[None, :]) % 1.0).astype(np.float32)
         return self._base
 
-    def table_t(self, m_max):
-        """The unshifted samples 0..m_max-1 (at least), one row per dimension."""
-        base = self._table(m_max)
-        if getattr(self, "_base_t", np.zeros((0, 0))).shape[1] != len(base):
-            self._base_t = np.ascontiguousarray(base.T)
-        return self._base_t
-
-    def planes(self, groups, m0, m1, dims):
-        """Samples m0..m1-1 of every group, one (groups, m1 - m0) plane per dimension in
-        range(dims): NumPy's inner loops then run along the samples, not 3 to 5 long."""
-        base = self.table_t(m1)
-        x = self.shift[groups, :dims].T[:, :, None] + base[:dims, None, m0:m1]
-        x -= x >= 1
-        return x
+    def prepare(self, m_max):
+        """Make the unshifted samples 0..m_max-1 now, so that worker threads only read them."""
+        self._table(m_max)
 
     def __call__(self, groups, m, dims=slice(None)):
         base = self._table(int(m.max()) if len(m) else 0)

@@ -75,7 +75,7 @@ def build(scene, patches, caster, settings, rng, tracker):
     # the others' the same way on every side: the hit points' light samples tied to the
     # rays' directions made the draft Cornell box's corners 30 % off Cycles instead of 12 %
     gather_seq = ShiftedLattice(S, 10, rng)
-    gather_seq.table_t(N)  # made once here, not raced for by the workers
+    gather_seq.prepare(N)
     gather_rows = (OffsetLattice(S, rng), OffsetLattice(S, rng))
     gather_tables = _gather_tables(OffsetLattice.length(N))
     sources = Sources(scene, emitters)
