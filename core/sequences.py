@@ -63,8 +63,7 @@ class ShiftedLattice:
 
     def _table(self, m_max):
         if len(self._base) <= m_max:
-            m = np.arange(max(m_max + 1, 2 * len(self._base)))
-            self._base = ((m[:, None] * self.alpha[None, :]) % 1.0).astype(np.float32)
+            self._base = lattice_points(len(self.alpha), max(m_max + 1, 2 * len(self._base))).astype(np.float32)
         return self._base
 
     def prepare(self, m_max):
@@ -89,7 +88,7 @@ class PaddedLattice:
     def __init__(self, n_groups, blocks, n, rng):
         cols = []
         for k, d in enumerate(blocks):
-            base = (np.arange(n)[:, None] * _kronecker_alpha(d)[None, :]) % 1.0
+            base = lattice_points(d, n)
             cols.append(base if k == 0 else base[rng.permutation(n)])
         self._base = np.concatenate(cols, 1).astype(np.float32)
         self.shift = rng.random((n_groups, self._base.shape[1])).astype(np.float32)

@@ -15,12 +15,11 @@ def loop_colours(ob, name="Radiosity"):
     return px.reshape(-1, 4)[:, :3].astype(np.float64)
 
 
-def corner_agreement(name, content, key, quality=None):
-    """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`) and
-    compare every mesh's corners with the Cycles bake in tests/data: (per-object mean
-    ratios, mean relative error over corners).
-    Corners darker than 2 % of the scene's mean reference are left out of the relative error
-    (they sit under the blocks, where any absolute error is a large relative one)."""
+def baked_corners(name, content, key, quality=None):
+    """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`): per mesh
+    (name, our corners, the Cycles bake's in tests/data), and the level below which a
+    corner counts as dark (2 % of the scene's mean reference: corners under the blocks,
+    where any absolute error is a large relative one)."""
     import bpy
     ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
     bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
@@ -29,29 +28,31 @@ def corner_agreement(name, content, key, quality=None):
     if quality is not None:
         scene.radiosity.quality = quality
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    meshes = [ob for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
-    allref = np.concatenate([ref[f"{key}/{ob.name}"] for ob in meshes])
-    dark = 0.02 * allref.mean()
-    errs, ratios = [], {}
-    for ob in meshes:
-        ours, cyc = loop_colours(ob), ref[f"{key}/{ob.name}"]
+    meshes = [(ob.name, loop_colours(ob), ref[f"{key}/{ob.name}"])
+              for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
+    dark = 0.02 * np.concatenate([cyc for _, _, cyc in meshes]).mean()
+    return meshes, dark
+
+
+def corner_agreement(name, content, key, quality=None):
+    """baked_corners compared: (per-object mean ratios, mean relative error over the lit
+    corners)."""
+    meshes, dark = baked_corners(name, content, key, quality)
+    errs = []
+    for _, ours, cyc in meshes:
         lit = cyc.mean(1) > dark
         errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
-        ratios[ob.name] = ours.mean(0) / cyc.mean(0)
-    errs = np.concatenate(errs)
-    return ratios, float(errs.mean())
+    ratios = {n: ours.mean(0) / cyc.mean(0) for n, ours, cyc in meshes}
+    return ratios, float(np.concatenate(errs).mean())
 
 
 def corner_rms(name, quality):
-    """RMS of the corners' relative COMBINED error (lit corners, as corner_agreement):
-    unlike the mean, it is led by the worst corners (a few far off)."""
-    corner_agreement(name, "COMBINED", "combined", quality)
-    import bpy
-    ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
-    meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH" and ob.name != "light"]
-    ours = np.concatenate([loop_colours(ob) for ob in meshes])
-    cyc = np.concatenate([ref[f"combined/{ob.name}"] for ob in meshes])
-    lit = cyc.mean(1) > 0.02 * cyc.mean()
+    """RMS of the lit corners' relative COMBINED error: unlike corner_agreement's mean, it is
+    led by the worst corners (a few far off)."""
+    meshes, dark = baked_corners(name, "COMBINED", "combined", quality)
+    ours = np.concatenate([o for _, o, _ in meshes])
+    cyc = np.concatenate([c for _, _, c in meshes])
+    lit = cyc.mean(1) > dark
     return float(np.sqrt((((ours - cyc)[lit] / cyc[lit]) ** 2).mean()))
 
 
