@@ -106,7 +106,9 @@ class PointLight:
 @dataclass(frozen=True, init=False)
 class SpotLight:
     """Blender spot: a point light masked by a cone of full angle spot_size; the cone does not
-    concentrate power. The mask is Cycles' smoothstep((t - cos h) / ((1 - cos h) blend))."""
+    concentrate power. The mask is Cycles' smoothstep((t - cos h) / ((1 - cos h) blend)), with
+    t taken along the way from the sampled point of the light's sphere to the lit point (as
+    Cycles 4 and later take it), so that a radius softens the cone's edge as well."""
     position: np.ndarray
     direction: np.ndarray
     power: float
@@ -144,7 +146,7 @@ class SpotLight:
     def sample(self, x: np.ndarray, n: np.ndarray, u: np.ndarray) -> Sample:
         w, d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
         r2 = self.radius ** 2 if self.soft_falloff else 0.0
-        g = np.maximum(cos, 0) * self.mask(-w) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
+        g = np.maximum(cos, 0) * self.mask(-dirs) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
         return g, tgt, dirs, dist
 
 
