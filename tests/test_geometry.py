@@ -65,6 +65,61 @@ def test_pressed_texels_are_dark_in_the_lightmap():
     assert np.median(h[on_top]) > 0.3
 
 
+def test_a_patch_pressed_in_part_takes_the_light_of_its_free_part():
+    """A floor of two triangles, one patch each, under a sky of 1, with a slab 1 mm thin lying
+    on its half x < 0.5 (a quarter of one triangle, three quarters of the other): the floor's
+    free part sees (nearly) the whole sky, so the corners out in the open read about 1 from
+    the patches, not the share of each left free (0.75 and 0.25); the triangles' own means
+    over their whole area are those shares."""
+    floor = quad((0, 0, 0), (1, 0, 0), (0, 1, 0))
+    slab = solid_box((-0.2, -0.2, 0.0), (0.5, 1.2, 0.001))
+    v, t = merge(floor, slab)
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0)
+    # rays enough that where they start covers a quarter of a triangle to within 1 %
+    r = core.bake(scene, "medium", patch_size=2.0, refine_gaps=False, rays_per_patch=4096)
+    open_corner = scene.vertices[scene.triangles[:2]][..., 0] > 0.99
+    h = r.corner_irradiance[:2][open_corner].mean(-1)
+    assert np.all(h > 0.95), h
+    assert np.all(h < 1.02), h
+    area_mean = r.triangle_irradiance[:2].mean(1)
+    np.testing.assert_allclose(area_mean, [0.75, 0.25], rtol=0.05)
+
+
+def test_a_point_resting_on_the_floor_takes_no_light_there():
+    """A squat double pyramid standing on its lower tip, its faces there 3 degrees off the
+    floor (a hoof): the corners at that tip start their rays under the floor unless they
+    count as pressed; they take no light, and the corners around it keep theirs."""
+    rim = 0.3 * np.tan(np.radians(3.0))
+    tip = np.array([[0, 0, 0], [0.3, 0, rim], [0, 0.3, rim], [-0.3, 0, rim], [0, -0.3, rim], [0, 0, 0.3]], float)
+    faces = np.array([[0, 2, 1], [0, 3, 2], [0, 4, 3], [0, 1, 4], [5, 1, 2], [5, 2, 3], [5, 3, 4], [5, 4, 1]])
+    floor = quad((-2, -2, 0), (4, 0, 0), (0, 4, 0), 4, 4)
+    v, t = merge(floor, (tip, faces))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0)
+    r = core.bake(scene, "draft")
+    oct_tris = np.arange(len(floor[1]), len(t))
+    lower = oct_tris[:4]  # the faces round the bottom tip, corner 0 at the tip
+    assert np.all(r.corner_irradiance[lower, 0] == 0)
+    assert np.all(r.corner_irradiance[lower, 1:].mean(-1) > 0.05)
+
+
+def test_a_spot_lights_its_cone_edge_through_its_sphere():
+    """At a point right on a sharp spot's cone edge, half of the light's sphere (as seen from
+    there) lies inside the cone: Cycles takes the cone's angle from the sampled point of the
+    sphere, so the point gets about half the light it would get just inside."""
+    h, size = 2.0, np.radians(60)
+    spot = core.SpotLight((0, 0, h), (0, 0, -1), 100.0, size, spot_blend=0.0, radius=0.1)
+    edge = h * np.tan(size / 2)
+    x = np.array([[edge, 0, 0], [0.5 * edge, 0, 0]])
+    rng = np.random.default_rng(0)
+    k = 20000
+    g = [spot.sample(np.repeat(x[i:i + 1], k, 0), np.tile([[0, 0, 1.0]], (k, 1)), rng.random((k, 3)))[0].mean()
+         for i in range(2)]
+    # the inside point's value scaled to the edge point's distance and cosine
+    d_in, d_edge = np.hypot(h, 0.5 * edge), np.hypot(h, edge)
+    full = g[1] * (h / d_edge) / (h / d_in) * (d_in ** 2 + 0.01) / (d_edge ** 2 + 0.01)
+    assert g[0] / full == pytest.approx(0.5, abs=0.05)
+
+
 def test_corner_normals_are_checked():
     floor = quad((0, 0, 0), (1, 0, 0), (0, 1, 0))
     v, t = floor
@@ -124,15 +179,15 @@ def test_smooth_shading_agrees_with_cycles(tmp_path):
     """A smooth UV sphere, a smooth low-poly column (normals 45 degrees off its faces at the
     rims) and a box with per-vertex custom normals (55 degrees off) on a floor, against
     Cycles' 2048-sample COMBINED bakes (tests/make_geometry_references.py). Measured at
-    medium: object means within 0.9 % (sphere), 0.6 % (column), 3.5 % (box: its corners at
-    the floor read the floor's patches beside them), 0.4 % (floor); the column's corners
-    3.7 % RMS (93 % with face normals), the box's 9 % (68 %)."""
+    medium: object means within 0.4 % (sphere), 0.5 % (column), 2.6 % (box: its corners at
+    the floor read the floor's patches beside them), 0.1 % (floor); the sphere's corners
+    5.0 % RMS, the column's 4.2 % (93 % with face normals), the box's 9.7 % (68 %)."""
     meshes = _against_cycles("smooth_shapes", tmp_path)
     bounds = {"floor": 0.01, "sphere": 0.02, "column": 0.02, "box": 0.05}
     for name, (ours, cyc) in meshes.items():
         ratio = ours.mean(0) / cyc.mean(0)
         assert np.all(np.abs(ratio - 1) < bounds[name]), (name, ratio)
-    for name, bound in (("column", 0.08), ("box", 0.14)):
+    for name, bound in (("sphere", 0.07), ("column", 0.08), ("box", 0.14)):
         ours, cyc = meshes[name]
         lit = cyc.mean(1) > 0.02 * cyc.mean()
         rms = np.sqrt((((ours - cyc)[lit] / cyc[lit]) ** 2).mean())
@@ -146,14 +201,21 @@ def test_smooth_shading_agrees_with_cycles(tmp_path):
         assert np.all(ours[dark] == 0), name
 
 
-# per scene: (bound on every object's mean ratio - 1, except those named with their own bound;
-# bound on the lightmap's RMS, or None). Measured at medium (docs/ACCURACY.md, bench.geometry):
-# box_contacts objects within 0.1 %, lightmap 0.6 %; panel_gap walls and floor 1.1-2.0 % bright,
-# ceiling 4.4 % dark (the corners a few mm inside the lamp's rim), lightmap 5.0 % (its
-# reference's own noise 5.5 %)
+# per scene: (bound on every object's mean ratio - 1, except those named with their own
+# bound; bound on the RMS per lit corner over the whole scene; bound on the lightmap's RMS, or
+# None). Measured at medium (docs/ACCURACY.md, bench.geometry): box_contacts objects within
+# 0.1 %, RMS 1.9 %, lightmap 0.6 %; panel_gap walls and floor within 1.0 %, ceiling 2.5 % dark
+# (the corners a few mm inside the lamp's rim), RMS 8.8 % (the reference's own noise 4.2 %),
+# lightmap 5.0 % (its reference's noise 5.5 %); frame_gap within 1.0 %, RMS 9.0 % (corners
+# exactly on the frame's outline, half in the gap), lightmap 8.3 %; book_on_table within
+# 0.1 %, RMS 3.0 %; slot within 0.1 %, RMS 4.9 %, lightmap 1.4 %; the cow within 0.2 %, RMS 2.4 %
 CONTACT_AND_GAP = {
-    "box_contacts": (0.01, {}, 0.015),
-    "panel_gap": (0.025, {"ceiling": 0.06}, 0.07),
+    "box_contacts": (0.01, {}, 0.03, 0.015),
+    "panel_gap": (0.02, {"ceiling": 0.035}, 0.11, 0.07),
+    "frame_gap": (0.02, {}, 0.11, 0.10),
+    "book_on_table": (0.01, {}, 0.045, None),
+    "slot": (0.01, {}, 0.065, 0.025),
+    "real_model": (0.01, {}, 0.04, None),
 }
 
 
@@ -162,15 +224,17 @@ CONTACT_AND_GAP = {
 @pytest.mark.parametrize("name", sorted(CONTACT_AND_GAP))
 def test_contact_and_gap_scenes_agree_with_cycles(name, tmp_path):
     from bench.geometry import lightmap_figures, vertex_figures
-    bound, own, lightmap_bound = CONTACT_AND_GAP[name]
+    bound, own, rms_bound, lightmap_bound = CONTACT_AND_GAP[name]
     figures = vertex_figures(name, "medium", str(tmp_path))
     for obj, f in figures["objects"].items():
         if obj == "(all)":
             continue
         assert abs(f["ratio"] - 1) < own.get(obj, bound), (obj, f["ratio"])
-        # what Cycles leaves black (faces lying on another one) is black in ours
+        # what Cycles leaves (nearly) black, faces lying on another one or deep in a gap, is
+        # within 1 % of the scene's mean of Cycles' value in ours
         if f["contact"]:
-            assert f["ours_at_contact"] == 0, obj
+            assert abs(f["ours_at_contact"] - f["cycles_at_contact"]) < 0.01 * figures["scene_mean"], obj
+    assert figures["objects"]["(all)"]["rms"] < rms_bound, figures["objects"]["(all)"]["rms"]
     if lightmap_bound is not None:
         lm = lightmap_figures(name, "medium", str(tmp_path))
         assert lm["rms"] < lightmap_bound, lm["rms"]

@@ -216,10 +216,14 @@ class TexelPoints:
 def patch_sends(result, solution):
     """(S, 3) float32: what each solved patch side sends back into a gather ray that hits it.
     That is its reflected light, less its mean direct light where the hit takes its own
-    point's instead (Transport.uneven), plus the emission no light sample finds."""
+    point's instead (Transport.uneven), plus the emission no light sample finds. A hit lands
+    on a side's free part, so the side's mean over that part (the reported area mean times
+    Transport.scale)."""
     emission = result.emission
     R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(solution.patches.tri, 2)]
-    rho_side = R_side / np.maximum(result.patch_irradiance.reshape(-1, 3), 1e-300)
+    R_side *= solution.transport.scale[:, None]
+    H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None]
+    rho_side = R_side / np.maximum(H_side, 1e-300)
     return (R_side - rho_side * solution.side_direct * solution.transport.uneven[:, None]
             + solution.side_unsampled_emission).astype(np.float32)
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..common.contact import Contact
 from ..common.errors import MemoryEstimateError
 from ..common.memory import PeakMemory, available_memory
 from ..common.progress import Beside, Tracker
@@ -19,6 +20,7 @@ from ..scene.textures import patch_and_corner_albedo
 from . import reconstruct, transport
 from .direct import CHUNK_RAYS
 from .patches import Patches, patch_size_for, split_counts
+from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings
 from .solve import solve
@@ -75,7 +77,9 @@ class BakeResult:
     corner_radiance, corner_irradiance             (T, 3, 3) front side, at each corner
     corner_indirect                                (T, 3, 3) the indirect part of corner_irradiance
     vertex_radiance, vertex_irradiance             (V, 3) front side, corners averaged
-    patch_radiance, patch_irradiance               (P, 2, 3) front and back per patch
+    patch_radiance, patch_irradiance               (P, 2, 3) front and back per patch (the
+                                                   mean over its area, any part of it pressed
+                                                   against another surface black)
     patch_corners, patch_triangle                  (P, 3, 3) positions, (P,) input triangle
     stats                                          dict
     """
@@ -97,14 +101,19 @@ class BakeResult:
         R, H, D, Le_g, it, residual = solved
         self._side_direct, self._side_unsampled_emission = D, Le_g  # for lightmaps' final gather (gather_inputs)
         tri_side = np.repeat(patches.tri, 2)
-        L = emission[tri_side] + R
+        # the solve's R and H are each side's mean over its free part (pressed.py); what is
+        # reported per patch and per triangle is the mean over its whole area, the pressed
+        # part black, as a Cycles bake of the face gives it
+        cover = (1.0 / tr.scale)[:, None]
+        R_area, H_area = R * cover, H * cover
+        L = emission[tri_side] + R_area
         T = len(scene.triangles)
         self.patch_corners = patches.corners  # (P, 3, 3) where each patch lies
         self.patch_triangle = patches.tri     # (P,) the input triangle it belongs to
         self.patch_radiance = L.reshape(-1, 2, 3)
-        self.patch_irradiance = H.reshape(-1, 2, 3)
+        self.patch_irradiance = H_area.reshape(-1, 2, 3)
         self.triangle_radiance, self.triangle_radiance_back = reconstruct.per_triangle(patches, L, T)
-        self.triangle_irradiance, self.triangle_irradiance_back = reconstruct.per_triangle(patches, H, T)
+        self.triangle_irradiance, self.triangle_irradiance_back = reconstruct.per_triangle(patches, H_area, T)
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         # the indirect part stays apart for the preview, which samples the direct light per pixel
@@ -119,8 +128,8 @@ class BakeResult:
             residual=residual,
             solve_seconds=time.perf_counter() - t0,
             # energy balance: light reflected off all surfaces, and what was emitted
-            reflected_power=(np.pi * area_side[:, None] * R).sum(0).tolist(),
-            absorbed_power=(np.pi * area_side[:, None] * (H - R)).sum(0).tolist(),
+            reflected_power=(np.pi * area_side[:, None] * R_area).sum(0).tolist(),
+            absorbed_power=(np.pi * area_side[:, None] * (H_area - R_area)).sum(0).tolist(),
             emitted_power=(2 * np.pi * (scene.area[:, None] * emission).sum(0)
                            + sum((l.scale * s for l, s in zip(scene.lights, light_scale)
                                   if not hasattr(l, "strength")), np.zeros(3))).tolist(),
@@ -205,12 +214,15 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                 "use a lower quality, a larger patch size or fewer rays per patch")
         tracker.check("patches")
         caster = RayCaster(scene)
+        contact = Contact(scene, caster.eps)
         patches = Patches(scene, size, n)
         refined = probe_rays = 0
         if cfg.refine_gaps:
             # probes of their own, so the bake's sample sequence is the same with or without
             probe_rng = np.random.default_rng(seed + 0x6A9)
-            sub, probe_rays = gap_splits(scene, caster, patches, ~interior_backs(scene), probe_rng)
+            free = free_fraction(contact, patches)
+            sub, probe_rays = gap_splits(scene, caster, patches, ~interior_backs(scene), probe_rng,
+                                         partly_pressed=(free > 0) & (free < 1))
             refined = int(np.sum(sub > 1))
             if refined:
                 n_refined = int(np.sum(sub * sub))
@@ -222,7 +234,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                         "lower quality or a larger patch size")
                 patches = Patches(scene, size, n, sub)
         rng = np.random.default_rng(seed)
-        tr, merge, corners = transport.build(scene, patches, caster, cfg, rng, tracker)
+        tr, merge, corners = transport.build(scene, patches, caster, contact, cfg, rng, tracker)
         tr.ray_count += probe_rays
         pa, ca = patch_and_corner_albedo(scene, patches)
         lights_on = np.ones(len(scene.lights))

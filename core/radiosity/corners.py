@@ -317,11 +317,10 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # ... and corners whose shading normal leans off their face as far as a crease: the
     # patches around them, lit by the faces' own normals, are not what that normal receives
     tr.cedge |= np.einsum("ij,ij->i", tr.cshade, tr.cnormal) < lim
-    # ... and corners in a gap narrower than a patch (their patches split again by it): the
-    # light there changes across a patch's width, which interpolation cannot follow
-    if patches.sub is not None:
-        split = patches.sub[patches.cell[patches.corner_patch[ct[first], ck[first]]]] > 1
-        tr.cedge |= split & gap[first]
+    # ... and corners in a gap narrower than a patch: the light there changes across a
+    # patch's width, which interpolation cannot follow (at a rim, the patches around the
+    # vertex may lie half outside the gap)
+    tr.cedge |= gap[first]
     tr.cedge &= ~tr.cpressed
     sel = keep & same_side
     rows, other, cosang = rows[sel], other[sel], cosang[sel]

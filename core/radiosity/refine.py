@@ -8,7 +8,9 @@ leak is as wide as the patches along the rim, so the patches there are split fin
 patch side casts a few short probe rays from points spread over it, and where one of them
 meets a surface that faces back towards it within the patch's width, the patch is split
 into m x m patches about as wide as twice that distance (m at most MAX_REFINE), within a
-budget of added patches (Patches' sub).
+budget of added patches (Patches' sub). Patches pressed in part against another surface (along
+a footprint) are split MAX_REFINE times too: a strip left free between two footprints (the
+floor at the bottom of a slot) is then not averaged with the open floor beside it.
 """
 import numpy as np
 
@@ -16,33 +18,45 @@ from ..common.warps import cosine_directions, fold_into_triangle
 
 PROBES = 8          # probe rays per patch side
 MAX_REFINE = 4      # a refined patch is split into at most this many times narrower ones
+MAX_RIM = 8         # ... and one on a gap's rim (some of its probes get out), where the light
+#                     falls off over a few gap widths, at most this many
 BUDGET = 1.0        # refinement adds at most this many times the unrefined patch count
 FACING = -0.5       # a hit surface faces back when its normal . the probe side's normal < this
 WIDTHS = 2.0        # refined patches are about this many times the probes' near distance wide
 
 
-def gap_splits(scene, caster, patches, active_back, rng):
+def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None):
     """(cells,) the sub-split of each of patches' cells (Patches' sub): 1, or more where the
-    cell's probes meet a surface facing back within its width; and the probe rays cast.
-    active_back (T,) says which triangles' back sides take part (the inside of a closed
-    solid does not)."""
+    cell's probes meet a surface facing back within its width, MAX_REFINE where
+    partly_pressed (cells,) bool says so; and the probe rays cast. active_back (T,) says
+    which triangles' back sides take part (the inside of a closed solid does not)."""
     P = patches.count
     c = patches.corners
     width = np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
     near = np.full(P, np.inf)
+    rim = np.zeros(P, bool)
     rays = 0
     for back in (False, True):
         cells = np.flatnonzero(active_back[patches.tri]) if back else np.arange(P)
         if len(cells):
-            near[cells] = np.minimum(near[cells], _probe(scene, caster, patches, cells, width[cells], back, rng))
+            d, count = _probe(scene, caster, patches, cells, width[cells], back, rng)
+            closer = d < near[cells]
+            near[cells[closer]] = d[closer]
+            rim[cells[closer]] = count[closer] < PROBES
             rays += PROBES * len(cells)
     sub = np.ones(P, np.int64)
+    want_all = np.ones(P, np.int64)
     gap = np.flatnonzero(np.isfinite(near))
+    want_all[gap] = np.clip(np.ceil(width[gap] / (WIDTHS * near[gap])), 1,
+                            np.where(rim[gap], MAX_RIM, MAX_REFINE))
+    if partly_pressed is not None:
+        want_all[partly_pressed] = MAX_REFINE
+    gap = np.flatnonzero(want_all > 1)
     if not len(gap):
         return sub, rays
-    want = np.clip(np.ceil(width[gap] / (WIDTHS * near[gap])), 1, MAX_REFINE).astype(np.int64)
+    want = want_all[gap]
     # within the budget: the largest cap whose added patches fit
-    cap = MAX_REFINE
+    cap = MAX_RIM
     while cap > 1 and np.sum(np.minimum(want, cap) ** 2 - 1) > BUDGET * P:
         cap -= 1
     sub[gap] = np.minimum(want, cap)
@@ -63,7 +77,7 @@ def under_a_gap(scene, caster, points, normals, reach):
 
 def _probe(scene, caster, patches, cells, width, back, rng):
     """For the sides of patches cells: the median distance of the probes that met a surface
-    facing back within the patch's width (inf where none did)."""
+    facing back within the patch's width (inf where none did), and how many did."""
     k = len(cells)
     t = np.repeat(cells, PROBES)
     r1, r2 = rng.random(len(t)), rng.random(len(t))
@@ -84,4 +98,4 @@ def _probe(scene, caster, patches, cells, width, back, rng):
     dd = np.sort(np.where(hits, dist, np.inf).reshape(k, PROBES), axis=1)
     count = hits.reshape(k, PROBES).sum(1)
     med = dd[np.arange(k), np.maximum(count - 1, 0) // 2]
-    return np.where(count > 0, med, np.inf)
+    return np.where(count > 0, med, np.inf), count

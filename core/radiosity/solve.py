@@ -149,7 +149,8 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     the light objects (tr.light_side x power x colour x light_scale) and the sampled emitter
     triangles (tr.emit_*, next-event estimation balanced against the gather rays that hit
     them). Uneven sides (tr.uneven, partly shadowed or beside an emitter) pass on their hit
-    points' own direct light (tr.X_*) instead of their mean D_j.
+    points' own direct light (tr.X_*) instead of their mean D_j. Every row i of D_i, c_i and
+    F is multiplied by tr.scale_i (1 / the part of side i no other surface presses).
 
     tr: Transport; patches: Patches; patch_albedo (P, 3); emission (T, 3); light_scale (L,);
     tolerance: the relative residual to stop at; tracker polled for cancel between products.
@@ -162,9 +163,12 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     area_side = np.repeat(patches.area, 2) * tr.active
     side_albedo = np.repeat(patch_albedo, 2, axis=0)
     rho = side_albedo * tr.active[:, None]
-    # direct light at the sides
+    # direct light at the sides; every row of the transport scaled by tr.scale (a side
+    # pressed in part against another surface takes its free part's mean)
+    scale = tr.scale
     D = tr.light_side.T @ light_scales(scene, light_scale)
     D += spmv(tr.emit_rows, tr.emit_tri, tr.emit_w, emission, S)
+    D *= scale[:, None]
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
     Le_g = emission[tri_of_side] * (~in_nee[tri_of_side])[:, None]
@@ -180,13 +184,15 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     # evenly lit hit patches pass on their mean direct light
     even_D = D * (~tr.uneven)[:, None]
     c = c + F @ (side_albedo * even_D)
-    c = c * tr.active[:, None]
+    c = c * (tr.active * scale)[:, None]
     # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported
     weight = area_side[:, None] * rho
     def apply_A(v):
         if tracker is not None:  # a product at 100k patches takes 0.3 s: cancel between products
             tracker.check("solve")
-        return F @ (rho * v)
+        out = F @ (rho * v)
+        out *= scale[:, None]
+        return out
 
     I, it, residual = _krylov(apply_A, c, weight, np.maximum(weight, 1e-3 * area_side[:, None]),
                               tolerance, max_iterations, tracker)

@@ -14,7 +14,6 @@ from typing import NamedTuple
 import numpy as np
 
 from ..common.arrays import distinct_per_row, repeat_rows, row_dot
-from ..common.contact import Contact
 from ..common.emitters import Emitters, Sources, emit_records, near_patches, power_heuristic
 from ..common.memory import release_free
 from ..common.parallel import run_chunks
@@ -23,6 +22,7 @@ from ..common.topology import interior_backs
 from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
+from .pressed import free_fraction, pressed_patches, side_scale
 from .solve import CSR, PiecesCSR
 
 
@@ -34,24 +34,13 @@ class Transport:
     emit_rows, emit_tri, emit_w   H at side rows per unit emission of triangle emit_tri
     corner_*              the same for corner points (light_corner, cemit_*), plus
     interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
+    scale                 (S,) factor on each side's incident light: 1 / the part of it that
+                          no other surface presses (pressed.side_scale)
     uneven                (S,) sides whose hit points get their own direct-light samples
     shadow_edge           (S,) the uneven sides that are partly shadowed
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     """
-
-
-def pressed_patches(contact, patches):
-    """(P,) bool: patches whose middle and three corners (moved a tenth of the way in) are all
-    pressed against another surface."""
-    c = patches.corners
-    middle = c.mean(1)
-    tri = patches.tri
-    out = contact.pressed(tri, middle)
-    for k in range(3):
-        ask = np.flatnonzero(out)
-        out[ask] = contact.pressed(tri[ask], c[ask, k] + 0.1 * (middle[ask] - c[ask, k]))
-    return out
 
 
 def _sides_geometry(patches):
@@ -64,7 +53,7 @@ def _sides_geometry(patches):
     return n, np.repeat(t, 2, axis=0), np.repeat(b, 2, axis=0)
 
 
-def build(scene, patches, caster, settings, rng, tracker):
+def build(scene, patches, caster, contact, settings, rng, tracker):
     """The sides' transport: direct light, form factors and first-bounce records. Returns
     it with two functions the caller runs on two threads at once: merge(flag), which turns
     the gather's chunks into the solve's arrays (merge_gather), and corners(grow), which adds
@@ -78,10 +67,12 @@ def build(scene, patches, caster, settings, rng, tracker):
     active = np.ones(S, bool)
     active[1::2] = ~interior[patches.tri]
     # a front side pressed against another surface all over (a box's bottom on the floor)
-    # receives nothing and is seen by nothing: it takes no part
-    tr.contact = Contact(scene, caster.eps)
-    active[0::2] &= ~pressed_patches(tr.contact, patches)
+    # receives nothing and is seen by nothing: it takes no part; one pressed in part takes
+    # the light of its free part (pressed.py)
+    tr.contact = contact
+    active[0::2] &= ~pressed_patches(contact, patches)
     tr.active = active
+    tr.scale = side_scale(free_fraction(contact, patches), active)
     emitters = Emitters(scene)
     tr.emitter_tris = emitters.tris
 

@@ -1,0 +1,68 @@
+"""Patches pressed against another surface, wholly or in part (a box's bottom on a floor, the
+floor under it, the strip of floor at the bottom of a slot between two plates standing on it).
+
+A patch pressed all over takes no part in the solve. A patch pressed in part gets no light on
+its pressed part (its rays start on the far side of the touching surface, see contact.py),
+so its mean over the whole patch would understate the light on the part that can be seen:
+each patch side's incident light is taken as the mean over its free part instead (the solve
+divides by the free fraction). Where the free part is a narrow strip between pressed
+regions, the patches along the footprint are also split finer (refine.gap_splits), so that
+the strip's light is not averaged with the open floor's beside it.
+"""
+import numpy as np
+
+from ..common.sequences import lattice_points
+from ..common.warps import fold_into_triangle
+
+FREE_POINTS = 16     # points per patch that tell whether it is pressed in part
+FINE_POINTS = 256    # ... and per patch pressed in part, the points that measure how much
+LEAST_FREE = 0.125   # the free fraction divided by is at least this (a sliver's few rays
+#                      would otherwise be scaled up without bound)
+
+
+def pressed_patches(contact, patches):
+    """(P,) bool: patches whose middle and three corners (moved a tenth of the way in) are all
+    pressed against another surface."""
+    c = patches.corners
+    middle = c.mean(1)
+    tri = patches.tri
+    out = contact.pressed(tri, middle)
+    for k in range(3):
+        ask = np.flatnonzero(out)
+        out[ask] = contact.pressed(tri[ask], c[ask, k] + 0.1 * (middle[ask] - c[ask, k]))
+    return out
+
+
+def free_fraction(contact, patches):
+    """(P,) the fraction of each patch's front that no other surface touches: FREE_POINTS
+    points spread evenly over every patch, FINE_POINTS over those found pressed in part."""
+    free = 1.0 - _pressed_share(contact, patches, np.arange(patches.count), FREE_POINTS)
+    part = np.flatnonzero((free > 0) & (free < 1))
+    if len(part):
+        free[part] = 1.0 - _pressed_share(contact, patches, part, FINE_POINTS)
+    return free
+
+
+def _pressed_share(contact, patches, cells, k):
+    """(len(cells),) the share of k lattice points on each of patches cells that is pressed."""
+    u = lattice_points(2, k) + 0.5 / k
+    u -= np.floor(u)
+    r1, r2 = u[:, 0].copy(), u[:, 1].copy()
+    fold_into_triangle(r1, r2)
+    o, e1, e2 = patches.edges()
+    out = np.zeros(len(cells))
+    step = max(1, (1 << 20) // k)
+    for a in range(0, len(cells), step):
+        c = cells[a:a + step]
+        x = (o[c, None] + r1[None, :, None] * e1[c, None] + r2[None, :, None] * e2[c, None]).reshape(-1, 3)
+        out[a:a + len(c)] = contact.pressed(np.repeat(patches.tri[c], k), x).reshape(len(c), k).mean(1)
+    return out
+
+
+def side_scale(free, active):
+    """(S,) the factor on each side's incident light: 1 / its free fraction on the fronts
+    (the fraction at least LEAST_FREE), 1 on the backs and on inactive sides."""
+    s = np.ones(2 * len(free))
+    s[0::2] = 1.0 / np.maximum(free, LEAST_FREE)
+    s[~active] = 1.0
+    return s
