@@ -38,7 +38,7 @@ web: $(WEB)
 # the whole suite on Blender 5.0, then the extension, lightmap and package tests on 4.2 LTS
 test: venv build $(LTS)/.installed $(WEB)
 	$(VPY) -m pytest -q
-	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_lightmap_export.py \
+	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_addon_lifecycle.py tests/test_lightmap_export.py \
 		tests/test_package.py
 
 # the edit-test loop: everything but the slow, Cycles and browser tests, on Blender 5.0

@@ -152,6 +152,12 @@ class BakeJob:
     def cancel(self):
         self._cancel.set()
 
+    def join(self, timeout=None):
+        """Wait for a threaded run to end (at most timeout seconds); whether it has."""
+        if self._thread is not None:
+            self._thread.join(timeout)
+        return self.done
+
     @property
     def done(self):
         return self._thread is None or not self._thread.is_alive()

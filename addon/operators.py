@@ -1,7 +1,12 @@
 """Bake, Cancel, Clear and Export Lightmaps. The bake's execute() is the complete synchronous
 path (background mode, scripts); its invoke() runs the core in a worker thread with progress
-in the panel and the status bar, and Esc to cancel."""
+in the panel and the status bar, and Esc to cancel. A file opened or made new, or the window
+closed, while the worker runs cancels it (load_pre, and the modal operator's cancel()).
+Meshes in Edit Mode are taken out of it for the read and the write, and put back."""
+import contextlib
+
 import bpy
+from bpy.app.handlers import persistent
 
 from .job import BakeJob
 from .lightmap.write import clear_lightmaps
@@ -18,11 +23,82 @@ def _has_meshes(context):
     return any(ob.type == "MESH" for ob in context.scene.objects)
 
 
+# the bake whose worker thread is running, if any (one at a time: the bake's poll refuses a second)
+_running = {"job": None}
+STOP_WAIT = 10.0  # seconds a file change waits for a cancelled worker to stop
+
+
+def begin_threaded(context, job):
+    """Start job on its worker thread and mark it running (the panel, poll, the handlers)."""
+    context.window_manager.radiosity_cancel = False
+    rt = context.window_manager.radiosity_runtime
+    rt.running, rt.progress, rt.stage = True, 0.0, "starting"
+    _running["job"] = job
+    job.start()
+
+
+def _clear_status():
+    """The running bake's status text off every workspace (the user may have switched)."""
+    for ws in bpy.data.workspaces:
+        ws.status_text_set(None)
+
+
+def end_threaded(wm):
+    """Forget the running bake and reset what showed it."""
+    _running["job"] = None
+    if wm is not None:
+        rt = wm.radiosity_runtime
+        rt.running, rt.progress, rt.stage = False, 0.0, ""
+    _clear_status()
+
+
+def stop_running_bake(wm=None):
+    """Cancel the threaded bake, if one runs, wait for its worker, and reset the state; what
+    it baked is dropped (nothing was written yet). Whether a bake was stopped."""
+    job = _running["job"]
+    if job is None:
+        return False
+    job.cancel()
+    job.join(STOP_WAIT)
+    end_threaded(wm)
+    return True
+
+
+@persistent
+def _on_load_pre(*_args):
+    # the modal handler goes with the old file: the worker must not outlive it
+    stop_running_bake(bpy.context.window_manager)
+
+
+@persistent
+def _on_load_post(*_args):
+    # with Load UI off the window manager is kept, and with it the flags of a bake the file
+    # change stopped
+    if _running["job"] is None and bpy.context.window_manager is not None:
+        end_threaded(bpy.context.window_manager)
+
+
+@contextlib.contextmanager
+def object_mode(context):
+    """Meshes in Edit Mode out of it for the duration (their attribute and UV data are empty
+    while they are in it, and the edits are not in the mesh yet), then back in."""
+    edit = context.mode == "EDIT_MESH" and context.view_layer.objects.active is not None
+    if edit:
+        bpy.ops.object.mode_set(mode="OBJECT")
+    try:
+        yield
+    finally:
+        if edit:
+            bpy.ops.object.mode_set(mode="EDIT")
+
+
 class RADIOSITY_OT_bake(bpy.types.Operator):
     """Bake diffuse global illumination into every included mesh, as a colour attribute or lightmaps"""
     bl_idname = "radiosity.bake"
     bl_label = "Bake Radiosity"
-    bl_options = {"REGISTER", "UNDO"}
+    # undoable, but not registered: Repeat Last and Adjust Last Operation would re-run it
+    # through execute(), a whole bake with no progress and no cancel
+    bl_options = {"UNDO"}
 
     _job = None
     _timer = None
@@ -39,7 +115,8 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
 
     def _prepare(self, context):
         try:
-            job = BakeJob(context, context.scene.radiosity)
+            with object_mode(context):
+                job = BakeJob(context, context.scene.radiosity)
         except ValueError as exc:
             self.report({"ERROR"}, f"Radiosity: {exc}")
             return None
@@ -54,7 +131,8 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         if job.error is not None:
             self.report({"ERROR"}, f"Radiosity bake failed: {job.error}")
             return {"CANCELLED"}
-        written = job.finish()
+        with object_mode(context):
+            written = job.finish()
         _report_messages(self, job.messages[job.reported:])
         for w in job.result.stats.get("warnings", []):
             self.report({"WARNING"}, w)
@@ -76,26 +154,30 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         if job is None:
             return {"CANCELLED"}
         self._job = job
-        context.window_manager.radiosity_cancel = False
-        rt = context.window_manager.radiosity_runtime
-        rt.running, rt.progress, rt.stage = True, 0.0, "starting"
-        job.start()
+        begin_threaded(context, job)
         wm = context.window_manager
+        # no progress_begin: it would take the mouse cursor for the whole bake, while the
+        # user keeps working; the panel and the status text show the progress
         self._timer = wm.event_timer_add(0.1, window=context.window)
-        wm.progress_begin(0, 100)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
     def _end(self, context):
         wm = context.window_manager
-        wm.event_timer_remove(self._timer)
-        wm.progress_end()
-        rt = wm.radiosity_runtime
-        rt.running, rt.progress, rt.stage = False, 0.0, ""
-        if context.workspace is not None:
-            context.workspace.status_text_set(None)
+        if self._timer is not None:
+            wm.event_timer_remove(self._timer)
+            self._timer = None
+        end_threaded(wm)
         for area in context.screen.areas if context.screen else ():
             area.tag_redraw()
+
+    def cancel(self, context):
+        # Blender drops the modal handler (the window closes, a file is opened): stop the
+        # worker with it
+        if self._job is not None:
+            self._job.cancel()
+            self._job.join(STOP_WAIT)
+        self._end(context)
 
     def modal(self, context, event):
         job = self._job
@@ -107,9 +189,9 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             return {"PASS_THROUGH"}  # the rest of Blender stays usable while the bake runs
         rt = context.window_manager.radiosity_runtime
         rt.progress, rt.stage = job.progress, job.stage
-        context.window_manager.progress_update(int(100 * job.progress))
         if context.workspace is not None:
-            context.workspace.status_text_set(f"Radiosity: {job.stage} {100 * job.progress:.0f} %  (Esc to cancel)")
+            context.workspace.status_text_set(f"Radiosity: {job.stage} {100 * job.progress:.0f} %  "
+                                              "(Esc anywhere cancels it)")
         for area in context.screen.areas if context.screen else ():
             if area.type == "PROPERTIES":
                 area.tag_redraw()
@@ -146,8 +228,9 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
 
     def execute(self, context):
         name = context.scene.radiosity.attribute_name or "Radiosity"
-        cleared = clear_attribute(context.scene.objects, name)
-        counts = clear_lightmaps(context.scene.objects)
+        with object_mode(context):
+            cleared = clear_attribute(context.scene.objects, name)
+            counts = clear_lightmaps(context.scene.objects)
         text = f"Removed '{name}' from {len(cleared)} mesh(es)"
         if any(counts.values()):
             text += (f"; {counts['images']} lightmap image(s), {counts['uv_maps']} Lightmap UV map(s) and "
@@ -198,13 +281,23 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
 CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_cancel, RADIOSITY_OT_clear, RADIOSITY_OT_export_lightmaps)
 
 
+HANDLERS = ((bpy.app.handlers.load_pre, _on_load_pre), (bpy.app.handlers.load_post, _on_load_post))
+
+
 def register():
     bpy.types.WindowManager.radiosity_cancel = bpy.props.BoolProperty(default=False)
     for c in CLASSES:
         bpy.utils.register_class(c)
+    for handlers, fn in HANDLERS:
+        if fn not in handlers:
+            handlers.append(fn)
 
 
 def unregister():
+    stop_running_bake(bpy.context.window_manager)
+    for handlers, fn in HANDLERS:
+        if fn in handlers:
+            handlers.remove(fn)
     for c in reversed(CLASSES):
         bpy.utils.unregister_class(c)
     del bpy.types.WindowManager.radiosity_cancel
