@@ -133,6 +133,13 @@ def raw_rates():
 GEOMETRY_SCENES = ("panel_gap", "box_contacts")
 
 
+def _added_later(res, label):
+    """Note in res that the rows `label` were made after the run, when (a later remake
+    replaces the earlier note)."""
+    notes = [n for n in res.get("added_later", []) if not n.startswith(label + " (")]
+    res["added_later"] = notes + [f"{label} ({time.strftime('%Y-%m-%d %H:%M')})"]
+
+
 def geometry():
     """The contact-and-gap scenes (bench/geometry.py, fresh process): their figures."""
     import tempfile
@@ -298,16 +305,16 @@ def main():
                 if scene not in res["lightmap"] and os.path.exists(os.path.join(HERE, "refs", ref)):
                     print(f"lightmap: {scene}", flush=True)
                     res["lightmap"][scene] = curve_rows("lightmap", scene, plan["presets"], plan["lightmap_cycles"])
-                    res.setdefault("added_later", []).append(f"lightmap {scene} ({time.strftime('%Y-%m-%d %H:%M')})")
+                    _added_later(res, f"lightmap {scene}")
             save_json("latest", res)
         if args.rates:
             gather = res["rays"].get("gather")
             res["rays"] = dict(raw_rates(), gather=gather)
-            res.setdefault("added_later", []).append(f"ray rates ({time.strftime('%Y-%m-%d %H:%M')})")
+            _added_later(res, "ray rates")
             save_json("latest", res)
         if args.geometry:
             res["geometry"] = geometry()
-            res.setdefault("added_later", []).append(f"contact and gaps ({time.strftime('%Y-%m-%d %H:%M')})")
+            _added_later(res, "contact and gaps")
             save_json("latest", res)
         write_report(res, args, res["seconds"])
         print(f"wrote {os.path.join(HERE, 'report.md')} from bench/results/latest.json")
