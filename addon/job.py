@@ -164,14 +164,53 @@ class BakeJob:
 
     # ---- back on the main thread ----
     def finish(self):
+        """Write the result; after a threaded run, only where the scene is as it was read
+        (what changed meanwhile is said in messages)."""
         t0 = time.perf_counter()
+        stale = self._changed_since_read() if self._thread is not None else set()
         if self.target == "LIGHTMAP":
-            written = self._write_lightmaps()
+            if stale:
+                self.messages.append(("ERROR", "no lightmap written: they share atlases with meshes that changed, "
+                                               f"were renamed or removed while the bake ran ({', '.join(sorted(stale))}); "
+                                               "bake again"))
+                written = []
+            else:
+                written = self._write_lightmaps()
         else:
             values = self.result.corner_radiance if self.content == "COMBINED" else self.result.corner_irradiance
-            written = write_results(self.data.targets, values, self.attribute_name, self.content)
+            keep = [t for t in self.data.targets if t.object_name not in stale]
+            written = write_results(keep, values, self.attribute_name, self.content)
         self.write_seconds = time.perf_counter() - t0
         return written
+
+    def _changed_since_read(self):
+        """The scene read again (the user kept working while the worker ran): the names of the
+        target meshes that changed, were renamed or removed, which are not written; what else
+        changed goes into messages."""
+        import bpy
+        old = self.data
+        try:
+            new = extract(bpy.context.evaluated_depsgraph_get())
+        except ValueError:
+            new = None
+        if new is not None and _same_scene(old, new):
+            return set()
+        by_name = {} if new is None else {t.object_name: t for t in new.targets}
+        stale = set()
+        for t in old.targets:
+            n = by_name.get(t.object_name)
+            if n is None or (n.mesh_name, n.n_loops, n.count) != (t.mesh_name, t.n_loops, t.count) or not np.array_equal(
+                    old.vertices[old.triangles[t.first:t.first + t.count]],
+                    new.vertices[new.triangles[n.first:n.first + n.count]]):
+                stale.add(t.object_name)
+        if stale:
+            self.messages.append(("WARNING", "not written, changed, renamed or removed while the bake ran: "
+                                             f"{', '.join(sorted(stale))}; bake again for them"))
+        if len(stale) < len(old.targets):
+            self.messages.append(("WARNING", "the scene changed while the bake ran (geometry, materials, lights or "
+                                             "world): the light written is the scene's as it was when the bake "
+                                             "started; bake again to bring it up to date"))
+        return stale
 
     def _write_lightmaps(self):
         from .lightmap.write import write_atlas
@@ -199,3 +238,10 @@ class BakeJob:
             auto = " (automatic)" if self.lightmap_opts["automatic"] else ""
             text += f"; lightmaps {sizes} at {density} texels per metre{auto}"
         return text
+
+
+def _same_scene(a, b):
+    """Whether two reads of the scene (extract.Extracted) hold the same light and geometry."""
+    arrays = ("vertices", "triangles", "albedo", "emission")
+    return (all(np.array_equal(getattr(a, k), getattr(b, k)) for k in arrays) and tuple(a.sky) == tuple(b.sky)
+            and repr(a.lights) == repr(b.lights) and len(a.targets) == len(b.targets))

@@ -91,3 +91,46 @@ def test_the_bake_is_not_offered_to_repeat_last():
     declaration is what can be checked here; README says what a window shows."""
     options = bpy.types.RADIOSITY_OT_bake.bl_options
     assert "REGISTER" not in options and "UNDO" in options
+
+
+def _finish_threaded(job):
+    assert job.join(120)
+    operators.end_threaded(bpy.context.window_manager)
+    assert job.error is None and not job.cancelled
+    return job.finish()
+
+
+def test_a_mesh_edited_while_the_bake_runs_is_not_written_and_the_rest_is_warned(tmp_path):
+    _cornell(tmp_path)
+    meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH"]
+    job = _start("draft")
+    moved = meshes[0]
+    moved.data.vertices[0].co.z += 0.05  # the user keeps modelling meanwhile
+    written = _finish_threaded(job)
+    assert moved.name not in written
+    assert "Radiosity" not in moved.data.attributes
+    assert set(written) == {ob.name for ob in meshes[1:]}
+    texts = [t for _, t in job.messages]
+    assert any(moved.name in t and "not written" in t for t in texts)
+    assert any("the scene changed while the bake ran" in t for t in texts)
+
+
+def test_a_light_changed_while_the_bake_runs_is_said(tmp_path):
+    _cornell(tmp_path)
+    job = _start("draft")
+    for mat in bpy.data.materials:  # the Cornell lamp is an emissive material
+        for node in mat.node_tree.nodes if mat.node_tree else ():
+            if node.type == "EMISSION" or "Emission Strength" in node.inputs:
+                socket = node.inputs["Strength"] if node.type == "EMISSION" else node.inputs["Emission Strength"]
+                socket.default_value *= 2.0
+    written = _finish_threaded(job)
+    assert written
+    assert any("the scene changed while the bake ran" in t for _, t in job.messages)
+
+
+def test_an_untouched_scene_is_written_without_a_word(tmp_path):
+    _cornell(tmp_path)
+    job = _start("draft")
+    written = _finish_threaded(job)
+    assert len(written) == sum(ob.type == "MESH" for ob in bpy.context.scene.objects)
+    assert not any("while the bake ran" in t for _, t in job.messages)
