@@ -170,9 +170,9 @@ class BakeJob:
         stale = self._changed_since_read() if self._thread is not None else set()
         if self.target == "LIGHTMAP":
             if stale:
+                names = ", ".join(sorted(stale))
                 self.messages.append(("ERROR", "no lightmap written: they share atlases with meshes that changed, "
-                                               f"were renamed or removed while the bake ran ({', '.join(sorted(stale))}); "
-                                               "bake again"))
+                                               f"were renamed or removed while the bake ran ({names}); bake again"))
                 written = []
             else:
                 written = self._write_lightmaps()
@@ -199,9 +199,9 @@ class BakeJob:
         stale = set()
         for t in old.targets:
             n = by_name.get(t.object_name)
-            if n is None or (n.mesh_name, n.n_loops, n.count) != (t.mesh_name, t.n_loops, t.count) or not np.array_equal(
-                    old.vertices[old.triangles[t.first:t.first + t.count]],
-                    new.vertices[new.triangles[n.first:n.first + n.count]]):
+            same = n is not None and (n.mesh_name, n.n_loops, n.count) == (t.mesh_name, t.n_loops, t.count)
+            if not same or not np.array_equal(old.vertices[old.triangles[t.first:t.first + t.count]],
+                                              new.vertices[new.triangles[n.first:n.first + n.count]]):
                 stale.add(t.object_name)
         if stale:
             self.messages.append(("WARNING", "not written, changed, renamed or removed while the bake ran: "
