@@ -216,11 +216,11 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         caster = RayCaster(scene)
         contact = Contact(scene, caster.eps)
         patches = Patches(scene, size, n)
+        free = free_fraction(contact, patches)
         refined = probe_rays = 0
         if cfg.refine_gaps:
             # probes of their own, so the bake's sample sequence is the same with or without
             probe_rng = np.random.default_rng(seed + 0x6A9)
-            free = free_fraction(contact, patches)
             sub, probe_rays = gap_splits(scene, caster, patches, ~interior_backs(scene), probe_rng,
                                          partly_pressed=(free > 0) & (free < 1))
             refined = int(np.sum(sub > 1))
@@ -233,8 +233,9 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                         f"of them where surfaces nearly touch) but only {limit / 2**30:.2f} GiB is available: use a "
                         "lower quality or a larger patch size")
                 patches = Patches(scene, size, n, sub)
+                free = free_fraction(contact, patches)
         rng = np.random.default_rng(seed)
-        tr, merge, corners = transport.build(scene, patches, caster, contact, cfg, rng, tracker)
+        tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker)
         tr.ray_count += probe_rays
         pa, ca = patch_and_corner_albedo(scene, patches)
         lights_on = np.ones(len(scene.lights))

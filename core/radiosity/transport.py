@@ -22,7 +22,7 @@ from ..common.topology import interior_backs
 from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
-from .pressed import free_fraction, pressed_patches, side_scale
+from .pressed import pressed_patches, side_scale
 from .solve import CSR, PiecesCSR
 
 
@@ -53,13 +53,15 @@ def _sides_geometry(patches):
     return n, np.repeat(t, 2, axis=0), np.repeat(b, 2, axis=0)
 
 
-def build(scene, patches, caster, contact, settings, rng, tracker):
+def build(scene, patches, caster, contact, free, settings, rng, tracker):
     """The sides' transport: direct light, form factors and first-bounce records. Returns
     it with two functions the caller runs on two threads at once: merge(flag), which turns
     the gather's chunks into the solve's arrays (merge_gather), and corners(grow), which adds
     the corners' arrays (build_corners) and returns their ray count. The solve needs only
-    merge's. The parts: which sides take part, the sample shifts, the direct light at the
-    sides (side_direct), the gather (form_factors), then merge and corners."""
+    merge's. contact tells pressed points (contact.Contact), free (P,) each patch's free
+    fraction (pressed.free_fraction). The parts: which sides take part, the sample shifts,
+    the direct light at the sides (side_direct), the gather (form_factors), then merge and
+    corners."""
     tr = Transport()
     S = 2 * patches.count
     N = int(settings.rays_per_patch)
@@ -72,7 +74,7 @@ def build(scene, patches, caster, contact, settings, rng, tracker):
     tr.contact = contact
     active[0::2] &= ~pressed_patches(contact, patches)
     tr.active = active
-    tr.scale = side_scale(free_fraction(contact, patches), active)
+    tr.scale = side_scale(free, active)
     emitters = Emitters(scene)
     tr.emitter_tris = emitters.tris
 

@@ -187,17 +187,9 @@ def _slab(lo, hi, cell):
 
 def _light(bpy, scene, name, kind, location, energy, aim=None, **props):
     """A light object; aim: the point its -Z axis (the way it shines) looks at."""
-    from mathutils import Vector
-    data = bpy.data.lights.new(name, kind)
-    data.energy = energy
-    for k, v in props.items():
-        setattr(data, k, v)
-    ob = bpy.data.objects.new(name, data)
-    ob.location = location
-    if aim is not None:
-        ob.rotation_euler = (Vector(location) - Vector(aim)).to_track_quat("Z", "Y").to_euler()
-    scene.collection.objects.link(ob)
-    return ob
+    from sample_blends.make_samples import add_light
+    direction = (0.0, 0.0, -1.0) if aim is None else tuple(np.subtract(aim, location))
+    return add_light(scene, name, kind, location, energy, direction=direction, **props)
 
 
 def _sun(bpy, scene, travel, strength, angle_degrees=2.0):
