@@ -49,7 +49,6 @@ NEAR_FACTOR = 4
 # Cornell lightmap agrees best with a width of 0.5 (RMS error 2.3 %, against 3.8 % at 0,
 # 3.2 % at 0.6 and 7.3 % at 1, with 512 gather rays and 256 light samples a texel)
 JITTER = 0.5
-TRIES = 8  # an offset that leaves the texel's triangle is tried again this many times
 # penumbra texels take NEAR_FACTOR x the light samples (see direct_light)
 REFINE_PENUMBRA = True
 # texels shared over less than REFINE_SHARE texels take REFINE_RAYS x K more gather rays
@@ -63,7 +62,6 @@ GATHER_BLOCKS = (2, 1, 3, 2, 2)
 # the direct light's: the point on a light or emitter (0, 1); three numbers DirectLight reads
 # only without plane sampling (2..4, unread here); the point in the texel's footprint (5, 6)
 DIRECT_BLOCKS = (2, 3, 2)
-_GOLDEN = np.array([0.6180339887, 0.7548776662])  # steps between the tries
 
 
 class Lightmap:
@@ -102,8 +100,7 @@ def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit
 class _Footprint:
     """Points spread over the middle of each texel (JITTER wide), as Cycles bakes a texel:
     the light over a footprint, not at one point, so a texel half under a box is half lit. An
-    offset that leaves the texel's triangle is tried again with others, so the points cover
-    the part of the texel the triangle holds; after a few tries the texel's own point is used."""
+    offset that leaves the texel's triangle is mirrored back into it (_hard_block)."""
 
     def __init__(self, p, uvp, u, v, x, eps):
         self.p, self.u, self.v, self.x, self.eps = p, u, v, x, eps
@@ -155,34 +152,32 @@ class _Footprint:
 
     def _hard_block(self, t, r):
         """block() for texels t (G,) whose square crosses their triangle's edge, r (G, per, 2):
-        a point inside the triangle moves a hair towards its middle (as the texel's own
-        point does); one outside is tried again, ray by ray, with offsets shifted by _GOLDEN."""
+        an offset past the triangle's edge is mirrored back into it, first along a and then
+        along b within 1 - a, as Cycles' bake folds its jittered barycentrics; so the part of
+        the footprint beyond an edge weighs on the strip inside it (a texel just inside a
+        gap's rim takes the rim's light twice, as in Cycles). Points then move a hair towards
+        the triangle's middle, as the texel's own point does."""
         ab = np.matmul(r, self.ab_step32[t])
         ab += self.ab_base32[t][:, None]
-        a, b = ab[..., 0], ab[..., 1]
-        todo = ~((a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4))
-        gi, ri = np.nonzero(todo)
-        for attempt in range(1, TRIES):  # the rest again, ray by ray (few)
-            if not len(gi):
-                break
-            off = r[gi, ri] + (attempt * _GOLDEN).astype(np.float32)
-            off = (off % np.float32(1) - np.float32(0.5)) * np.float32(JITTER)
-            iv = self.inv32[t[gi]]
-            aa = self.u[t[gi]] + iv[:, 0, 0] * off[:, 0] + iv[:, 0, 1] * off[:, 1]
-            bb = self.v[t[gi]] + iv[:, 1, 0] * off[:, 0] + iv[:, 1, 1] * off[:, 1]
-            take = (aa > 1e-4) & (bb > 1e-4) & (aa + bb < 1 - 1e-4)
-            a[gi[take], ri[take]], b[gi[take], ri[take]] = aa[take], bb[take]
-            todo[gi[take], ri[take]] = False
-            gi, ri = gi[~take], ri[~take]
+        a = _mirror(ab[..., 0], np.float32(1))
+        b = _mirror(ab[..., 1], np.float32(1) - a)
+        ab = np.stack([a, b], -1)
         y = np.matmul(ab, self.edges32[t])
         y += self.p0_32[t][:, None]
         towards = self.centre32[t][:, None] - y
         length = np.sqrt(np.einsum("gpi,gpi->gp", towards, towards))
-        y += towards * (np.minimum(np.float32(8 * self.eps), np.float32(0.25) * length)
+        y += towards * (np.minimum(np.float32(self.eps), np.float32(0.25) * length)
                         / np.maximum(length, np.float32(1e-30)))[..., None]
-        # after the tries, the texel's own point
-        y[gi, ri] = self.x32[t[gi]]
         return y
+
+
+def _mirror(x, top):
+    """x folded into [0, top] by mirror repeat (top > 0 elementwise, or 0: then 0)."""
+    span = np.maximum(top, np.float32(1e-12))
+    q = x / span
+    k = np.floor(q)
+    f = q - k
+    return np.where(k.astype(np.int64) & 1, 1 - f, f).astype(np.float32) * top
 
 
 class TexelPoints:
@@ -196,11 +191,12 @@ class TexelPoints:
         st = triangles[tex.tri]
         p = scene.vertices[scene.triangles[st]]
         x = p[:, 0] + tex.u[:, None] * (p[:, 1] - p[:, 0]) + tex.v[:, None] * (p[:, 2] - p[:, 0])
-        # a hair towards the triangle's middle: a texel on an edge where two walls meet would
-        # start its rays on the other wall's plane and see through the crease
+        # a hair (one ray offset) towards the triangle's middle: a texel on an edge where two
+        # walls meet would start its rays on the other wall's plane and see through the crease;
+        # more than a hair moves a texel on a gap's rim into the gap
         towards = p.mean(1) - x
         length = np.linalg.norm(towards, axis=1, keepdims=True)
-        x += towards / np.maximum(length, 1e-300) * np.minimum(8 * eps, 0.25 * length)
+        x += towards / np.maximum(length, 1e-300) * np.minimum(eps, 0.25 * length)
         # a texel's world size: its triangle's area over its UV area in texels
         uvp = np.asarray(uv, np.float64) * [width, height]
         self.size = np.sqrt(scene.area[triangles] / np.maximum(uv_area(uvp), 1e-12))[tex.tri]

@@ -252,7 +252,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     A corner averages the corner patches of all triangles around its vertex whose normal is
     within hard_edge_degrees of its own (either side, to allow flipped winding): lighting
     stays continuous across smooth surfaces and material borders, and breaks at hard edges."""
-    inset = 8 * caster.eps
+    inset = 4 * caster.eps
     tris = scene.triangles
     valid = np.flatnonzero(scene.valid)
     T = len(tris)
@@ -262,13 +262,16 @@ def corner_geometry(tr, scene, patches, settings, caster):
     cn = scene.normal[ct]
     cs = cn if scene.shading_normal is None else scene.shading_normal[ct, ck]
     # a hair inside the corner's triangle, as Cycles bakes it: a corner where walls meet would
-    # otherwise sit on the other wall's plane and shadow itself
+    # otherwise sit on the other wall's plane and shadow itself. Four ray offsets: the Cornell
+    # box's corners agree best at eight (RMS 5.04 % at medium, 5.10 % at four, 5.44 % at one),
+    # but so far in a corner on a gap's rim (a wall on a frame's outline, 2 mm behind it)
+    # falls in the frame's shadow (frame_gap 8.4 % at eight, 4.9 % at four, 4.3 % at one)
     p = scene.vertices[cv]
     towards = scene.vertices[tris[ct]].mean(1) - p
     length = np.linalg.norm(towards, axis=1, keepdims=True)
     # a corner whose shading normal leans off its face moves in only a lift: Cycles shades
     # it at its vertex, where light from past the face's edge still reaches it
-    shift = np.where(np.einsum("ij,ij->i", cs, cn) < np.cos(np.radians(1.0)), inset / 8, inset)
+    shift = np.where(np.einsum("ij,ij->i", cs, cn) < np.cos(np.radians(1.0)), caster.eps, inset)
     point = p + towards / np.maximum(length, 1e-300) * np.minimum(shift, 0.25 * length[:, 0])[:, None]
     # pressed against another surface (under a box standing on the floor), that point takes no
     # light; at a vertex on the box's rim the floor's corners outside it still do
@@ -317,10 +320,10 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # ... and corners whose shading normal leans off their face as far as a crease: the
     # patches around them, lit by the faces' own normals, are not what that normal receives
     tr.cedge |= np.einsum("ij,ij->i", tr.cshade, tr.cnormal) < lim
-    # ... and corners in a gap narrower than a patch: the light there changes across a
-    # patch's width, which interpolation cannot follow (at a rim, the patches around the
-    # vertex may lie half outside the gap)
-    tr.cedge |= gap[first]
+    # ... and corners in a gap narrower than a patch or on its rim: the light there changes
+    # across a patch's width, which interpolation cannot follow (at a rim, the patches around
+    # the vertex lie half outside the gap, or half in it)
+    tr.cedge |= (np.bincount(cv, weights=gap, minlength=len(scene.vertices)) > 0)[tr.cvertex]
     tr.cedge &= ~tr.cpressed
     sel = keep & same_side
     rows, other, cosang = rows[sel], other[sel], cosang[sel]

@@ -16,7 +16,9 @@ import numpy as np
 
 from ..common.warps import cosine_directions, fold_into_triangle
 
-PROBES = 8          # probe rays per patch side
+PROBES = 32         # probe rays per patch side: a patch that holds only a sliver of a gap (the
+#                     ceiling a centimetre beside a lamp's rim) is missed by fewer (panel_gap's
+#                     ceiling 11.8 % RMS with 8, 7.4 % with 32); they cost 4 % of medium's rays
 MAX_REFINE = 4      # a refined patch is split into at most this many times narrower ones
 MAX_RIM = 8         # ... and one on a gap's rim (some of its probes get out), where the light
 #                     falls off over a few gap widths, at most this many
