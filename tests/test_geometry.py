@@ -201,16 +201,17 @@ def test_smooth_shading_agrees_with_cycles(tmp_path):
         assert np.all(ours[dark] == 0), name
 
 
-# per scene: (bound on every object's mean ratio - 1; bound on the lightmap's RMS, or None).
-# Measured at medium (docs/ACCURACY.md, bench.geometry): every object within 1.8 % (panel_gap's
-# ceiling; the rest within 1 %); lightmaps box_contacts 0.5 %, slot 1.3 %, panel_gap 5.1 % (its
-# reference's own noise 5.5 %), frame_gap 8.0 %
+# per scene: (bound on every object's mean ratio - 1; the quality its lightmap is held to 3 %
+# RMS at, or None). Measured (docs/ACCURACY.md, bench.geometry): every object within 1.8 %
+# at medium (panel_gap's ceiling; the rest within 1 %); lightmaps at medium box_contacts
+# 0.5 %, slot 1.3 %, frame_gap 3.7 %, panel_gap 4.6 % (its reference's own noise 5.5 %), and
+# at high frame_gap 2.9 %, panel_gap 2.5 %
 CONTACT_AND_GAP = {
-    "box_contacts": (0.02, 0.03),
-    "panel_gap": (0.02, 0.07),
-    "frame_gap": (0.02, 0.09),
+    "box_contacts": (0.02, "medium"),
+    "panel_gap": (0.02, "high"),
+    "frame_gap": (0.02, "high"),
     "book_on_table": (0.02, None),
-    "slot": (0.02, 0.03),
+    "slot": (0.02, "medium"),
     "real_model": (0.02, None),
 }
 # the corners' RMS over the whole scene, the reference's noise taken out, is no worse than on
@@ -225,7 +226,7 @@ SAMPLE_SCENES_RMS = 0.051
 @pytest.mark.parametrize("name", sorted(CONTACT_AND_GAP))
 def test_contact_and_gap_scenes_agree_with_cycles(name, tmp_path):
     from bench.geometry import lightmap_figures, vertex_figures
-    bound, lightmap_bound = CONTACT_AND_GAP[name]
+    bound, lightmap_quality = CONTACT_AND_GAP[name]
     figures = vertex_figures(name, "medium", str(tmp_path))
     for obj, f in figures["objects"].items():
         if obj == "(all)":
@@ -236,9 +237,9 @@ def test_contact_and_gap_scenes_agree_with_cycles(name, tmp_path):
         if f["contact"]:
             assert abs(f["ours_at_contact"] - f["cycles_at_contact"]) < 0.01 * figures["scene_mean"], obj
     assert figures["objects"]["(all)"]["rms_less_noise"] < SAMPLE_SCENES_RMS, figures["objects"]["(all)"]
-    if lightmap_bound is not None:
-        lm = lightmap_figures(name, "medium", str(tmp_path))
-        assert lm["rms"] < lightmap_bound, lm["rms"]
+    if lightmap_quality is not None:
+        lm = lightmap_figures(name, lightmap_quality, str(tmp_path))
+        assert lm["rms"] < 0.03, lm["rms"]
 
 
 @pytest.mark.parametrize("name", ["cornell_box", "cornell_spheres", "lamp_room", "window_room"])

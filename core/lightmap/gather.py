@@ -40,8 +40,13 @@ SHARE = 0.15
 # ... but always with the next texel or two: beside a crease that distance is tiny, yet the
 # light changes slowly along it (steps, as across a thin wall, are kept by smooth())
 MIN_SHARE = 1.0
-# a texel's indirect light is capped at this multiple of its neighbours' median
+# a texel's indirect light is capped at this multiple of its neighbours' median, or of
+# FIREFLY_PATCH x its patch's indirect light if that is more: on a gap's rim the light falls
+# 25-fold from one texel to the next (frame_gap's frame; its lightmap at medium 5.3 % RMS
+# capped by the neighbours alone, 3.7 % so), while a texel that caught a ray into the bright
+# gap above a lamp is far above both (panel_gap 4.6 % at 0.5, 5.4 % at 2)
 FIREFLY = 2.0
+FIREFLY_PATCH = 0.5
 # texels beside an emitter take this many times the light samples
 NEAR_FACTOR = 4
 # width (texels) of the square each texel's rays start from. Cycles' bake spreads a texel's
@@ -54,6 +59,12 @@ REFINE_PENUMBRA = True
 # texels shared over less than REFINE_SHARE texels take REFINE_RAYS x K more gather rays
 REFINE_SHARE = 1.0
 REFINE_RAYS = 3
+# a texel lit by indirect light alone takes DIM_RAYS x K more, others their indirect share of
+# that (refine_gather). At medium, 4: the Cornell box's lightmap 2.77 -> 2.26 % RMS, the
+# window room's 1.98 -> 1.38 %, frame_gap's 7.0 -> 3.7 %, for 1.3 x the bake's time; 8 gives
+# 2.16 %, 1.27 % and 3.2 % for 1.8 x; the same time spent on K for every texel (200 rays)
+# 2.39 %, 1.51 % and 3.8 %
+DIM_RAYS = 4
 INSIDE_RAYS = 8  # rays from each texel's own point that tell whether it is inside a solid
 # the gather lattice's blocks of dimensions: the ray's direction (0, 1); at a hit on an uneven
 # patch side, the light sample's source (2) and point (3..5) and the continuation ray (6, 7);
@@ -449,26 +460,41 @@ class Gathered:
         return self.rays_of / np.maximum(self.inv_dist, 1e-300) / size
 
 
-def refine_gather(gathered, gather, ok, size, K, rng):
-    """More gather rays where sharing cannot hide the noise: texels whose light is shared over
-    about one texel only (beside a crease, where the harmonic distance is tiny) get no noise
-    out of smooth(), so they take REFINE_RAYS x K more rays, merged into gathered. They are
-    chosen by distances, not by the light found, so the choice adds no bias. Without more rays
-    these few texels hold most of the indirect noise (in the Cornell box 0.1 % of the texels
-    hold 38 % of it)."""
-    fine = np.flatnonzero(ok & (SHARE * gathered.reach(size) < REFINE_SHARE))
-    if not (REFINE_RAYS and len(fine)):
-        return
-    K2 = int(REFINE_RAYS * K)
-    chunks, res = gather.run(fine, K2, PaddedLattice(len(ok), GATHER_BLOCKS, K2, rng), False)
-    gathered.rays += sum(r.rays for r in res)
-    I, sky, inv_d = gathered.indirect, gathered.sky, gathered.inv_dist
-    for groups, r in zip(chunks, res):
-        I[groups] = (K * I[groups] + K2 * r.indirect) / (K + K2)
-        sky[groups] = (K * sky[groups] + K2 * r.sky) / (K + K2)
-        inv_d[groups] += r.inv_dist
-    gathered.rays_of[fine] += K2
-    gathered.emitter_hits += [r.emitter_hits for r in res if r.emitter_hits is not None]
+def patch_light(result, solution, points, tex):
+    """(m,) each texel's patch side's mean direct and indirect light as the solve found them
+    (luminance, E/pi): a prediction of the texel's light from other rays than its own."""
+    tr = solution.transport
+    side = 2 * solution.patches.locate(points.tri, tex.u, tex.v).astype(np.int64)
+    H = result.patch_irradiance.reshape(-1, 3)[side] * tr.scale[side, None]
+    D = solution.side_direct[side]
+    return D.mean(1), (H - D).mean(1)
+
+
+def refine_gather(gathered, gather, ok, size, K, rng, indirect_share):
+    """More gather rays where the gather's noise is the error, merged into gathered: texels
+    whose light is shared over about one texel only (beside a crease, where the harmonic
+    distance is tiny) get no noise out of smooth() and take REFINE_RAYS x K more; the others
+    take about DIM_RAYS x indirect_share (m,) x K more, indirect_share being the part of
+    their light that is indirect (the noisy part): that share of rays minimises the summed
+    squared relative error for the rays spent. Texels are chosen by distances and by the
+    solve, not by the light their own rays found, so the choice adds no bias. Without more
+    rays the texels by creases hold most of the indirect noise (in the Cornell box 0.1 % of
+    the texels hold 38 % of it)."""
+    factor = np.where(SHARE * gathered.reach(size) < REFINE_SHARE, REFINE_RAYS, 0)
+    share = np.floor(DIM_RAYS * np.clip(indirect_share, 0, 1) + 0.5).astype(np.int64)
+    factor = np.maximum(factor, share) * ok
+    for f in np.unique(factor[factor > 0]):
+        fine = np.flatnonzero(factor == f)
+        K2 = int(f * K)
+        chunks, res = gather.run(fine, K2, PaddedLattice(len(ok), GATHER_BLOCKS, K2, rng), False)
+        gathered.rays += sum(r.rays for r in res)
+        I, sky, inv_d = gathered.indirect, gathered.sky, gathered.inv_dist
+        for groups, r in zip(chunks, res):
+            I[groups] = (K * I[groups] + K2 * r.indirect) / (K + K2)
+            sky[groups] = (K * sky[groups] + K2 * r.sky) / (K + K2)
+            inv_d[groups] += r.inv_dist
+        gathered.rays_of[fine] += K2
+        gathered.emitter_hits += [r.emitter_hits for r in res if r.emitter_hits is not None]
 
 
 class _DirectPoints:
@@ -539,14 +565,15 @@ def add_emitter_hits(D, hits, rays_of, m_of, emission):
     D += spmv(*emit_records(gh, th, power_heuristic(rays_of[gh] * pb, m_of[gh] * pl) / rays_of[gh], m), emission, m)
 
 
-def cap_fireflies(I, tex, ok):
+def cap_fireflies(I, tex, ok, floor):
     """Cap I (m, 3) in place; returns (m,) the texels capped. Indirect light is smooth at the
     scale of a texel (it integrates a whole hemisphere): a texel far brighter than all its
     neighbours caught a rare ray into a tiny, very bright spot (the ceiling in the hair's gap
     above the Cornell lamp), which a few rays cannot estimate; it takes FIREFLY x its
-    neighbours' median instead."""
+    neighbours' median (or FIREFLY x floor (m,), where that is more) instead."""
     lum = I.mean(1)
     med = neighbour_median(tex.image(lum), tex.image(ok), tex.touched_chart).reshape(-1)[tex.pixel]
+    med = np.maximum(med, floor)  # NaN (no neighbours) stays NaN: no cap
     hot = ok & np.isfinite(med) & (lum > FIREFLY * med)
     I[hot] *= (FIREFLY * med[hot] / lum[hot])[:, None]
     return hot
@@ -641,7 +668,8 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     # those inside a solid (a floor under a wall) are filled from their chart instead
     pressed = solution.transport.contact.pressed(points.tri, points.x) & points.valid & ~gathered.inside
     ok = points.valid & ~gathered.inside & ~pressed
-    refine_gather(gathered, gather, ok, points.size, K, rng)
+    pD, pI = patch_light(result, solution, points, tex)
+    refine_gather(gathered, gather, ok, points.size, K, rng, pI / np.maximum(pI + pD, 1e-30))
 
     # texels with an emitter or light close by see it at a steep, grazing angle: their
     # direct light takes many more samples (as corners do)
@@ -654,7 +682,7 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
 
     I = gathered.indirect
     I += gathered.sky[:, None] * scene.sky[None, :]
-    hot = cap_fireflies(I, tex, ok)
+    hot = cap_fireflies(I, tex, ok, FIREFLY_PATCH * pI)
     I_img = share_indirect(I, gathered.reach(points.size), tex, ok)
     out = assemble(tex, points, idx, D, I, I_img, scene, result.emission, padding, np.flatnonzero(pressed))
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(gathered.inside.sum()),

@@ -324,6 +324,14 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # across a patch's width, which interpolation cannot follow (at a rim, the patches around
     # the vertex lie half outside the gap, or half in it)
     tr.cedge |= (np.bincount(cv, weights=gap, minlength=len(scene.vertices)) > 0)[tr.cvertex]
+    # ... and corners of triangles split finer for a gap or a footprint: the patches around
+    # them hold slivers of the gap's light, which a mean spreads a patch's width out
+    if patches.sub is not None:
+        fine = np.zeros(T, bool)
+        fine[patches.tri[patches.sub[patches.cell] > 1]] = True
+        near = np.zeros(len(scene.vertices), bool)
+        near[tris[fine].reshape(-1)] = True
+        tr.cedge |= near[tr.cvertex]
     tr.cedge &= ~tr.cpressed
     sel = keep & same_side
     rows, other, cosang = rows[sel], other[sel], cosang[sel]
