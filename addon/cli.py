@@ -4,7 +4,8 @@
               COMBINED|LIGHT] [--attribute NAME] [--patch-size M] [--rays N]
               [--light-samples N] [--tolerance T] [--seed S] [--json]
               [--target attribute|lightmap] [--texel-density T | --resolution N]
-              [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv]
+              [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv | --no-reuse-uv]
+              [--objects NAME,...] [--threads N] [--dry-run]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--json]
     radiosity render scene.blend -o out.png|out.exr [--samples N] [--resolution WxH]
               [--sharp-shadows] [--json]
@@ -28,7 +29,7 @@ def _parser():
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bake", help="bake a .blend file and save the result")
     b.add_argument("input", help="the .blend file to bake")
-    b.add_argument("-o", "--output", required=True, help="where to save the baked .blend")
+    b.add_argument("-o", "--output", help="where to save the baked .blend (required unless --dry-run)")
     b.add_argument("--quality", choices=["draft", "medium", "high"])
     b.add_argument("--content", choices=["COMBINED", "LIGHT"])
     b.add_argument("--attribute")
@@ -49,7 +50,14 @@ def _parser():
     b.add_argument("--padding", type=int, help="lightmap texels between charts")
     b.add_argument("--atlas", choices=["shared", "object"], help="one lightmap for all, or one per object")
     b.add_argument("--atlas-name")
-    b.add_argument("--reuse-uv", action="store_true", help="keep existing Lightmap UV maps")
+    b.add_argument("--reuse-uv", action=argparse.BooleanOptionalAction,
+                   help="keep existing Lightmap UV maps, or unwrap anew (default: the file's setting)")
+    b.add_argument("--objects", help="NAME,NAME,...: bake and write only these meshes; the others still "
+                                     "block and reflect light")
+    b.add_argument("--threads", type=int, help="worker threads (default: the file's setting, else as Blender "
+                                               "renders: every logical core unless a fixed count is set)")
+    b.add_argument("--dry-run", action="store_true",
+                   help="print patches, rays, texels, the memory estimate and an expected time; bake nothing")
     e = sub.add_parser("export", help="write the lightmaps of a baked .blend for game engines")
     e.add_argument("input", help="a .blend baked with --target lightmap")
     e.add_argument("--dir", required=True, help="folder for the EXR/HDR/PNG files, lightmaps.json and scene.glb")
@@ -113,7 +121,9 @@ def _open_input(path):
 def bake_command(args):
     from .job import BakeJob
     from .properties import metres_per_unit
-    problem = _check_output(args.output) if os.path.isfile(args.input) else None
+    if not args.output and not args.dry_run:
+        return _fail("give -o OUT.blend for the baked file (or --dry-run to bake nothing)", args.json)
+    problem = _check_output(args.output) if os.path.isfile(args.input) and args.output else None
     problem = problem or _open_input(args.input)
     if problem:
         return _fail(problem, args.json)
@@ -125,15 +135,22 @@ def bake_command(args):
             return _fail(f"--{name.replace('_', '-')} must be 0 or more, got {value}", args.json)
     if args.patch_size:  # metres -> Blender units, as the panel's property holds it
         args.patch_size /= metres_per_unit(scene)
-    for name in ("quality", "content", "seed"):
+    for name in ("quality", "seed"):
         if getattr(args, name) is not None:
             setattr(s, name, getattr(args, name))
     if args.attribute:
         s.attribute_name = args.attribute
     if args.target:
         s.target = args.target.upper()
-        if args.content and s.target == "LIGHTMAP":
+    if args.content:  # for the target baked: --target's, else the file's
+        if s.target == "LIGHTMAP":
             s.lightmap_content = args.content
+        else:
+            s.content = args.content
+    if args.threads is not None:
+        if args.threads < 1:
+            return _fail(f"--threads must be at least 1, got {args.threads}", args.json)
+        s.threads = args.threads
     if args.texel_density is not None:
         s.lightmap_size, s.texel_density = "DENSITY", args.texel_density
     if args.resolution is not None:
@@ -146,8 +163,8 @@ def bake_command(args):
         s.atlas = "OBJECT" if args.atlas == "object" else "SHARED"
     if args.atlas_name:
         s.atlas_name = args.atlas_name
-    if args.reuse_uv:
-        s.reuse_uv = True
+    if args.reuse_uv is not None:
+        s.reuse_uv = args.reuse_uv
     if args.no_refine_gaps:
         s.refine_gaps = False
     if any(getattr(args, n) is not None for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance")):
@@ -155,10 +172,17 @@ def bake_command(args):
         for n in ("patch_size", "rays_per_patch", "light_samples", "tolerance"):
             if getattr(args, n) is not None:
                 setattr(s, n, getattr(args, n))
+    only = None
+    if args.objects is not None:
+        only = {n.strip() for n in args.objects.split(",") if n.strip()}
+        if not only:
+            return _fail("--objects needs at least one object name", args.json)
     try:
-        job = BakeJob(bpy.context, s)
-    except ValueError as exc:
+        job = BakeJob(bpy.context, s, only=only)
+    except (ValueError, MemoryError) as exc:  # MemoryEstimateError: the estimate says it would not fit
         return _fail(str(exc), args.json)
+    if args.dry_run:
+        return _dry_run(job, args.json)
     for level, text in job.messages:
         print(f"{level.lower()}: {text}", file=sys.stderr)
     reported = len(job.messages)
@@ -167,7 +191,9 @@ def bake_command(args):
     if not args.json:
         print(file=sys.stderr)
     if job.error is not None:
-        return _fail(f"bake failed: {job.error}", args.json)
+        if isinstance(job.error, (ValueError, MemoryError)):
+            return _fail(str(job.error), args.json)
+        return _fail(f"bake failed: {job.error!r}", args.json)
     written = job.finish()
     for level, text in job.messages[reported:]:
         print(f"{level.lower()}: {text}", file=sys.stderr)
@@ -181,6 +207,21 @@ def bake_command(args):
             "read_seconds": job.read_seconds, "write_seconds": job.write_seconds}), flush=True)
     else:
         print(f"{summary}; wrote {len(written)} mesh(es) to {args.output}", file=sys.stderr)
+    return 0
+
+
+def _dry_run(job, as_json):
+    """The job's estimate (BakeJob.estimate), printed; nothing baked, nothing saved."""
+    for level, text in job.messages:
+        print(f"{level.lower()}: {text}", file=sys.stderr)
+    e = job.estimate()
+    if as_json:
+        print(json.dumps({"dry_run": True, **e}), flush=True)
+    else:
+        texels = f", {e['texels']:,} lightmap texels" if e["texels"] else ""
+        print(f"{e['patches']:,} patches, {e['rays']:,} rays{texels}; about {e['bytes'] / 2**30:.2f} GiB; "
+              f"about {e['seconds']:.0f} s on {e['threads']} thread(s) at {e['rays_per_second'] / 1e6:.1f} M "
+              "rays/s measured here (nothing baked)", file=sys.stderr)
     return 0
 
 

@@ -36,8 +36,9 @@ class BakeJob:
     progress and stage.
     """
 
-    def __init__(self, context, settings):
+    def __init__(self, context, settings, only=None):
         self.settings = settings
+        self.only = None if only is None else set(only)
         self.attribute_name = settings.attribute_name or "Radiosity"
         self.target = settings.target
         self.lightmap_opts = settings.lightmap_settings() if self.target == "LIGHTMAP" else None
@@ -55,6 +56,8 @@ class BakeJob:
         depsgraph = context.evaluated_depsgraph_get()
         self.data = extract(depsgraph)
         self.messages = list(self.data.messages)
+        if self.only is not None:
+            self._select(context)
         if not self.data.targets:
             raise ValueError("no mesh can receive the bake: every mesh is excluded, shared, linked or "
                              "has its topology changed by modifiers (see the messages above)")
@@ -68,11 +71,39 @@ class BakeJob:
         self.read_seconds = time.perf_counter() - t0
         self.write_seconds = 0.0
 
+    def _select(self, context):
+        """Only the meshes named in self.only are written; the rest of the scene still blocks
+        and reflects light. A name the scene lacks, or a mesh that cannot be written, refuses."""
+        scene_names = {ob.name for ob in context.scene.objects}
+        missing = sorted(self.only - scene_names)
+        if missing:
+            raise ValueError(f"no object named {', '.join(repr(n) for n in missing)} in scene '{context.scene.name}'")
+        writable = {t.object_name for t in self.data.targets}
+        unwritable = sorted(self.only - writable)
+        if unwritable:
+            raise ValueError(f"{', '.join(repr(n) for n in unwritable)} cannot be baked (not a mesh, excluded, "
+                             "shared or linked: see the messages)")
+        self.data.targets = [t for t in self.data.targets if t.object_name in self.only]
+
+    def estimate(self):
+        """What this bake will cost (core.estimate): patches, rays, texels, bytes, seconds."""
+        texels = 0
+        if self.target == "LIGHTMAP":
+            opts = self.lightmap_opts
+            for atlas in self.atlases:
+                if opts["resolution"]:
+                    texels += int(0.8 * opts["resolution"] ** 2)
+                else:
+                    meshes = [lightmap_uv.target_mesh(self.scene, self.data.targets[k], opts["metres_per_unit"])
+                              for k in atlas.targets]
+                    texels += int(core.lightmap.atlas.surface_area(meshes) * opts["texels_per_metre"] ** 2)
+        return core.estimate(self.scene, texels=texels, for_lightmaps=self.target == "LIGHTMAP", **self.core_kw)
+
     def _check_lightmaps(self, context):
         """Refuse, before any work, what the lightmap pass could not write or fit."""
         import bpy
 
-        from .lightmap.write import foreign_uv_maps
+        from .lightmap.write import MARK, foreign_uv_maps
         opts = self.lightmap_opts
         obs = [bpy.data.objects[t.object_name] for t in self.data.targets]
         if not opts["reuse_uv"]:
@@ -83,6 +114,16 @@ class BakeJob:
                                  "or rename that map")
         self._resolve_density()
         self.atlases = lightmap_uv.plan(self.data.targets, opts)
+        # an image another scene's objects show keeps their light: this scene's atlas is
+        # named after the scene instead
+        ours = {t.object_name for t in self.data.targets}
+        shown_elsewhere = {ob.get(MARK) for ob in bpy.data.objects if ob.get(MARK) and ob.name not in ours}
+        for atlas in self.atlases:
+            if atlas.image_name in shown_elsewhere:
+                name = f"{context.scene.name}_{atlas.image_name}"
+                self.messages.append(("INFO", f"{atlas.image_name} shows another scene's lightmap: this scene's "
+                                              f"is {name}"))
+                atlas.image_name = name
         rays = core.BakeSettings.from_quality(**{k: v for k, v in self.core_kw.items() if k != "seed"}).texel_rays
         for atlas in self.atlases:
             meshes = [lightmap_uv.target_mesh(self.scene, self.data.targets[k], opts["metres_per_unit"])
@@ -193,6 +234,8 @@ class BakeJob:
             new = extract(bpy.context.evaluated_depsgraph_get())
         except ValueError:
             new = None
+        if new is not None and self.only is not None:
+            new.targets = [t for t in new.targets if t.object_name in self.only]
         if new is not None and _same_scene(old, new):
             return set()
         by_name = {} if new is None else {t.object_name: t for t in new.targets}
@@ -213,7 +256,7 @@ class BakeJob:
         return stale
 
     def _write_lightmaps(self):
-        from .lightmap.write import write_atlas
+        from .lightmap.write import remove_unused, write_atlas
         written, hooked = [], {}
         for atlas, lm in zip(self.atlases, self.lightmaps):
             pixels = lm.radiance if self.content == "COMBINED" else lm.irradiance
@@ -223,6 +266,11 @@ class BakeJob:
                         reused_uv=atlas.reused, objects=[self.data.targets[k].object_name for k in atlas.targets],
                         valid_texels=lm.stats["valid_texels"])
             written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid, hooked, self.messages)
+        # this bake's images replace the last one's: an atlas no object shows any more goes
+        removed = remove_unused()
+        if removed:
+            self.messages.append(("INFO", f"removed {removed} lightmap image(s) of an earlier bake that no "
+                                          "object shows any more"))
         return written
 
     def summary(self):

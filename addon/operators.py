@@ -9,7 +9,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from .job import BakeJob
-from .lightmap.write import clear_lightmaps
+from .lightmap.write import MARK, clear_lightmaps
 from .properties import PNG_ITEMS
 from .writeback import clear_attribute
 
@@ -102,6 +102,13 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
 
     _job = None
     _timer = None
+
+    @classmethod
+    def description(cls, context, properties):
+        if context.scene.radiosity.target == "LIGHTMAP":
+            return ("Bake diffuse global illumination into lightmaps: float images on a \"Lightmap\" UV map "
+                    "of every included mesh, shown in EEVEE")
+        return "Bake diffuse global illumination into a colour attribute on every included mesh"
 
     @classmethod
     def poll(cls, context):
@@ -245,14 +252,17 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
     bl_idname = "radiosity.export_lightmaps"
     bl_label = "Export Lightmaps"
 
-    directory: bpy.props.StringProperty(name="Folder", subtype="DIR_PATH")
-    png_encoding: bpy.props.EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM")
-    exposure: bpy.props.FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0)
+    directory: bpy.props.StringProperty(name="Folder", subtype="DIR_PATH",
+                                        description="Folder the images, lightmaps.json and the .glb go into")
+    png_encoding: bpy.props.EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",
+                                         description="How the 8-bit PNG beside the EXR and HDR is encoded")
+    exposure: bpy.props.FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
+                                      description="Scale before the sRGB tone map of the PNG")
 
     @classmethod
     def poll(cls, context):
-        from .lightmap.export import baked_lightmaps
-        if not baked_lightmaps():
+        # runs at every redraw: a look at the images' marks, nothing parsed
+        if not any(image.get(MARK) for image in bpy.data.images):
             cls.poll_message_set("Bake with Target = Lightmap first")
             return False
         return not context.window_manager.radiosity_runtime.running
@@ -273,6 +283,7 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
         except (ValueError, OSError) as exc:
             self.report({"ERROR"}, f"Radiosity: {exc}")
             return {"CANCELLED"}
+
         self.report({"INFO"}, f"Wrote {len(report['files'])} files for {len(report['objects'])} object(s) "
                               f"to {report['directory']}")
         return {"FINISHED"}

@@ -75,6 +75,7 @@ class RENDER_PT_radiosity_advanced(bpy.types.Panel):
         col.prop(s, "rays_per_patch")
         col.prop(s, "light_samples")
         col.prop(s, "tolerance")
+        layout.prop(s, "threads")
         layout.prop(s, "refine_gaps")
         layout.prop(s, "attribute_name")
         layout.prop(s, "seed")
@@ -114,10 +115,18 @@ class OBJECT_PT_radiosity(bpy.types.Panel):
         return context.object is not None and context.object.type in {"MESH", "CURVE", "FONT", "SURFACE", "META"}
 
     def draw(self, context):
-        self.layout.prop(context.object, "radiosity_include")
+        ob = context.object
+        if ob.type == "MESH":
+            self.layout.prop(ob, "radiosity_include")
+        else:
+            # the bake writes colour attributes and lightmaps to meshes only
+            col = self.layout.column(align=True)
+            col.label(text=f"A {ob.type.lower()} lights the scene and casts shadows,", icon="INFO")
+            col.label(text="but gets no baked light: convert it to a mesh to bake it")
 
 
-CLASSES = (RENDER_PT_radiosity_preview, RENDER_PT_radiosity, RENDER_PT_radiosity_advanced, OBJECT_PT_radiosity)
+# registered in this order, so the preview's panel sits below the bake's
+CLASSES = (RENDER_PT_radiosity, RENDER_PT_radiosity_advanced, RENDER_PT_radiosity_preview, OBJECT_PT_radiosity)
 
 
 def register():

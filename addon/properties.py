@@ -41,42 +41,57 @@ PNG_ITEMS = [
 
 
 class RadiositySettings(bpy.types.PropertyGroup):
-    quality: EnumProperty(name="Quality", items=QUALITY_ITEMS, default="medium")
+    quality: EnumProperty(name="Quality", items=QUALITY_ITEMS, default="medium",
+                          description="How many patches, rays and light samples the bake takes")
     use_advanced: BoolProperty(name="Override Preset", default=False,
                                description="Use the advanced settings below instead of the preset's")
     patch_size: FloatProperty(name="Patch Size", default=0.0, min=0.0, unit="LENGTH",
                               description="Largest patch edge (in the scene's units, as shown); 0 picks it from the "
                                           "preset's patch count")
-    rays_per_patch: IntProperty(name="Rays per Patch", default=768, min=8, max=65536)
-    light_samples: IntProperty(name="Light Samples", default=64, min=1, max=65536)
+    rays_per_patch: IntProperty(name="Rays per Patch", default=768, min=8, max=65536,
+                                description="Gather rays each patch side casts to find the patches it sees "
+                                            "(its form factors)")
+    light_samples: IntProperty(name="Light Samples", default=64, min=1, max=65536,
+                               description="Shadow rays each patch side and corner casts towards the lights")
     tolerance: FloatProperty(name="Tolerance", default=1e-4, min=1e-7, max=0.1, precision=6,
                              description="Relative change at which the solver stops")
-    content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="COMBINED")
+    content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="COMBINED",
+                          description="What the colour attribute holds")
     attribute_name: StringProperty(name="Attribute", default="Radiosity",
                                    description="Colour attribute (face corner, float) the bake writes")
-    seed: IntProperty(name="Seed", default=0, min=0)
+    seed: IntProperty(name="Seed", default=0, min=0,
+                      description="Sample pattern: the same seed gives the same bake")
+    threads: IntProperty(name="Threads", default=0, min=0, max=1024,
+                         description="Worker threads of the bake and the preview; 0: as Blender renders (the "
+                                     "fixed count of Render > Performance > Threads, else every logical core)")
     refine_gaps: BoolProperty(name="Refine Gaps", default=True,
                               description="Split patches finer where surfaces face each other closer than a patch "
                                           "is wide (a lamp under a ceiling, a frame off a wall), so light trapped "
                                           "there stays there")
-    target: EnumProperty(name="Target", items=TARGET_ITEMS, default="ATTRIBUTE")
+    target: EnumProperty(name="Target", items=TARGET_ITEMS, default="ATTRIBUTE",
+                         description="Where the baked light goes")
     lightmap_content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="LIGHT",
                                    description="Light only is what engines multiply by their albedo textures")
-    lightmap_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="DENSITY")
+    lightmap_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="DENSITY",
+                                description="How the lightmap's size is chosen")
     texel_density: FloatProperty(name="Texels per Metre", default=0.0, min=0.0, soft_max=2048.0,
                                  description="Lightmap texels per metre of surface, the scene's unit scale applied; "
                                              "0 picks it from the surface area, for an atlas of about "
                                              + ", ".join(f"{s} x {s} ({q})" for q, s in AUTO_SIDE.items()))
-    lightmap_resolution: IntProperty(name="Resolution", default=1024, min=16, max=16384)
-    padding: IntProperty(name="Padding", default=2, min=0, max=64, description="Texels between charts")
-    atlas: EnumProperty(name="Atlas", items=ATLAS_ITEMS, default="SHARED")
+    lightmap_resolution: IntProperty(name="Resolution", default=1024, min=16, max=16384, subtype="PIXEL",
+                                     description="Width and height of each lightmap image")
+    padding: IntProperty(name="Padding", default=2, min=0, max=64, subtype="PIXEL",
+                         description="Texels between charts, filled from their edges so filtering does not bleed")
+    atlas: EnumProperty(name="Atlas", items=ATLAS_ITEMS, default="SHARED",
+                        description="One image for all objects, or one each")
     atlas_name: StringProperty(name="Atlas Name", default="Radiosity",
                                description="The shared image is called <name>_lightmap")
     reuse_uv: BoolProperty(name="Reuse Lightmap UVs", default=False,
                            description="Keep an existing \"Lightmap\" UV map instead of unwrapping anew")
     reunwrap_invalid: BoolProperty(name="Re-unwrap Invalid", default=True,
                                    description="When a reused \"Lightmap\" map overlaps or is degenerate, unwrap anew")
-    png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM")
+    png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",
+                               description="How Export Lightmaps encodes the 8-bit PNG beside the EXR and HDR")
     png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
                                 description="Scale before the sRGB tone map of the exported PNG")
     preview_samples: IntProperty(name="Samples", default=4, min=1, max=1024,
@@ -90,9 +105,20 @@ class RadiositySettings(bpy.types.PropertyGroup):
     preview_light_samples: IntProperty(name="Light Samples", default=16, min=1, max=4096,
                                        description="Shadow rays per pixel sample with sharp shadows")
 
+    def worker_threads(self):
+        """The threads setting resolved: its own count, Blender's fixed render threads, or
+        every logical core."""
+        if self.threads > 0:
+            return self.threads
+        render = self.id_data.render
+        if render.threads_mode == "FIXED":
+            return max(1, render.threads)
+        from ..core.common.parallel import machine_threads
+        return machine_threads()
+
     def core_settings(self):
         """Keyword arguments for core.bake."""
-        kw = dict(quality=self.quality, seed=self.seed, refine_gaps=self.refine_gaps)
+        kw = dict(quality=self.quality, seed=self.seed, refine_gaps=self.refine_gaps, threads=self.worker_threads())
         if self.use_advanced:
             kw.update(rays_per_patch=self.rays_per_patch, light_samples=self.light_samples,
                       tolerance=self.tolerance)

@@ -13,7 +13,7 @@ LAST = {}  # the last render's stats or error, for the command line
 def preview_settings(settings, samples=None):
     return core.PreviewSettings(samples=samples or settings.preview_samples, max_depth=settings.preview_max_depth,
                                 sharp_shadows=settings.preview_sharp_shadows,
-                                light_samples=settings.preview_light_samples)
+                                light_samples=settings.preview_light_samples, threads=settings.worker_threads())
 
 
 def _rgba(img):

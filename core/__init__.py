@@ -7,6 +7,7 @@ from .preview.surfaces import BakedLight, Surfaces
 from .preview.tracer import PreviewSettings
 from .preview.tracer import render as render_preview
 from .radiosity.bake import BakeResult, bake, estimate_bytes
+from .radiosity.estimate import estimate
 from .radiosity.settings import QUALITY_PRESETS, BakeSettings
 from .scene.lights import AreaLight, PointLight, SpotLight, SunLight
 from .scene.scene import BakeWarning, Scene
@@ -14,7 +15,7 @@ from .scene.textures import Texture
 
 __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
-    "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate_bytes",
+    "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate", "estimate_bytes",
     "unwrap", "unwrap_isolated", "bake_lightmap", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
     "render_preview",
 ]

@@ -280,3 +280,76 @@ def test_cli_refuses_a_bake_too_big_for_memory(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "needs about" in err and "GiB" in err
     assert not out.exists()
+
+
+def _saved(tmp_path, name, **settings):
+    """The Cornell box saved with settings of its own (as a user would have left them)."""
+    bpy.ops.wm.open_mainfile(filepath=CORNELL, load_ui=False)
+    for k, v in settings.items():
+        setattr(bpy.context.scene.radiosity, k, v)
+    path = str(tmp_path / name)
+    bpy.ops.wm.save_as_mainfile(filepath=path)
+    return path
+
+
+def test_cli_content_and_reuse_uv_apply_to_the_files_own_target(tmp_path):
+    src = _saved(tmp_path, "lm.blend", target="LIGHTMAP", lightmap_content="LIGHT", reuse_uv=True)
+    out = str(tmp_path / "out.blend")
+    assert cli.command(["bake", src, "-o", out, "--quality", "draft", "--resolution", "32",
+                        "--content", "COMBINED", "--no-reuse-uv"]) == 0
+    bpy.ops.wm.open_mainfile(filepath=out, load_ui=False)
+    s = bpy.context.scene.radiosity
+    assert (s.target, s.lightmap_content, s.reuse_uv) == ("LIGHTMAP", "COMBINED", False)
+
+
+def test_cli_lightmap_too_big_is_one_line_and_writes_nothing(tmp_path, capsys):
+    out = tmp_path / "never.blend"
+    assert cli.command(["bake", CORNELL, "-o", str(out), "--target", "lightmap", "--texel-density", "200000"]) == 1
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("radiosity:") == 1 and "texels" in err
+    assert not out.exists()
+
+
+def test_cli_objects_bakes_and_writes_only_those(tmp_path, capsys):
+    full, part = str(tmp_path / "full.blend"), str(tmp_path / "part.blend")
+    assert cli.command(["bake", CORNELL, "-o", full, "--quality", "draft"]) == 0
+    assert cli.command(["bake", CORNELL, "-o", part, "--quality", "draft", "--objects", "floor, ceiling"]) == 0
+    bpy.ops.wm.open_mainfile(filepath=full, load_ui=False)
+    want = {n: loop_colours(bpy.data.objects[n]) for n in ("floor", "ceiling")}
+    bpy.ops.wm.open_mainfile(filepath=part, load_ui=False)
+    for ob in bpy.context.scene.objects:
+        if ob.type != "MESH":
+            continue
+        if ob.name in want:  # the rest still blocks and reflects: the same light as the full bake
+            np.testing.assert_allclose(loop_colours(ob), want[ob.name], rtol=1e-6, atol=1e-9)
+        else:
+            assert ob.data.color_attributes.get("Radiosity") is None, ob.name
+    capsys.readouterr()
+    assert cli.command(["bake", CORNELL, "-o", part, "--objects", "floor,nothing_here"]) == 1
+    assert "no object named 'nothing_here'" in capsys.readouterr().err
+
+
+def test_cli_dry_run_estimates_and_bakes_nothing(tmp_path, capsys):
+    out = tmp_path / "never.blend"
+    assert cli.command(["bake", CORNELL, "-o", str(out), "--dry-run", "--json", "--target", "lightmap",
+                        "--resolution", "64"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["dry_run"] and line["patches"] > 1000 and line["rays"] > line["patches"] * 100
+    assert line["texels"] == int(0.8 * 64 * 64) and line["bytes"] > 0 and 0 < line["seconds"] < 600
+    assert line["rays_per_second"] > 1e5
+    assert not out.exists()
+
+
+def test_threads_follow_blender_unless_set(tmp_path):
+    bpy.ops.wm.open_mainfile(filepath=CORNELL, load_ui=False)
+    scene = bpy.context.scene
+    s = scene.radiosity
+    parallel = sys.modules[standalone.MODULE + ".core.common.parallel"]
+    scene.render.threads_mode = "AUTO"
+    assert s.threads == 0 and s.worker_threads() == parallel.machine_threads()
+    scene.render.threads_mode, scene.render.threads = "FIXED", 1
+    assert s.worker_threads() == 1 and s.core_settings()["threads"] == 1
+    s.threads = 3
+    assert s.worker_threads() == 3
+    job = job_mod.BakeJob(bpy.context, s)
+    assert job.core_kw["threads"] == 3

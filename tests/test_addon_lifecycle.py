@@ -134,3 +134,18 @@ def test_an_untouched_scene_is_written_without_a_word(tmp_path):
     written = _finish_threaded(job)
     assert len(written) == sum(ob.type == "MESH" for ob in bpy.context.scene.objects)
     assert not any("while the bake ran" in t for _, t in job.messages)
+
+
+def test_a_lightmap_bake_writes_nothing_when_a_mesh_changed_meanwhile(tmp_path):
+    """Its meshes share the atlas: one stale chart would leave the image half wrong."""
+    _cornell(tmp_path)
+    s = bpy.context.scene.radiosity
+    s.target, s.lightmap_size, s.lightmap_resolution = "LIGHTMAP", "RESOLUTION", 64
+    meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH"]
+    images = set(bpy.data.images.keys())
+    job = _start("draft")
+    meshes[0].data.vertices[0].co.z += 0.05
+    assert _finish_threaded(job) == []
+    assert set(bpy.data.images.keys()) == images
+    assert all("Lightmap" not in ob.data.uv_layers for ob in meshes)
+    assert any(kind == "ERROR" and "no lightmap written" in t and meshes[0].name in t for kind, t in job.messages)

@@ -87,8 +87,15 @@ def test_bake_makes_uvs_image_and_hooks_and_clear_takes_exactly_them_away():
         lm = uv_of(ob.data, "Lightmap")
         assert lm.min() >= 0 and lm.max() <= 1
         for slot in ob.material_slots:
-            hook = slot.material.node_tree.nodes.get("Radiosity Lightmap")
+            tree = slot.material.node_tree
+            hook = tree.nodes.get("Radiosity Lightmap")
             assert hook is not None and hook.node_tree.nodes["Lightmap Image"].image == image
+            # EEVEE shows the hook through an output of its own; Cycles and exporters keep the
+            # user's output, active and linked as it was
+            eevee, cycles = tree.get_output_node("EEVEE"), tree.get_output_node("CYCLES")
+            assert eevee.inputs["Surface"].links[0].from_node == hook
+            assert cycles != eevee and cycles.is_active_output and not eevee.is_active_output
+            assert cycles.inputs["Surface"].links[0].from_node != hook
     # baking again reuses what it made, and sees the scene as before through its hooks (the
     # floor's checker texture too): the same seed gives the same lightmap
     first = image_pixels(image).copy()
@@ -101,6 +108,47 @@ def test_bake_makes_uvs_image_and_hooks_and_clear_takes_exactly_them_away():
         assert [l.name for l in ob.data.uv_layers] == [n for n, _ in user_uv[ob.name]]
     assert {m.name: tree_state(m) for m in bpy.data.materials if m.node_tree} == trees
     assert set(bpy.data.images.keys()) == images and set(bpy.data.node_groups.keys()) == groups
+
+
+def test_a_bake_with_another_atlas_replaces_the_last_ones_images():
+    """One image per object, then one shared atlas: the per-object images go (Export and
+    lightmaps.json would find them otherwise), and so do their hook groups."""
+    import importlib
+    export = importlib.import_module(standalone.MODULE + ".addon.lightmap.export")
+    scene = open_blend(CORNELL, resolution=32)
+    scene.radiosity.atlas = "OBJECT"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    per_object = {f"{ob.name}_lightmap" for ob in meshes(scene)}
+    assert per_object <= set(bpy.data.images.keys())
+    scene.radiosity.atlas = "SHARED"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert not per_object & set(bpy.data.images.keys())
+    assert [image.name for image, _ in export.baked_lightmaps()] == ["Radiosity_lightmap"]
+    assert {ob.get("radiosity_lightmap") for ob in meshes(scene)} == {"Radiosity_lightmap"}
+    groups = [g for g in bpy.data.node_groups if g.get("radiosity_lightmap")]
+    assert groups and all(g.users > 0 for g in groups)
+
+
+def test_clear_takes_away_only_the_current_scenes_lightmaps():
+    """A file with two scenes (a full copy: objects and materials of its own), both baked:
+    Clear in one leaves the other's images, UV maps and hooks."""
+    first = open_blend(LAMP, resolution=32)
+    bpy.ops.scene.new(type="FULL_COPY")
+    second = bpy.context.scene
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    with bpy.context.temp_override(scene=first, view_layer=first.view_layers[0]):
+        assert bpy.ops.radiosity.bake() == {"FINISHED"}
+        # the second scene shows Radiosity_lightmap: the first's atlas is named after it
+        first_image = f"{first.name}_Radiosity_lightmap"
+        assert {ob.get("radiosity_lightmap") for ob in meshes(first)} == {first_image}
+        assert bpy.ops.radiosity.clear() == {"FINISHED"}
+    assert first_image not in bpy.data.images
+    assert all("Lightmap" not in ob.data.uv_layers for ob in meshes(first))
+    assert "Radiosity_lightmap" in bpy.data.images
+    for ob in meshes(second):
+        assert "Lightmap" in ob.data.uv_layers and ob.get("radiosity_lightmap") == "Radiosity_lightmap"
+        for slot in ob.material_slots:
+            assert slot.material.node_tree.nodes.get("Radiosity Lightmap") is not None
 
 
 @pytest.mark.slow
@@ -272,6 +320,20 @@ def test_export_failing_midway_leaves_no_files(exported, tmp_path, monkeypatch):
     with pytest.raises(OSError, match="disk full"):
         export.export_lightmaps(bpy.context, str(target))
     assert os.listdir(target) == []
+
+
+def test_export_with_the_gltf_add_on_off_says_so_and_writes_nothing(exported, tmp_path):
+    import addon_utils
+    _, baked = exported
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    addon_utils.disable("io_scene_gltf2")
+    try:
+        target = tmp_path / "out"
+        with pytest.raises(RuntimeError, match="glTF 2.0 format"):
+            bpy.ops.radiosity.export_lightmaps(directory=str(target))
+        assert not target.exists()
+    finally:
+        addon_utils.enable("io_scene_gltf2")
 
 
 def test_glb_reimports_with_both_uv_maps(exported):

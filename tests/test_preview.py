@@ -376,9 +376,10 @@ def test_the_passes_are_written(tmp_path):
 
 @pytest.mark.cycles
 def test_the_material_hook_shows_the_baked_light():
-    """EEVEE needs a GPU, which this machine lacks; Cycles evaluates the same node graph. With
-    the lightmap hook in place every surface is an emission of (base colour x) the lightmap,
-    so a Cycles render of the hooked scene must show what our bake says: the preview's own
+    """EEVEE needs a GPU, which this machine lacks; Cycles evaluates the same node graph. The
+    hook feeds an output targeted at EEVEE (Cycles keeps the user's shading); turned to
+    Cycles for this test, every surface is an emission of (base colour x) the lightmap, so a
+    Cycles render of the hooked scene must show what our bake says: the preview's own
     picture of that lightmap."""
     from tests.support.cycles_reference import converged_cycles
     scene = open_blend(CORNELL)
@@ -386,6 +387,10 @@ def test_the_material_hook_shows_the_baked_light():
     s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", 256, "draft"
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     ours = render(scene, 64, 64, samples=16)
+    for mat in bpy.data.materials:
+        for node in mat.node_tree.nodes if mat.node_tree else ():
+            if node.type == "OUTPUT_MATERIAL" and node.get("radiosity_lightmap"):
+                node.target = "CYCLES"
     converged_cycles(scene, 16)  # emission only: a few samples a pixel are exact but for edges
     scene.cycles.pixel_filter_type, scene.cycles.filter_width = "BOX", 1.0
     scene.render.engine = "CYCLES"

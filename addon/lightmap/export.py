@@ -60,6 +60,10 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
     maps = baked_lightmaps()
     if not maps:
         raise ValueError("there are no baked lightmaps: bake with Target = Lightmap first")
+    import addon_utils
+    if not addon_utils.check("io_scene_gltf2")[1]:
+        raise ValueError("the glTF 2.0 exporter is off: enable the 'glTF 2.0 format' add-on (Edit > Preferences > "
+                         "Add-ons) and export again")
     directory = check_directory(directory)
     tmp = tempfile.mkdtemp(prefix=".radiosity-export-", dir=directory)
     try:

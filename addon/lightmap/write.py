@@ -1,5 +1,6 @@
 """Lightmaps into the .blend (main thread only): the "Lightmap" UV maps, the float images,
-and a removable hook in each material so that EEVEE shows the baked light.
+and a removable hook in each material so that EEVEE shows the baked light (through an
+output of its own targeted at EEVEE: Cycles and exporters keep the user's shading).
 
 Everything made here carries the custom property MARK, so Clear removes exactly that: the
 hooks (restoring the links they replaced), the node groups, the images and the UV maps it
@@ -14,6 +15,7 @@ from ..extract import LIGHTMAP_UV
 
 MARK = "radiosity_lightmap"
 HOOK_NAME = "Radiosity Lightmap"
+OUTPUT_NAME = "Radiosity Lightmap Output"  # the EEVEE output the hook feeds
 
 
 def foreign_uv_maps(objects):
@@ -102,11 +104,15 @@ def _hook_group(image, content):
     return group
 
 
-def _output_node(tree):
-    out = tree.get_output_node("EEVEE") or tree.get_output_node("ALL")
-    if out is None:
-        out = next((n for n in tree.nodes if n.type == "OUTPUT_MATERIAL"), None)
-    return out
+def _user_output(tree):
+    """The material output EEVEE would use, among the user's (ours left out): one targeted at
+    EEVEE, else one for all renderers; the active one first, as Blender picks them."""
+    outs = [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL" and not n.get(MARK)]
+    for target in ("EEVEE", "ALL"):
+        found = [n for n in outs if n.target == target]
+        if found:
+            return next((n for n in found if n.is_active_output), found[0])
+    return None
 
 
 def _base_colour_socket(node):
@@ -120,43 +126,57 @@ def _base_colour_socket(node):
 
 
 def hook_material(mat, image, content):
-    """Route the material's surface through the lightmap hook; returns False when the
-    material has no node tree to hook into."""
+    """Show the lightmap in EEVEE through a hook in the material; returns False when the
+    material has no node tree or output to hook into. Where the material's output serves
+    all renderers, the hook feeds an output of its own targeted at EEVEE, so Cycles, the
+    glTF exporter and other engines keep the user's shading (normal maps, specular); only a
+    material with an EEVEE output of the user's own has that output's surface rerouted."""
     if mat is None or mat.node_tree is None or mat.library is not None:
         return False
     tree = mat.node_tree
-    out = _output_node(tree)
-    if out is None:
+    user = _user_output(tree)
+    if user is None:
         return False
-    surface = out.inputs["Surface"]
+    surface = user.inputs["Surface"]
     if surface.is_linked and surface.links[0].from_node.type == "EMISSION":
         return False  # a lamp's material shows its own emission, not the light falling on it
     group = _hook_group(image, content)
     hook = tree.nodes.get(HOOK_NAME)
-    if hook is None or hook.type != "GROUP":
-        hook = tree.nodes.new("ShaderNodeGroup")
-        hook.name = hook.label = HOOK_NAME
-        hook.location = (out.location[0], out.location[1] + 220)
-        surface = out.inputs["Surface"]
-        src = surface.links[0].from_socket if surface.is_linked else None
-        hook[MARK] = json.dumps([src.node.name, src.identifier] if src is not None else None)
+    if hook is not None and hook.type == "GROUP" and MARK in hook:
         hook.node_tree = group
-        if src is not None:
-            base = _base_colour_socket(src.node)
-            if base is not None and base.is_linked:
-                tree.links.new(base.links[0].from_socket, hook.inputs["Base Color"])
-            elif base is not None:
-                hook.inputs["Base Color"].default_value = base.default_value
-        else:
-            hook.inputs["Base Color"].default_value = (*mat.diffuse_color[:3], 1.0)
-        tree.links.new(hook.outputs["Surface"], surface)
+        return True
+    hook = tree.nodes.new("ShaderNodeGroup")
+    hook.name = hook.label = HOOK_NAME
+    hook.location = (user.location[0], user.location[1] + 220)
+    src = surface.links[0].from_socket if surface.is_linked else None
+    # the shader the hook stands in for: its base colour feeds the hook, and readers of the
+    # material (materials.surface_shader) look through the hook at it
+    hook[MARK] = json.dumps([src.node.name, src.identifier] if src is not None else None)
+    hook.node_tree = group
+    if src is not None:
+        base = _base_colour_socket(src.node)
+        if base is not None and base.is_linked:
+            tree.links.new(base.links[0].from_socket, hook.inputs["Base Color"])
+        elif base is not None:
+            hook.inputs["Base Color"].default_value = base.default_value
     else:
-        hook.node_tree = group
+        hook.inputs["Base Color"].default_value = (*mat.diffuse_color[:3], 1.0)
+    if user.target == "EEVEE":
+        tree.links.new(hook.outputs["Surface"], surface)
+        return True
+    out = tree.nodes.new("ShaderNodeOutputMaterial")
+    out.name = out.label = OUTPUT_NAME
+    out.target = "EEVEE"
+    out[MARK] = True
+    out.location = (user.location[0], user.location[1] + 440)
+    tree.links.new(hook.outputs["Surface"], out.inputs["Surface"])
+    user.is_active_output = True  # the user's output stays the one exporters read
     return True
 
 
 def unhook_material(mat):
-    """Remove the hook and put back the link it replaced; True when there was one."""
+    """Remove the hook (and its EEVEE output, or put back the link it replaced); True when
+    there was one."""
     if mat is None or mat.node_tree is None or mat.library is not None:
         return False
     tree = mat.node_tree
@@ -164,8 +184,13 @@ def unhook_material(mat):
     if hook is None or MARK not in hook:
         return False
     was = json.loads(hook[MARK])
-    out = _output_node(tree)
+    own = [n for n in tree.nodes if n.type == "OUTPUT_MATERIAL" and n.get(MARK)]
     tree.nodes.remove(hook)
+    if own:
+        for n in own:
+            tree.nodes.remove(n)
+        return True
+    out = _user_output(tree)
     if was is not None and out is not None:
         node = tree.nodes.get(was[0])
         sock = next((s for s in node.outputs if s.identifier == was[1]), None) if node is not None else None
@@ -175,29 +200,46 @@ def unhook_material(mat):
 
 
 def clear_lightmaps(objects):
-    """Remove hooks, node groups, images and UV maps this extension made; returns counts."""
+    """Remove the hooks, node groups, images and UV maps this extension made for objects (the
+    current scene's), and nothing another scene's baked objects still use: a material they
+    share keeps its hook, an image they show stays. Returns counts."""
+    objects = [ob for ob in objects if ob.type == "MESH"]
+    names = {ob.name for ob in objects}
+    others = [ob for ob in bpy.data.objects if ob.name not in names and ob.get(MARK)]
+    kept_images = {ob[MARK] for ob in others}
+    kept_materials = {s.material.name for ob in others for s in ob.material_slots if s.material is not None}
     counts = dict(hooks=0, images=0, uv_maps=0)
-    for mat in bpy.data.materials:
-        counts["hooks"] += unhook_material(mat)
-    for group in [g for g in bpy.data.node_groups if g.get(MARK)]:
-        bpy.data.node_groups.remove(group)
-    for image in [i for i in bpy.data.images if i.get(MARK)]:
-        bpy.data.images.remove(image)
-        counts["images"] += 1
+    materials = {s.material.name: s.material for ob in objects for s in ob.material_slots if s.material is not None}
+    for name, mat in materials.items():
+        if name not in kept_materials:
+            counts["hooks"] += unhook_material(mat)
     for ob in objects:
-        if ob.type != "MESH" or ob.data.library is not None or not ob.data.get(MARK):
+        if ob.get(MARK):
+            del ob[MARK]
+        if ob.data.library is not None or not ob.data.get(MARK):
             continue
         layer = ob.data.uv_layers.get(LIGHTMAP_UV)
         if layer is not None:
             ob.data.uv_layers.remove(layer)
             counts["uv_maps"] += 1
         del ob.data[MARK]
-        if ob.get(MARK):
-            del ob[MARK]
-    for ob in objects:
-        if ob.get(MARK):
-            del ob[MARK]
+    counts["images"] = remove_unused(kept_images)
     return counts
+
+
+def remove_unused(keep=()):
+    """Remove this extension's images no object shows any more (baked over with another atlas
+    name or mode, or cleared) but those named in keep, and its node groups no material uses;
+    returns the number of images removed."""
+    shown = {ob[MARK] for ob in bpy.data.objects if ob.get(MARK)} | set(keep)
+    unused = [i for i in bpy.data.images if i.get(MARK) and i.name not in shown]
+    for group in [g for g in bpy.data.node_groups if g.get(MARK)]:
+        image = group.nodes.get("Lightmap Image")
+        if group.users == 0 or (image is not None and image.image in unused):
+            bpy.data.node_groups.remove(group)
+    for image in unused:
+        bpy.data.images.remove(image)
+    return len(unused)
 
 
 def write_atlas(atlas, targets, pixels, info, valid=None, hooked=None, messages=None):

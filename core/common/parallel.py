@@ -1,10 +1,19 @@
 """The chunk runner: a list of independent tasks on worker threads, with progress and cancel
 polled from the caller's thread (embreex releases the GIL while it traces, so threads scale)."""
 import itertools
+import os
 import queue
 import threading
 
 from .errors import Cancelled
+
+
+def machine_threads():
+    """The logical cores this process may run on (its CPU affinity where the OS tells it)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
 
 
 def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None):

@@ -141,8 +141,10 @@ def unwrap_isolated(meshes: Sequence[Mesh], texels_per_metre: float | None = Non
         np.savez(src, n=len(meshes), tpm=float(texels_per_metre or 0), res=int(resolution or 0),
                  pad=int(padding), **arrays)
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        # no console window on Windows for the child
+        flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
         proc = subprocess.Popen([_python(), os.path.abspath(__file__), src, dst], env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, creationflags=flags)
         try:
             while proc.poll() is None:
                 if cancel is not None and cancel():

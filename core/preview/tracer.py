@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from ..common.emitters import Emitters
-from ..common.parallel import run_chunks
+from ..common.parallel import machine_threads, run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
 from ..common.sequences import ShiftedLattice
@@ -45,7 +45,7 @@ class PreviewSettings:
     max_depth: int = 8  # reflections and refractions after the primary hit
     sharp_shadows: bool = False
     light_samples: int = 16  # per primary hit, with sharp shadows
-    threads: int = 2
+    threads: int = field(default_factory=machine_threads)
 
     def __post_init__(self) -> None:
         if self.samples < 1 or self.max_depth < 0 or self.light_samples < 1:

@@ -1,8 +1,10 @@
 """Bake settings: the quality presets and the explicit knobs that override them."""
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
+
+from ..common.parallel import machine_threads
 
 QUALITY_PRESETS = {
     # target patch count, gather rays per patch side, light samples per patch side, tolerance;
@@ -32,7 +34,7 @@ class BakeSettings:
     texel_rays: int = 64
     texel_light_samples: int = 32
     max_iterations: int = 1000
-    threads: int = 2
+    threads: int = field(default_factory=machine_threads)  # worker threads
     hard_edge_degrees: float = 30.0  # corners average indirect light only across smoother edges
     memory_limit: int | None = None  # bytes; default: what the machine has available
     lightmap_patches: int | None = None  # target_patches of a solve made for lightmaps
