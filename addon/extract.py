@@ -2,8 +2,10 @@
 
 Reads the evaluated depsgraph, so modifiers, geometry-nodes and collection instances are
 included with their world transforms; curves, text and metaballs come in as meshes. Objects
-hidden from rendering are left out, as Cycles leaves them out. Nothing bpy leaves here.
+hidden from rendering are left out, as Cycles leaves them out, and as_rendered() lets the
+viewport depsgraph see the scene as the render does. Nothing bpy leaves here.
 """
+import contextlib
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -71,10 +73,13 @@ def _uv_layer(mesh, name):
     return uv.reshape(-1, 2).astype(np.float64)
 
 
-def _writable(inst, ob_eval, mesh, messages):
-    """The original object whose mesh can hold this instance's colours, or None (with why)."""
+def _writable(inst, ob_eval, mesh, messages, instanced=None):
+    """The original object whose mesh can hold this instance's colours, or None (with why;
+    instances are counted per object in instanced and said once, by add_instance_messages)."""
     orig = ob_eval.original
     if inst.is_instance:
+        if instanced is not None:
+            instanced[orig.name] = instanced.get(orig.name, 0) + 1
         return None
     if orig.type != "MESH":
         messages.append(("INFO", f"'{orig.name}' is a {orig.type.lower()}, not a mesh: it lights the "
@@ -107,6 +112,54 @@ def _corner_normals(mesh, loops, M):
     world = n.reshape(-1, 3).astype(np.float64) @ np.linalg.inv(M[:3, :3])
     world /= np.maximum(np.linalg.norm(world, axis=1, keepdims=True), 1e-30)
     return world[loops]
+
+
+# modifier settings that have a render counterpart: (viewport attribute, render attribute)
+_RENDER_LEVELS = (("show_viewport", "show_render"), ("levels", "render_levels"))
+
+
+@contextlib.contextmanager
+def as_rendered(context):
+    """The scene set up for the viewport depsgraph to evaluate it as a render does, for the
+    with block, then put back exactly: objects and collections hidden in the viewport (the
+    eye or the monitor icon) but renderable are shown, hidden-from-render ones hidden, and
+    modifiers take their render visibility and subdivision levels. Cycles, whose bakes the
+    light is compared with, reads the scene so."""
+    changed = []  # (undo callable) in the order made
+
+    def put(owner, attr, value):
+        old = getattr(owner, attr)
+        if old != value:
+            setattr(owner, attr, value)
+            changed.append(lambda o=owner, a=attr, v=old: setattr(o, a, v))
+
+    view_layer = context.view_layer
+    try:
+        def walk(layer_coll):
+            coll = layer_coll.collection
+            if not layer_coll.exclude:
+                put(layer_coll, "hide_viewport", False)
+                put(coll, "hide_viewport", coll.hide_render)
+            for child in layer_coll.children:
+                walk(child)
+        walk(view_layer.layer_collection)
+        for ob in context.scene.objects:
+            put(ob, "hide_viewport", ob.hide_render)
+            if not ob.hide_render and ob.hide_get(view_layer=view_layer):
+                ob.hide_set(False, view_layer=view_layer)
+                changed.append(lambda o=ob: o.hide_set(True, view_layer=view_layer))
+            if ob.library is not None:
+                continue
+            for mod in ob.modifiers:
+                for viewport, render in _RENDER_LEVELS:
+                    if hasattr(mod, viewport) and hasattr(mod, render):
+                        put(mod, viewport, getattr(mod, render))
+        yield context.evaluated_depsgraph_get()
+    finally:
+        for undo in reversed(changed):
+            undo()
+        if changed:
+            view_layer.update()
 
 
 def extract(depsgraph):
@@ -149,6 +202,7 @@ class _SceneReader:
         self._mat_warnings = []
         self._material_cache, self._surface_cache, self._image_cache = {}, {}, {}
         self._tex_parts = []  # (image name, triangle indices, their corner UVs (n, 3, 2))
+        self.instanced = {}  # object name -> instances read (they light the scene, none is written)
 
     def read_instance(self, inst):
         if _hidden(inst):
@@ -189,7 +243,7 @@ class _SceneReader:
         a = np.array([t[0] for t in table], np.float64)
         e = np.array([t[1] for t in table], np.float64)
         mi = np.clip(mats, 0, len(table) - 1)
-        target = _writable(inst, ob, mesh, self.messages)
+        target = _writable(inst, ob, mesh, self.messages, self.instanced)
         if target is not None:
             self.targets.append(Target(target.name, target.data.name, self.tri_count, len(vt), loops.copy(),
                                        len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV)))
@@ -232,6 +286,11 @@ class _SceneReader:
     def add_material_warnings(self):
         for w in dict.fromkeys(self._mat_warnings):
             self.messages.append(("WARNING", w))
+        for name, count in self.instanced.items():
+            # one mesh shared by every copy cannot hold a colour per copy
+            self.messages.append(("INFO", f"{count} instance(s) of '{name}' (collection instances, particles or "
+                                          "geometry nodes) light the scene but get no baked light: make them real "
+                                          "(Object > Apply > Make Instances Real) to bake them"))
 
     def _textures(self):
         """One core.Texture per image, over every triangle that reads it."""

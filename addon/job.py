@@ -10,7 +10,7 @@ import time
 import numpy as np
 
 from .. import core
-from .extract import extract
+from .extract import as_rendered, extract
 from .lightmap import uv as lightmap_uv
 from .writeback import write_results
 
@@ -53,8 +53,8 @@ class BakeJob:
         self._cancel = threading.Event()
         self._thread = None
         t0 = time.perf_counter()
-        depsgraph = context.evaluated_depsgraph_get()
-        self.data = extract(depsgraph)
+        with as_rendered(context) as depsgraph:
+            self.data = extract(depsgraph)
         self.messages = list(self.data.messages)
         if self.only is not None:
             self._select(context)
@@ -231,7 +231,8 @@ class BakeJob:
         import bpy
         old = self.data
         try:
-            new = extract(bpy.context.evaluated_depsgraph_get())
+            with as_rendered(bpy.context) as depsgraph:
+                new = extract(depsgraph)
         except ValueError:
             new = None
         if new is not None and self.only is not None:

@@ -78,7 +78,7 @@ def _lightmap_of(ob, t):
     return image, t.lightmap_uv[t.loops], info.get("content", "LIGHT") == "LIGHT"
 
 
-def _bake(data, quality, seed, notes, why):
+def _bake(data, quality, seed, notes, why, progress=None, cancel=None):
     cscene = core.Scene(data.vertices, data.triangles, data.albedo, data.emission, data.lights, data.sky,
                         data.textures, transparent=data.transparent, corner_normals=data.corner_normals)
     key = (cscene.vertices.tobytes(), cscene.triangles.tobytes(), data.corner_normals.tobytes(),
@@ -88,14 +88,18 @@ def _bake(data, quality, seed, notes, why):
     if digest in _cache:
         return _cache[digest]
     notes.append(("INFO", f"{why}: a {quality} bake was made for this render (bake the scene to keep it)"))
-    result = core.bake(cscene, quality=quality, seed=seed)
+    result = core.bake(cscene, quality=quality, seed=seed, progress=progress, cancel=cancel)
     _cache.clear()
     _cache[digest] = result
     return result
 
 
-def read(depsgraph, cam_ob, sharp_shadows=False):
-    """Everything the preview of this depsgraph needs, as a PreviewInput."""
+def read(depsgraph, cam_ob, sharp_shadows=False, progress=None, cancel=None):
+    """Everything the preview of this depsgraph needs, as a PreviewInput. The objects are
+    read from the depsgraph's own evaluated copies, which the render owns, not from the
+    originals the user may be editing meanwhile (render() runs on the render job's thread).
+    progress(fraction, stage) and cancel() serve a bake made on the fly, which raises
+    core.Cancelled when cancel() turns true."""
     scene = depsgraph.scene
     width, height = render_size(scene)
     out = PreviewInput()
@@ -114,7 +118,8 @@ def read(depsgraph, cam_ob, sharp_shadows=False):
     T = len(cs.triangles)
     if sharp_shadows:
         # the direct light is sampled per pixel; the indirect part has to come from a bake
-        result = _bake(data, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart")
+        result = _bake(data, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart",
+                       progress, cancel)
         out.light = core.BakedLight.from_result(result)
         return out
     corners = np.zeros((T, 3, 3))
@@ -124,7 +129,7 @@ def read(depsgraph, cam_ob, sharp_shadows=False):
     prefer_lightmap = settings.target == "LIGHTMAP"
     name = settings.attribute_name or "Radiosity"
     for t in data.targets:
-        ob = bpy.data.objects.get(t.object_name)
+        ob = depsgraph.objects.get(t.object_name)
         if ob is None:
             continue
         rows = np.arange(t.first, t.first + t.count)
@@ -144,7 +149,7 @@ def read(depsgraph, cam_ob, sharp_shadows=False):
         missing = int((~have).sum())
         why = ("nothing is baked yet" if not have.any()
                else f"{missing} of {T} triangles have no baked light (objects added since the bake, or instances)")
-        result = _bake(data, "draft", settings.seed, out.notes, why)
+        result = _bake(data, "draft", settings.seed, out.notes, why, progress, cancel)
         corners[~have], irradiance[~have] = result.corner_radiance[~have], False
         back = result.triangle_radiance_back
     # baked attributes hold the front side only; a back face seen shows its front's light

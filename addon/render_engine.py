@@ -37,12 +37,18 @@ class RadiosityPreviewEngine(bpy.types.RenderEngine):
         scene = depsgraph.scene
         settings = scene.radiosity
         cam = self.camera_override or scene.camera
+        def baking(fraction, stage):  # a bake made on the fly: Esc (test_break) stops it too
+            self.update_stats("", f"Radiosity Preview: baking ({stage})")
+            self.update_progress(0.5 * fraction)
+
         try:
             self.update_stats("", "Radiosity Preview: reading the scene")
-            inp = preview_scene.read(depsgraph, cam, settings.preview_sharp_shadows)
+            inp = preview_scene.read(depsgraph, cam, settings.preview_sharp_shadows, baking, self.test_break)
         except ValueError as e:
             LAST["error"] = str(e)
             self.report({"ERROR"}, str(e))
+            return
+        except core.Cancelled:
             return
         for level, text in inp.notes:
             self.report({level}, text)

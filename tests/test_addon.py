@@ -353,3 +353,49 @@ def test_threads_follow_blender_unless_set(tmp_path):
     assert s.worker_threads() == 3
     job = job_mod.BakeJob(bpy.context, s)
     assert job.core_kw["threads"] == 3
+
+
+def test_the_bake_reads_the_scene_as_the_render_does():
+    """Hidden in the viewport (eye or monitor) but renderable: baked, as Cycles bakes it;
+    hidden from rendering: left out; modifiers at their render settings. The viewport's own
+    settings are as they were afterwards."""
+    bpy.ops.wm.open_mainfile(filepath=CORNELL, load_ui=False)
+    floor, ceiling, tall = (bpy.data.objects[n] for n in ("floor", "ceiling", "tall_block"))
+    floor.hide_set(True)
+    ceiling.hide_viewport = True
+    tall.hide_render = True
+    sub = bpy.data.objects["short_block"].modifiers.new("sub", "SUBSURF")
+    sub.levels, sub.render_levels, sub.show_viewport = 0, 1, False
+    plain = job_mod.BakeJob(bpy.context, bpy.context.scene.radiosity)
+    names = {t.object_name for t in plain.data.targets}
+    assert {"floor", "ceiling"} <= names and "tall_block" not in names
+    # the block subdivided as rendered: more triangles than its 12, and not written (its
+    # topology is the modifier's)
+    assert "short_block" not in names
+    assert any("short_block" in t and "topology" in t for _, t in plain.messages)
+    assert floor.hide_get() and ceiling.hide_viewport and not sub.show_viewport and sub.levels == 0
+    sub.show_render = False
+    job = job_mod.BakeJob(bpy.context, bpy.context.scene.radiosity)
+    assert "short_block" in {t.object_name for t in job.data.targets}
+    assert len(job.scene.triangles) < len(plain.scene.triangles)
+
+
+def test_instances_and_curves_are_said_not_written():
+    bpy.ops.wm.open_mainfile(filepath=CORNELL, load_ui=False)
+    scene = bpy.context.scene
+    coll = bpy.data.collections.new("props")
+    coll.objects.link(bpy.data.objects["short_block"].copy())
+    inst = bpy.data.objects.new("props_instance", None)
+    inst.instance_type, inst.instance_collection = "COLLECTION", coll
+    inst.location = (0.1, 0.1, 0.0)
+    scene.collection.objects.link(inst)
+    curve = bpy.data.curves.new("rail", "CURVE")
+    curve.bevel_depth = 0.01
+    spline = curve.splines.new("POLY")
+    spline.points.add(1)
+    spline.points[1].co = (0.3, 0.0, 0.3, 1.0)
+    scene.collection.objects.link(bpy.data.objects.new("rail", curve))
+    job = job_mod.BakeJob(bpy.context, scene.radiosity)
+    texts = [t for _, t in job.messages]
+    assert any("instance(s) of 'short_block" in t and "Make Instances Real" in t for t in texts), texts
+    assert any("'rail' is a curve" in t and "convert it to a mesh" in t for t in texts), texts

@@ -288,3 +288,17 @@ def test_pieces_product_matches_a_dense_product(parallel, monkeypatch):
     assert len(F.blocks) > len(pieces)
     x = rng.random((n, 3))
     np.testing.assert_allclose(F @ x, dense @ x.astype(np.float32).astype(np.float64), rtol=2e-5)
+
+
+def test_peak_memory_by_sampling_sees_a_held_allocation():
+    """The way Windows and macOS measure (the resident size sampled on a thread), run here on
+    Linux's own figures: a block held for a few samples is seen."""
+    import time
+
+    from core.common.memory import available_memory, resident_bytes
+    assert resident_bytes() > 10e6 and available_memory() > 100e6
+    with PeakMemory(sampled=True) as m:
+        block = np.ones(25_000_000)  # 200 MB, every page written
+        time.sleep(0.1)
+        del block
+    assert 150e6 <= m.bytes <= 260e6

@@ -407,3 +407,16 @@ def test_the_material_hook_shows_the_baked_light():
     err = np.abs(shown[mask].mean(-1) - lum[mask]) / lum[mask]
     print(f"hooked scene in Cycles against the preview: median {np.median(err):.4f}, mean {err.mean():.4f}")
     assert np.median(err) < 0.02 and err.mean() < 0.05
+
+
+def test_the_bake_a_preview_makes_on_the_fly_reports_progress_and_stops_on_cancel():
+    """F12 on an unbaked scene bakes a draft first: RenderEngine.test_break (Esc) stops it, and
+    its progress reaches the render's progress bar."""
+    core = sys.modules[standalone.MODULE + ".core"]
+    scene = open_blend(CORNELL)
+    preview_scene._cache.clear()
+    seen = []
+    with pytest.raises(core.Cancelled):
+        preview_scene.read(bpy.context.evaluated_depsgraph_get(), scene.camera, False,
+                           lambda f, stage: seen.append(f), lambda: len(seen) > 2)
+    assert len(seen) >= 3 and not preview_scene._cache

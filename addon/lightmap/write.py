@@ -261,6 +261,9 @@ def write_atlas(atlas, targets, pixels, info, valid=None, hooked=None, messages=
         if not atlas.reused:
             write_uv(ob.data, atlas.loop_uv[k])
         ob[MARK] = image.name
+        if messages is not None and not any(slot.material is not None for slot in ob.material_slots):
+            messages.append(("WARNING", f"'{ob.name}' has no material: its lightmap is written, but EEVEE shows "
+                                        "it through a material's hook; add a material and bake again to see it"))
         for slot in ob.material_slots:
             m = slot.material
             if hooked is not None and m is not None:
