@@ -2,6 +2,9 @@ PY ?= python3.11
 VENV := .venv
 VPY := $(VENV)/bin/python
 LTS := .venv42
+LTS45 := .venv45
+# the extension's own tests, run on each LTS Blender as well
+LTS_TESTS := tests/test_addon.py tests/test_addon_lifecycle.py tests/test_lightmap_export.py tests/test_package.py
 
 .PHONY: demo test test-fast lint bench bench-quick bench-issues build venv samples clean web
 
@@ -27,6 +30,11 @@ $(LTS)/.installed: requirements-lts.txt
 	$(LTS)/bin/python -m pip install --quiet -r requirements-lts.txt
 	touch $@
 
+$(LTS45)/.installed: requirements-lts45.txt
+	test -x $(LTS45)/bin/python || $(PY) -m venv $(LTS45)
+	$(LTS45)/bin/python -m pip install --quiet -r requirements-lts45.txt
+	touch $@
+
 # three.js for the web-client test (npm is a Debian package; .ci/run installs it and chromium)
 WEB := tests/web/node_modules/.installed
 $(WEB): tests/web/package.json tests/web/package-lock.json
@@ -36,10 +44,11 @@ $(WEB): tests/web/package.json tests/web/package-lock.json
 web: $(WEB)
 
 # the whole suite on Blender 5.0, then the extension, lightmap and package tests on 4.2 LTS
-test: venv build $(LTS)/.installed $(WEB)
+# and 4.5 LTS
+test: venv build $(LTS)/.installed $(LTS45)/.installed $(WEB)
 	$(VPY) -m pytest -q
-	$(LTS)/bin/python -m pytest -q -p no:cacheprovider tests/test_addon.py tests/test_addon_lifecycle.py tests/test_lightmap_export.py \
-		tests/test_package.py
+	$(LTS)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
+	$(LTS45)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
 
 # the edit-test loop: everything but the slow, Cycles and browser tests, on Blender 5.0
 test-fast: venv build
