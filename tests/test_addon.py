@@ -399,3 +399,19 @@ def test_instances_and_curves_are_said_not_written():
     texts = [t for _, t in job.messages]
     assert any("instance(s) of 'short_block" in t and "Make Instances Real" in t for t in texts), texts
     assert any("'rail' is a curve" in t and "convert it to a mesh" in t for t in texts), texts
+
+
+def test_every_setting_and_operator_argument_says_what_it_does():
+    settings = bpy.types.Scene.bl_rna.properties["radiosity"].fixed_type
+    for rna in (settings, bpy.ops.radiosity.export_lightmaps.get_rna_type(), bpy.ops.radiosity.bake.get_rna_type()):
+        for p in rna.properties:
+            if p.identifier not in ("rna_type", "name"):
+                assert p.description, (rna.identifier, p.identifier)
+    for name in ("lightmap_resolution", "padding"):
+        assert settings.properties[name].subtype == "PIXEL"
+    bpy.ops.wm.open_mainfile(filepath=CORNELL, load_ui=False)
+    scene = bpy.context.scene
+    describe = bpy.types.RADIOSITY_OT_bake.description
+    assert "colour attribute" in describe(bpy.context, None)
+    scene.radiosity.target = "LIGHTMAP"
+    assert "lightmaps" in describe(bpy.context, None)

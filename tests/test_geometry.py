@@ -215,9 +215,9 @@ CONTACT_AND_GAP = {
     "real_model": (0.02, None),
 }
 # the corners' RMS over the whole scene, the reference's noise taken out, is no worse than on
-# the sample scenes at medium: the worst of them, the Cornell box, is 5.10 % against its
+# the sample scenes at medium: the worst of them, the Cornell box, is 5.08 % against its
 # reference in tests/data (agreement.corner_rms; lamp room 3.08 %, window room 3.50 %); the
-# gap and contact scenes measure 1.9-4.6 %
+# gap and contact scenes measure 1.7-3.9 %
 SAMPLE_SCENES_RMS = 0.051
 
 

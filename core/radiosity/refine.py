@@ -22,7 +22,10 @@ PROBES = 32         # probe rays per patch side: a patch that holds only a slive
 MAX_REFINE = 4      # a refined patch is split into at most this many times narrower ones
 MAX_RIM = 8         # ... and one on a gap's rim (some of its probes get out), where the light
 #                     falls off over a few gap widths, at most this many
-BUDGET = 1.0        # refinement adds at most this many times the unrefined patch count
+BUDGET = 1.0        # the gaps' refinement adds at most this many times the unrefined patches
+PRESSED_BUDGET = 0.25  # the footprints' at most this many times (a 100k-triangle level with
+#                     props standing on its floors: 1.8 x the time and 3.8 x the memory at 1)
+BUDGET_MIN = 6000   # ... or this many patches each, if more: a small scene's are all split
 FACING = -0.5       # a hit surface faces back when its normal . the probe side's normal < this
 WIDTHS = 2.0        # refined patches are about this many times the probes' near distance wide
 
@@ -46,23 +49,25 @@ def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None):
             near[cells[closer]] = d[closer]
             rim[cells[closer]] = count[closer] < PROBES
             rays += PROBES * len(cells)
-    sub = np.ones(P, np.int64)
-    want_all = np.ones(P, np.int64)
+    want_gap = np.ones(P, np.int64)
     gap = np.flatnonzero(np.isfinite(near))
-    want_all[gap] = np.clip(np.ceil(width[gap] / (WIDTHS * near[gap])), 1,
+    want_gap[gap] = np.clip(np.ceil(width[gap] / (WIDTHS * near[gap])), 1,
                             np.where(rim[gap], MAX_RIM, MAX_REFINE))
+    sub = _within(want_gap, max(BUDGET * P, BUDGET_MIN))
     if partly_pressed is not None:
-        want_all[partly_pressed] = MAX_REFINE
-    gap = np.flatnonzero(want_all > 1)
-    if not len(gap):
-        return sub, rays
-    want = want_all[gap]
-    # within the budget: the largest cap whose added patches fit
-    cap = MAX_RIM
-    while cap > 1 and np.sum(np.minimum(want, cap) ** 2 - 1) > BUDGET * P:
-        cap -= 1
-    sub[gap] = np.minimum(want, cap)
+        # footprints have a budget of their own: a level's props standing on its floors
+        # would otherwise take it all
+        want_pressed = np.where(partly_pressed, MAX_REFINE, 1)
+        sub = np.maximum(sub, _within(want_pressed, max(PRESSED_BUDGET * P, BUDGET_MIN)))
     return sub, rays
+
+
+def _within(want, budget):
+    """want (cells,) capped at the largest split whose added patches fit in budget."""
+    cap = int(want.max()) if len(want) else 1
+    while cap > 1 and np.sum(np.minimum(want, cap) ** 2 - 1) > budget:
+        cap -= 1
+    return np.minimum(want, cap)
 
 
 def under_a_gap(scene, caster, points, normals, reach):
