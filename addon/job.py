@@ -114,15 +114,15 @@ class BakeJob:
                                  "or rename that map")
         self._resolve_density()
         self.atlases = lightmap_uv.plan(self.data.targets, opts)
-        # an image another scene's objects show keeps their light: this scene's atlas is
-        # named after the scene instead
+        # an image that objects outside this bake show (another scene's, or those left out by
+        # `only`) keeps their light: this bake's atlas is named after the scene instead
         ours = {t.object_name for t in self.data.targets}
         shown_elsewhere = {ob.get(MARK) for ob in bpy.data.objects if ob.get(MARK) and ob.name not in ours}
         for atlas in self.atlases:
             if atlas.image_name in shown_elsewhere:
                 name = f"{context.scene.name}_{atlas.image_name}"
-                self.messages.append(("INFO", f"{atlas.image_name} shows another scene's lightmap: this scene's "
-                                              f"is {name}"))
+                self.messages.append(("INFO", f"{atlas.image_name} shows objects outside this bake: this bake's "
+                                              f"lightmap is {name}"))
                 atlas.image_name = name
         rays = core.BakeSettings.from_quality(**{k: v for k, v in self.core_kw.items() if k != "seed"}).texel_rays
         for atlas in self.atlases:
