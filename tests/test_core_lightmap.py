@@ -91,6 +91,26 @@ def test_isolated_unwrap_matches_in_process_and_can_be_cancelled():
         core.unwrap_isolated(meshes, texels_per_metre=64, cancel=lambda: True)
 
 
+def test_an_unwrap_child_killed_by_a_signal_is_run_again(monkeypatch):
+    """A child that dies by a signal (a crash inside xatlas) is tried again; one that fails
+    with an exit code of its own (a refusal) is not."""
+    import core.lightmap.atlas as atlas
+    real, calls = atlas._run_child, []
+
+    def crashing_once(*args):
+        calls.append(1)
+        return (-11, "") if len(calls) == 1 else real(*args)
+
+    monkeypatch.setattr(atlas, "_run_child", crashing_once)
+    u = core.unwrap_isolated(mixed_meshes(), texels_per_metre=64, padding=2)
+    assert len(calls) == 2 and u.width > 0
+    calls.clear()
+    monkeypatch.setattr(atlas, "_run_child", lambda *args: calls.append(1) or (-11, ""))
+    with pytest.raises(ValueError, match="xatlas failed: exit code -11"):
+        core.unwrap_isolated(mixed_meshes(), texels_per_metre=64, padding=2)
+    assert len(calls) == atlas.CRASH_TRIES
+
+
 def test_requests_beyond_the_limits_are_refused_with_the_estimate():
     v, t, *_ = cornell_box()
     with pytest.raises(ValueError, match="16384"):

@@ -140,31 +140,46 @@ def unwrap_isolated(meshes: Sequence[Mesh], texels_per_metre: float | None = Non
         arrays.update({f"t{k}": np.asarray(t, np.int64) for k, (_, t) in enumerate(meshes)})
         np.savez(src, n=len(meshes), tpm=float(texels_per_metre or 0), res=int(resolution or 0),
                  pad=int(padding), **arrays)
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        # no console window on Windows for the child
-        flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
-        proc = subprocess.Popen([_python(), os.path.abspath(__file__), src, dst], env=env,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, creationflags=flags)
-        try:
-            while proc.poll() is None:
-                if cancel is not None and cancel():
-                    proc.kill()
-                    proc.wait()
-                    raise InterruptedError("unwrap cancelled")
-                time.sleep(poll)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-        err = proc.stderr.read().decode(errors="replace").strip()
-        proc.stderr.close()
-        if proc.returncode != 0 or not os.path.exists(dst):
-            last = err.splitlines()[-1] if err else f"exit code {proc.returncode}"
+        # the child can die by a signal on an input it unwraps fine when run again (seen once,
+        # in CI, on the Cornell box at 32 x 32; xatlas packs on threads of its own): such a
+        # run is tried again
+        for _ in range(CRASH_TRIES):
+            returncode, err = _run_child(src, dst, cancel, poll)
+            if returncode >= 0:
+                break
+        if returncode != 0 or not os.path.exists(dst):
+            last = err.splitlines()[-1] if err else f"exit code {returncode}"
             raise ValueError(last.split(": ", 1)[-1] if last.startswith("ValueError") else f"xatlas failed: {last}")
         with np.load(dst) as out:
             n = len(meshes)
             return Unwrapped([out[f"uv{k}"] for k in range(n)], [out[f"chart{k}"] for k in range(n)],
                              int(out["w"]), int(out["h"]), float(out["tpu"]))
+
+
+CRASH_TRIES = 3
+
+
+def _run_child(src, dst, cancel, poll):
+    """One unwrap in a child process: (its exit code, its stderr)."""
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    # no console window on Windows for the child
+    flags = getattr(subprocess, "CREATE_NO_WINDOW", 0)
+    proc = subprocess.Popen([_python(), os.path.abspath(__file__), src, dst], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, creationflags=flags)
+    try:
+        while proc.poll() is None:
+            if cancel is not None and cancel():
+                proc.kill()
+                proc.wait()
+                raise InterruptedError("unwrap cancelled")
+            time.sleep(poll)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        err = proc.stderr.read().decode(errors="replace").strip()
+        proc.stderr.close()
+    return proc.returncode, err
 
 
 def _python():
