@@ -87,16 +87,7 @@ class BakeJob:
 
     def estimate(self):
         """What this bake will cost (core.estimate): patches, rays, texels, bytes, seconds."""
-        texels = 0
-        if self.target == "LIGHTMAP":
-            opts = self.lightmap_opts
-            for atlas in self.atlases:
-                if opts["resolution"]:
-                    texels += int(0.8 * opts["resolution"] ** 2)
-                else:
-                    meshes = [lightmap_uv.target_mesh(self.scene, self.data.targets[k], opts["metres_per_unit"])
-                              for k in atlas.targets]
-                    texels += int(core.lightmap.atlas.surface_area(meshes) * opts["texels_per_metre"] ** 2)
+        texels = sum(int(self._atlas_texels(self._atlas_meshes(a))[0]) for a in self.atlases)
         return core.estimate(self.scene, texels=texels, for_lightmaps=self.target == "LIGHTMAP", **self.core_kw)
 
     def _check_lightmaps(self, context):
@@ -126,16 +117,25 @@ class BakeJob:
                 atlas.image_name = name
         rays = core.BakeSettings.from_quality(**{k: v for k, v in self.core_kw.items() if k != "seed"}).texel_rays
         for atlas in self.atlases:
-            meshes = [lightmap_uv.target_mesh(self.scene, self.data.targets[k], opts["metres_per_unit"])
-                      for k in atlas.targets]
+            meshes = self._atlas_meshes(atlas)
             core.lightmap.atlas.check_request(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"])
-            if opts["resolution"]:
-                side = opts["resolution"]
-                texels = 0.8 * side * side
-            else:
-                texels = core.lightmap.atlas.surface_area(meshes) * opts["texels_per_metre"] ** 2
-                side = int(np.sqrt(texels / core.lightmap.atlas.FILL)) + 1
+            texels, side = self._atlas_texels(meshes)
             core.lightmap.gather.check_memory(int(texels), side, side, rays)
+
+    def _atlas_meshes(self, atlas):
+        """The atlas's targets as (world vertices in metres, triangles)."""
+        opts = self.lightmap_opts
+        return [lightmap_uv.target_mesh(self.scene, self.data.targets[k], opts["metres_per_unit"])
+                for k in atlas.targets]
+
+    def _atlas_texels(self, meshes):
+        """(texels an atlas of these meshes will gather, its side) before it is packed."""
+        opts = self.lightmap_opts
+        if opts["resolution"]:
+            side = opts["resolution"]
+            return 0.8 * side * side, side
+        texels = core.lightmap.atlas.surface_area(meshes) * opts["texels_per_metre"] ** 2
+        return texels, int(np.sqrt(texels / core.lightmap.atlas.FILL)) + 1
 
     def _resolve_density(self):
         """The lightmap sizes work in metres (the geometry x the unit scale), so the user's
