@@ -17,18 +17,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), ROOT]
 
 from bench.refs import reference_path  # noqa: E402
-
-
-def rms_relative(ours, ref, noise=None):
-    """RMS relative error over the values whose reference is above 2 % of its mean; noise
-    (per value, same shape) is the reference's own, taken out of the mean square."""
-    lum = ref.mean(-1)
-    lit = lum > 0.02 * lum.mean()
-    r = np.maximum(ref[lit], 1e-12)
-    e2 = (((ours[lit] - ref[lit]) / r) ** 2).mean()
-    if noise is not None:
-        e2 -= ((noise[lit] / r) ** 2).mean()
-    return float(np.sqrt(max(e2, 0.0)))
+from tests.support.agreement import reference_corners, relative_rms  # noqa: E402
 
 
 # objects left out of the colour-attribute error: the light, and surfaces whose look is
@@ -42,12 +31,15 @@ def compared_objects(scene, ref):
 
 
 def attribute_reference(scene):
+    """Per object: (reference corners, their own noise), as reference_corners gives them."""
     ref = np.load(reference_path(f"{scene}_vertex.npz"))
-    return {k[len("combined/"):]: ref[k] for k in ref.files if k.startswith("combined/")}
+    return {k[len("combined/"):]: reference_corners(ref, "combined", k[len("combined/"):])
+            for k in ref.files if k.startswith("combined/")}
 
 
-def stack(per_object, names):
-    return np.concatenate([per_object[n] for n in names])
+def stack(per_object, names, part=None):
+    """The named objects' values, one after another; part: which of a tuple's items."""
+    return np.concatenate([per_object[n] if part is None else per_object[n][part] for n in names])
 
 
 def ours_attribute(scene, quality):
@@ -64,7 +56,7 @@ def ours_attribute(scene, quality):
     names = compared_objects(scene, ref)
     ours = stack({n: loop_colours(bpy.data.objects[n]) for n in names}, names)
     st = job.result.stats
-    return dict(seconds=seconds, error=rms_relative(ours, stack(ref, names)), rays=st["rays"],
+    return dict(seconds=seconds, error=relative_rms(ours, stack(ref, names, 0), stack(ref, names, 1)), rays=st["rays"],
                 transport_seconds=st["transport_seconds"], transport_rays_per_second=st["rays_per_second"])
 
 
@@ -76,7 +68,7 @@ def cycles_attribute(scene, samples):
     seconds = time.perf_counter() - t0
     ref = attribute_reference(scene)
     names = compared_objects(scene, ref)
-    return dict(seconds=seconds, error=rms_relative(stack(got, names), stack(ref, names)))
+    return dict(seconds=seconds, error=relative_rms(stack(got, names), stack(ref, names, 0), stack(ref, names, 1)))
 
 
 def _lightmap_ref(scene):

@@ -47,15 +47,27 @@ def save_existing(npy, samples, seconds, out):
 
 def vertex_reference(name, samples):
     """tests/data/<name>_vertex.npz: Cycles COMBINED and DIFFUSE (light only) bakes to colour
-    attributes of sample_blends/<name>.blend, per object and loop."""
+    attributes of sample_blends/<name>.blend, per object and loop, and a second COMBINED
+    bake with another seed (combined_b/), whose difference is the reference's own noise."""
     blend = os.path.join(os.path.dirname(HERE), "sample_blends", f"{name}.blend")
     t0 = time.time()
     combined = vertex_bake(blend, samples, "COMBINED")
     diffuse = vertex_bake(blend, samples, "DIFFUSE")
     arrays = {f"combined/{k}": v for k, v in combined.items()}
     arrays.update({f"diffuse/{k}": v for k, v in diffuse.items()})
+    arrays.update({f"combined_b/{k}": v for k, v in vertex_bake(blend, samples, "COMBINED", seed=1).items()})
     np.savez_compressed(os.path.join(HERE, "data", f"{name}_vertex.npz"), samples=samples,
                         seconds=time.time() - t0, **arrays)
+
+
+def second_seed(name):
+    """Add the seed-1 COMBINED bake (combined_b/) to an existing vertex reference, at its
+    own sample count."""
+    path = os.path.join(HERE, "data", f"{name}_vertex.npz")
+    old = dict(np.load(path))
+    blend = os.path.join(os.path.dirname(HERE), "sample_blends", f"{name}.blend")
+    old.update({f"combined_b/{k}": v for k, v in vertex_bake(blend, int(old["samples"]), "COMBINED", seed=1).items()})
+    np.savez_compressed(path, **old)
 
 
 def lightmap_file(scene):
@@ -98,6 +110,8 @@ def render_reference(name, samples):
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--vertex", nargs="*", help="sample scenes to make vertex references for")
+    ap.add_argument("--second-seed", nargs="*",
+                    help="add a second-seed COMBINED bake to these scenes' vertex references")
     ap.add_argument("--samples", type=int, default=2048)
     ap.add_argument("--from-npy", help="store an already computed patch_reference array")
     ap.add_argument("--seconds", type=float, default=0.0)
@@ -114,6 +128,10 @@ if __name__ == "__main__":
         for name in args.lightmap or ["cornell_box"]:
             lightmap_reference(args.samples, scene=name)
             print("wrote the lightmap reference for", name)
+    elif args.second_seed is not None:
+        for name in args.second_seed:
+            second_seed(name)
+            print("added the second seed to the vertex reference for", name)
     elif args.vertex is not None:
         for name in args.vertex or ["cornell_box"]:
             vertex_reference(name, args.samples)

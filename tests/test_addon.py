@@ -175,12 +175,12 @@ def test_console_script_runs_the_same_command(tmp_path):
     assert out.exists() and "wrote 8 mesh(es)" in p.stderr
 
 
-# Measured at "medium" (docs/ACCURACY.md): a corner mean error of at most 3 % and every object
-# within 2 % of Cycles on all three.
+# Measured at "medium" (docs/ACCURACY.md): a corner mean error of at most 2.5 % and every
+# object within 2 % of Cycles on all three.
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
-    "cornell_box": (0.02, 0.03),    # objects within 1.3 %, corners 2.78 %
-    "lamp_room": (0.02, 0.03),      # objects within 1.0 % (1.4 % over seeds 0-5), corners 1.31 %
-    "window_room": (0.02, 0.03),    # objects within 1.1 %, corners 2.37 %
+    "cornell_box": (0.02, 0.025),   # objects within 0.3 %, corners 1.61 %
+    "lamp_room": (0.02, 0.025),     # objects within 0.5 %, corners 0.93 %
+    "window_room": (0.02, 0.025),   # objects within 0.3 %, corners 1.88 %
 }
 
 
@@ -196,18 +196,23 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
     assert err <= err_bound, err
 
 
-# RMS of the corners' relative error at "draft" (the mean hides a few corners far off):
-# measured 9.6 / 4.0 / 6.7 %, 12.7 / 4.0 / 6.8 % before the gather's sampling tables; the
-# bound caught those tables' first version, whose hit-point light samples were tied to the
-# rays' directions the same way on every side (the Cornell box's corners 29.6 %)
-DRAFT_RMS = {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09}
+# RMS of the corners' relative error, the reference's noise taken out (the mean hides a few
+# corners far off). At "draft" measured 7.5 / 3.1 / 6.9 % (Cornell box, lamp room, window
+# room); the bound catches light samples tied to the gather rays' directions the same way on
+# every side (the Cornell box's corners 29.6 %). At "medium" measured 2.77 / 1.31 / 2.19 %:
+# walls standing on a vertex, crease corners reading the next face's mean (which falls off
+# towards the crease) and corners beside a shadow edge interpolating it each put a scene
+# above its bound here
+CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
+              "medium": {"cornell_box": 0.032, "lamp_room": 0.016, "window_room": 0.026}}
 
 
 @pytest.mark.cycles
 @pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
-@pytest.mark.parametrize("name", sorted(DRAFT_RMS))
-def test_draft_corners_have_no_far_outliers(name):
-    assert corner_rms(name, "draft") <= DRAFT_RMS[name]
+@pytest.mark.parametrize("quality", sorted(CORNER_RMS))
+@pytest.mark.parametrize("name", sorted(CORNER_RMS["draft"]))
+def test_corners_have_no_far_outliers(name, quality):
+    assert corner_rms(name, quality) <= CORNER_RMS[quality][name]
 
 
 def plane_scene():

@@ -212,13 +212,13 @@ CONTACT_AND_GAP = {
     "frame_gap": (0.02, "high"),
     "book_on_table": (0.02, None),
     "slot": (0.02, "medium"),
+    "walls_on_grid": (0.02, None),
     "real_model": (0.02, None),
 }
-# the corners' RMS over the whole scene, the reference's noise taken out, is no worse than on
-# the sample scenes at medium: the worst of them, the Cornell box, is 5.08 % against its
-# reference in tests/data (agreement.corner_rms; lamp room 3.08 %, window room 3.50 %); the
-# gap and contact scenes measure 1.7-3.9 %
-SAMPLE_SCENES_RMS = 0.051
+# the corners' RMS over the whole scene, the reference's noise taken out, within 4 %: the
+# sample scenes measure 1.3-2.8 % at medium (agreement.corner_rms), the gap and contact
+# scenes 1.4-3.5 % (panel_gap and frame_gap the highest)
+SAMPLE_SCENES_RMS = 0.04
 
 
 @pytest.mark.cycles

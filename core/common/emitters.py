@@ -4,6 +4,7 @@ and which patches and points have a source so close that its light varies across
 import numpy as np
 
 from .arrays import distinct_keys, row_dot
+from .topology import interior_backs
 from .warps import cosine_directions
 
 # a light or emitter closer than this many patch radii makes the patch's direct light uneven
@@ -28,6 +29,14 @@ class Emitters:
 
     def __len__(self):
         return len(self.tris)
+
+    def sealed(self, scene):
+        """(T,) bool per triangle: an emitter whose back faces the inside of a closed solid (a
+        lamp panel's top seen from the floor below it). A light sample there seen from the
+        back is always blocked, by the lamp itself: no shadow falls there."""
+        if not hasattr(self, "_sealed"):
+            self._sealed = (self.prob > 0) & interior_backs(scene)
+        return self._sealed
 
     def sample(self, scene, u):
         if not hasattr(self, "_edges"):

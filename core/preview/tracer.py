@@ -309,7 +309,7 @@ class _Tracer:
         def points(g, k):
             return p[g], n_g[g], self.pattern(np.zeros(len(g), np.int64), k + M * aa[g])
 
-        lights, (er, et, ew), rays, _ = self.lighting.sample(np.arange(m), m, M, points, "preview",
+        lights, (er, et, ew), rays, _, _ = self.lighting.sample(np.arange(m), m, M, points, "preview",
                                                              gather_rays=np.zeros(m))
         return lights.T @ self.scales + spmv(er, et, ew, self.scene.emission, m), rays
 

@@ -17,6 +17,9 @@ from .refine import under_a_gap
 
 # corners near an emitter take this many times the corner samples
 NEAR_CORNER_FACTOR = 16
+# a close hit on a surface whose normal is within about 25 degrees of the corner's (|cos| above
+# this) faces it across a gap rather than meeting it at a crease
+FACING = 0.9
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -79,6 +82,11 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     each such corner casts settings.rays_per_patch cosine rays of its own. Fills tr's cg_*,
     cX_*, c2_* and csky arrays (CreaseRecords, joined by _store_crease); returns the rays cast."""
     K = int(settings.rays_per_patch)
+    # corners beside a partly shadowed patch gather too: its mean indirect light spreads the
+    # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
+    # block: corner RMS 5.2 % on the floor, 2.9 % gathered)
+    beside = np.bincount(tr.interp_rows, weights=tr.shadow_edge[tr.interp_cols], minlength=len(tr.cpoint)) > 0
+    tr.cedge |= beside & ~tr.cpressed
     edge = np.flatnonzero(tr.cedge)
     gather = _CreaseGather(tr, scene, patches, caster, ShiftedLattice(len(tr.cpoint), 10, rng), emitters, sources,
                            K)
@@ -132,11 +140,11 @@ class _CreaseGather:
         self.emitters, self.sources, self.K = emitters, sources, K
         self.eps = caster.eps
         self.S = 2 * patches.count
-        self.uneven = tr.uneven
         self.lifted32, self.cshade32 = _lifted32(tr, caster.eps)
         # with shading normals, rays below the face's own plane count for nothing (as in Cycles)
         self.face32 = tr.cnormal.astype(np.float32) if scene.shading_normal is not None else None
         self.normal32 = scene.normal.astype(np.float32)
+        self.uneven = tr.uneven
 
     def __call__(self, groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
@@ -160,10 +168,16 @@ class _CreaseGather:
         # ray lands, not its patch's mean (a patch straddling two checker squares), is what
         # it reflects, for the first bounce and the later ones alike
         alb = point_albedo(self.scene, th, np.stack([hu[hit], hv[hit]], 1))
-        # hits close by on unevenly lit sides (a floor patch half under a box, a shadow edge)
-        # take their indirect light from one more cosine ray at the hit point instead of the
-        # side's mean, which averages in the part under the box that the corner does not see
-        close = self.uneven[dst] & (dist[hit] < self.patches.patch_size)
+        # hits closer than a patch's width take their indirect light from one more cosine ray
+        # at the hit point instead of their side's mean: the mean averages in what the corner
+        # does not see there (a floor patch half under a box), and at a crease the other
+        # face's light falls off towards the corner itself (the Cornell box's wall and ceiling:
+        # corner RMS 5.08 % with the means on every side but the unevenly lit ones, 3.27 %).
+        # Facing surfaces (a gap's two sides) keep the mean: there almost every ray is close,
+        # and one more ray each is noise, not light found (frame_gap 9.9 %, 4.9 % with the
+        # means), unless the side is unevenly lit
+        across = np.abs(row_dot(np.take(self.normal32, th, 0), repeat_rows(self.cshade32[groups], K)[hit])) < FACING
+        close = (dist[hit] < self.patches.patch_size) & (self.uneven[dst] | across)
         n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
         if alb is not None:
             alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
@@ -285,6 +299,10 @@ def corner_geometry(tr, scene, patches, settings, caster):
     key = np.stack([cv, q[:, 0], q[:, 1], q[:, 2], pressed, gap], 1)
     if scene.shading_normal is not None:
         key = np.concatenate([key, np.round(cs * 1e4).astype(np.int64)], 1)
+    # ... and, where a wall stands on the vertex (an open box on a floor's grid line), on one
+    # side of it: the floor's corners inside the box and outside it see different rooms
+    walled, side, wall_rays = _walls_between(key, point + caster.eps * cn, caster)
+    key = np.concatenate([key, side[:, None]], 1)
     ukey, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
     inv = inv.reshape(-1)
     tr.corner_of = np.full((T, 3), -1, np.int64)
@@ -307,7 +325,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     lim = np.cos(np.radians(settings.hard_edge_degrees))
     keep = np.abs(cosang) >= lim
     # and the indirect light of the patches on the same side of a gap's rim
-    same_side = gap[other] == gap[first][rows]
+    same_side = (gap[other] == gap[first][rows]) & (side[other] == side[first][rows])
     # corners on a crease see the other face up close; their indirect light is gathered there
     tr.cedge = np.bincount(rows[~keep], minlength=len(tr.cvertex)) > 0
     # ... and so do corners on an open border, where another object often meets this one
@@ -324,6 +342,8 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # across a patch's width, which interpolation cannot follow (at a rim, the patches around
     # the vertex lie half outside the gap, or half in it)
     tr.cedge |= (np.bincount(cv, weights=gap, minlength=len(scene.vertices)) > 0)[tr.cvertex]
+    # ... and corners at a vertex a wall stands on: the wall meets them as a crease does
+    tr.cedge |= (np.bincount(cv, weights=walled, minlength=len(scene.vertices)) > 0)[tr.cvertex]
     # ... and corners of triangles split finer for a gap or a footprint: the patches around
     # them hold slivers of the gap's light, which a mean spreads a patch's width out
     if patches.sub is not None:
@@ -342,4 +362,42 @@ def corner_geometry(tr, scene, patches, settings, caster):
     tr.interp_rows = rows
     tr.interp_cols = side
     tr.interp_w = w / np.maximum(tot[rows], 1e-300)
-    return len(ct)  # the gap tests' rays
+    return len(ct) + wall_rays  # the gap and wall tests' rays
+
+
+# rounds of splitting one vertex's corners by walls; a vertex walled into more parts than
+# this gives each leftover corner a sample point of its own
+WALL_ROUNDS = 3
+
+
+def _walls_between(key, lifted, caster):
+    """Which triangle corners sharing a key (vertex, plane, ...) are cut off from each other
+    by a surface standing on the vertex: one short ray from each corner's lifted point
+    (n, 3) to its group's first corner's. Returns (n,) bool whether the corner's vertex is
+    walled, (n,) int64 side ids that split the groups, and the rays cast."""
+    n = len(key)
+    side = np.zeros(n, np.int64)
+    settled = np.zeros(n, bool)
+    walled = np.zeros(n, bool)
+    rays = 0
+    for r in range(1, WALL_ROUNDS + 1):
+        _, first, inv = np.unique(np.concatenate([key, side[:, None]], 1), axis=0, return_index=True,
+                                  return_inverse=True)
+        rep = first[inv.reshape(-1)]
+        settled[rep] = True
+        test = np.flatnonzero(~settled)
+        if not len(test):
+            break
+        seg = lifted[test] - lifted[rep[test]]
+        dist = np.linalg.norm(seg, axis=1)
+        ok = dist > 0
+        seen = np.ones(len(test), bool)
+        seen[ok] = caster.visible(lifted[rep[test[ok]]], seg[ok] / dist[ok, None], dist[ok])
+        rays += int(ok.sum())
+        settled[test[seen]] = True
+        cut = test[~seen]
+        walled[cut] = walled[rep[cut]] = True
+        side[cut] = r
+    loose = np.flatnonzero(~settled)
+    side[loose] = WALL_ROUNDS + 1 + loose
+    return walled, side, rays

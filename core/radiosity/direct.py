@@ -27,12 +27,16 @@ class DirectSamples(NamedTuple):
     records  (rows, triangles, weights): E/pi per unit emission of each emitter triangle,
              as sparse (group, triangle) entries
     rays     the shadow and hit rays cast
-    partial  (n,) bool: some samples blocked and others not (a penumbra)
+    partial  (n,) bool: some samples blocked and others not (a penumbra, or a lamp hiding
+             part of itself)
+    shadowed (n,) bool: partial, counting only what blocks a lamp's front or a light
+             object: something casts a shadow edge over the group
     """
     light: np.ndarray
     records: tuple
     rays: int
     partial: np.ndarray
+    shadowed: np.ndarray
 
     def replaced(self, other, groups):
         """These samples with groups' light and emitter records taken from other (the same
@@ -42,7 +46,7 @@ class DirectSamples(NamedTuple):
         rows, tris, w = self.records
         keep = ~np.isin(rows, groups)
         records = tuple(np.concatenate([a[keep], b]) for a, b in zip((rows, tris, w), other.records))
-        return DirectSamples(light, records, self.rays + other.rays, self.partial)
+        return DirectSamples(light, records, self.rays + other.rays, self.partial, self.shadowed)
 
 
 class DirectLight:
@@ -79,7 +83,7 @@ class DirectLight:
         out = np.zeros((L, n_groups))
         if n_src == 0 or len(groups) == 0:
             z = np.zeros(0, np.int64)
-            return DirectSamples(out, (z, z, np.zeros(0)), 0, np.zeros(n_groups, bool))
+            return DirectSamples(out, (z, z, np.zeros(0)), 0, np.zeros(n_groups, bool), np.zeros(n_groups, bool))
 
         def work(chunk):
             return self._chunk(chunk, n_groups, samples, points, gather_rays, own_rays, plane)
@@ -89,8 +93,10 @@ class DirectLight:
         rays = 0
         recs = []
         partial = np.zeros(n_groups, bool)
-        for chunk, (per_light, rec, r, un) in zip(chunks, res):
+        shadowed = np.zeros(n_groups, bool)
+        for chunk, (per_light, rec, r, un, sh) in zip(chunks, res):
             partial[chunk] = un
+            shadowed[chunk] = sh
             for l in range(L):
                 out[l, chunk] = per_light[l]
             if rec is not None:
@@ -101,10 +107,10 @@ class DirectLight:
         else:
             z = np.zeros(0, np.int64)
             records = (z, z, np.zeros(0))
-        return DirectSamples(out, records, rays, partial)
+        return DirectSamples(out, records, rays, partial, shadowed)
 
     def _chunk(self, groups, n_groups, M, points, gather_rays, own_rays, plane):
-        """One chunk's (per-light sums, emitter records, rays, partial groups); samples are
+        """One chunk's (per-light sums, emitter records, rays, partial and shadowed groups); samples are
         laid out (group, sample 0..M-1), so per-group sums are row sums."""
         G = len(groups)
         g = repeat_rows(groups, M)
@@ -115,19 +121,22 @@ class DirectLight:
         blocked = np.zeros(len(g), bool)
         lit = np.zeros(len(g), bool)
         per_light, rays = self._light_objects(origin, n, u, G, M, blocked, lit)
+        cast = blocked.copy()
         rec = None
         if len(self.emitters):
             if plane:
                 k, yT, neT, apdf = self.emitters.sample_plane(self.scene, u[:, :2])
-                w, lv, vis = _emitter_weights(self.caster, origin, n, k, yT, neT, apdf, M, gather_rays, groups,
-                                              own_rays, face)
+                w, lv, vis, behind = _emitter_weights(self.caster, origin, n, k, yT, neT, apdf, M, gather_rays,
+                                                      groups, own_rays, face)
                 tri = self.emitters.tris[k]
             else:
                 k = None
-                tri, w, lv, vis = self._emitter_area_samples(origin, n, u, g, M, gather_rays, own_rays)
+                tri, w, lv, vis, behind = self._emitter_area_samples(origin, n, u, g, M, gather_rays, own_rays)
             rays += len(lv)
             w[lv[~vis]] = 0
             blocked[lv[~vis]] = True
+            # the back of a closed lamp hides behind its front: no shadow is cast there
+            cast[lv[~vis & ~(behind & self.emitters.sealed(self.scene)[tri[lv]])]] = True
             lit[lv[vis]] = True
             if own_rays:
                 g_hit, tri_hit, w_hit, hit_rays = self._emitter_hits(origin, n, u, g, M, face)
@@ -138,8 +147,8 @@ class DirectLight:
                 rec = self._counted_records(groups, k, w, M)
             else:
                 rec = emit_records(g, tri, w, n_groups)
-        uneven = blocked.reshape(G, M).any(1) & lit.reshape(G, M).any(1)
-        return per_light, rec, rays, uneven
+        some_lit = lit.reshape(G, M).any(1)
+        return per_light, rec, rays, blocked.reshape(G, M).any(1) & some_lit, cast.reshape(G, M).any(1) & some_lit
 
     def _light_objects(self, origin, n, u, G, M, blocked, lit):
         """Each light object's mean E/pi per unit power over a group's samples, and the
@@ -172,7 +181,8 @@ class DirectLight:
         dist = np.linalg.norm(d, axis=1)
         dirs = d / np.maximum(dist, 1e-30)[:, None]
         cos_x = np.einsum("ij,ij->i", n, dirs)
-        cos_e = np.abs(np.einsum("ij,ij->i", scene.normal[tri], dirs))
+        facing = np.einsum("ij,ij->i", scene.normal[tri], dirs)
+        cos_e = np.abs(facing)
         pl = emitters.area_pdf[tri] * dist * dist / np.maximum(cos_e, 1e-12)
         pb = np.maximum(cos_x, 0) / np.pi
         nb = gather_rays[g] if gather_rays is not None else (float(M) if own_rays else 0.0)
@@ -183,7 +193,7 @@ class DirectLight:
         lv = np.flatnonzero(w > 0)
         vis = self.caster.visible(origin[lv], dirs[lv], np.maximum(dist[lv] * (1 - 1e-4) - self.caster.eps, 0)) \
             if len(lv) else np.zeros(0, bool)
-        return tri, w, lv, vis
+        return tri, w, lv, vis, facing[lv] > 0
 
     def _emitter_hits(self, origin, n, u, g, M, face=None):
         """The own cosine rays (numbers 3 and 4) that hit an emitter, weighted against the M
@@ -216,14 +226,16 @@ class DirectLight:
 
 def _emitter_weights(caster, origin, n, k, yT, neT, apdf, M, gather_rays, groups, own_rays, face=None):
     """DirectLight's emitter samples from two numbers, in float32, per-ray quantities in (3, n) rows: (weight
-    per unit emission, the samples traced, which of them got through)."""
+    per unit emission, the samples traced, which of them got through, which of those lie on
+    an emitter seen from its back)."""
     f = np.float32
     eps = caster.eps
     d = yT - origin.T
     dist2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
     nT = n.T
     cos_x = nT[0] * d[0] + nT[1] * d[1] + nT[2] * d[2]  # both times dist
-    cos_e = np.abs(neT[0] * d[0] + neT[1] * d[1] + neT[2] * d[2])
+    facing = neT[0] * d[0] + neT[1] * d[1] + neT[2] * d[2]
+    cos_e = np.abs(facing)
     dist = np.sqrt(dist2)
     nb = repeat_rows(gather_rays[groups].astype(f), M) if gather_rays is not None else f(M if own_rays else 0)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
@@ -243,11 +255,11 @@ def _emitter_weights(caster, origin, n, k, yT, neT, apdf, M, gather_rays, groups
         w = np.where(keep, w, f(0))
     lv = np.flatnonzero(w > 0)
     if not len(lv):
-        return w, lv, np.zeros(0, bool)
+        return w, lv, np.zeros(0, bool), np.zeros(0, bool)
     # the ray's direction unnormalised (d itself), so its reach is in units of dist
     dl = np.empty((len(lv), 3), np.float32)
     for c in range(3):
         dl[:, c] = np.take(d[c], lv)
     il = np.take(inv, lv)
     vis = caster.visible(np.take(origin, lv, 0), dl, np.maximum(f(1 - 1e-4) - f(eps) * il, 0))
-    return w, lv, vis
+    return w, lv, vis, np.take(facing, lv) > 0

@@ -37,7 +37,7 @@ class Transport:
     scale                 (S,) factor on each side's incident light: 1 / the part of it that
                           no other surface presses (pressed.side_scale)
     uneven                (S,) sides whose hit points get their own direct-light samples
-    shadow_edge           (S,) the uneven sides that are partly shadowed
+    shadow_edge           (S,) the uneven sides something casts a shadow edge over
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     """
@@ -116,9 +116,9 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker):
 
 def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, side_n32, light_rows):
     """Direct light at settings.light_samples points spread over each of `sides`:
-    tr.light_side, tr.shadow_edge (the partly shadowed sides, whose samples disagree) and
-    tr.uneven (those and the sides by an emitter, whose gather hits get light samples of
-    their own). Returns the emitter records (rows, triangles, weights) and the rays cast."""
+    tr.light_side, tr.shadow_edge (the sides something casts a shadow edge over) and
+    tr.uneven (the sides whose samples disagree, shadowed or by a lamp hiding part of
+    itself, and the sides by an emitter: their gather hits get light samples of their own). Returns the emitter records (rows, triangles, weights) and the rays cast."""
     S = 2 * patches.count
     N = int(settings.rays_per_patch)
     M = int(settings.light_samples)
@@ -136,10 +136,10 @@ def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, 
 
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     lighting = DirectLight(scene, caster, emitters, settings.threads, tracker)
-    light_side, records, rays, partial = lighting.sample(sides, S, M, side_points, "direct light",
-                                                         gather_rays=np.full(S, float(N)), plane=True)
+    light_side, records, rays, partial, shadowed = lighting.sample(sides, S, M, side_points, "direct light",
+                                                                   gather_rays=np.full(S, float(N)), plane=True)
     tr.light_side = light_side
-    tr.shadow_edge = partial
+    tr.shadow_edge = shadowed
     tr.uneven = partial | np.repeat(near_patches(scene, patches, emitters), 2)
     return records, rays
 

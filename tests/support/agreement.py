@@ -15,11 +15,35 @@ def loop_colours(ob, name="Radiosity"):
     return px.reshape(-1, 4)[:, :3].astype(np.float64)
 
 
+def reference_corners(ref, key, obj):
+    """One mesh's corners in a vertex reference (an opened tests/data/<scene>_vertex.npz):
+    (reference, its own noise per value). With a second seed's bake (<key>_b/), the
+    reference is the two bakes' mean and its noise (a - b) / 2 (a mean of two independent
+    bakes has half the variance of one); otherwise the one bake and zero."""
+    a = ref[f"{key}/{obj}"]
+    if f"{key}_b/{obj}" not in ref.files:
+        return a, np.zeros_like(a)
+    b = ref[f"{key}_b/{obj}"]
+    return 0.5 * (a + b), 0.5 * (a - b)
+
+
+def relative_rms(ours, ref, noise=None):
+    """RMS relative error over the values (n, 3) whose reference is above 2 % of its mean;
+    noise (same shape: the reference's own, per value) is taken out of the mean square."""
+    lum = ref.mean(-1)
+    lit = lum > 0.02 * lum.mean()
+    r = np.maximum(ref[lit], 1e-12)
+    e2 = (((ours[lit] - ref[lit]) / r) ** 2).mean()
+    if noise is not None:
+        e2 -= ((noise[lit] / r) ** 2).mean()
+    return float(np.sqrt(max(e2, 0.0)))
+
+
 def baked_corners(name, content, key, quality=None):
     """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`): per mesh
-    (name, our corners, the Cycles bake's in tests/data), and the level below which a
-    corner counts as dark (2 % of the scene's mean reference: corners under the blocks,
-    where any absolute error is a large relative one)."""
+    (name, our corners, the Cycles reference in tests/data, its noise: reference_corners),
+    and the level below which a corner counts as dark (2 % of the scene's mean reference:
+    corners under the blocks, where any absolute error is a large relative one)."""
     import bpy
     ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
     bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
@@ -28,9 +52,9 @@ def baked_corners(name, content, key, quality=None):
     if quality is not None:
         scene.radiosity.quality = quality
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
-    meshes = [(ob.name, loop_colours(ob), ref[f"{key}/{ob.name}"])
+    meshes = [(ob.name, loop_colours(ob), *reference_corners(ref, key, ob.name))
               for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
-    dark = 0.02 * np.concatenate([cyc for _, _, cyc in meshes]).mean()
+    dark = 0.02 * np.concatenate([m[2] for m in meshes]).mean()
     return meshes, dark
 
 
@@ -39,21 +63,18 @@ def corner_agreement(name, content, key, quality=None):
     corners)."""
     meshes, dark = baked_corners(name, content, key, quality)
     errs = []
-    for _, ours, cyc in meshes:
+    for _, ours, cyc, _ in meshes:
         lit = cyc.mean(1) > dark
         errs.append((np.abs(ours - cyc)[lit] / cyc[lit]).mean(1))
-    ratios = {n: ours.mean(0) / cyc.mean(0) for n, ours, cyc in meshes}
+    ratios = {n: ours.mean(0) / cyc.mean(0) for n, ours, cyc, _ in meshes}
     return ratios, float(np.concatenate(errs).mean())
 
 
 def corner_rms(name, quality):
-    """RMS of the lit corners' relative COMBINED error: unlike corner_agreement's mean, it is
-    led by the worst corners (a few far off)."""
-    meshes, dark = baked_corners(name, "COMBINED", "combined", quality)
-    ours = np.concatenate([o for _, o, _ in meshes])
-    cyc = np.concatenate([c for _, _, c in meshes])
-    lit = cyc.mean(1) > dark
-    return float(np.sqrt((((ours - cyc)[lit] / cyc[lit]) ** 2).mean()))
+    """RMS of the lit corners' relative COMBINED error, the reference's noise taken out:
+    unlike corner_agreement's mean, it is led by the worst corners (a few far off)."""
+    meshes, _ = baked_corners(name, "COMBINED", "combined", quality)
+    return relative_rms(*(np.concatenate([m[i] for m in meshes]) for i in (1, 2, 3)))
 
 
 def lightmap_agreement(quality="medium", scene="cornell_box"):

@@ -322,6 +322,30 @@ def slot(bpy):
     return scene
 
 
+@scene_builder
+def walls_on_grid(bpy):
+    """Thin walls (one sheet each, no thickness) standing on the floor's 10 cm grid lines: an
+    open box with no bottom, as the lamp room's, and two partitions crossing each other. The
+    floor's corners at a vertex a wall stands on lie inside and outside the box, or in the
+    four quarters of the cross; so do the partitions' own corners along the crossing line."""
+    scene = _empty_scene(bpy, (0.25, 0.3, 0.4))
+    _floor(bpy, scene, 3.0, 0.1)
+    (x0, y0, z0), (x1, y1, z1) = (-0.9, -0.5, 0.0), (-0.3, 0.1, 0.6)
+    dx, dy, dz = (x1 - x0, 0, 0), (0, y1 - y0, 0), (0, 0, z1 - z0)
+    _object(bpy, scene, "open_box", *_weld([
+        _sheet((x0, y0, z1), dx, dy, 0.1),  # top, +z
+        _sheet((x0, y0, z0), dx, dz, 0.1),  # front, -y
+        _sheet((x0, y1, z0), dz, dx, 0.1),  # back, +y
+        _sheet((x0, y0, z0), dz, dy, 0.1),  # left, -x
+        _sheet((x1, y0, z0), dy, dz, 0.1),  # right, +x
+    ]), material(bpy, "open_box", (0.75, 0.6, 0.4), (0, 0, 0)))
+    wall = material(bpy, "partition", (0.7, 0.7, 0.7), (0, 0, 0))
+    _object(bpy, scene, "partition_x", *_sheet((0.2, 0.6, 0.0), (1.0, 0, 0), (0, 0, 0.8), 0.1), wall)
+    _object(bpy, scene, "partition_y", *_sheet((0.7, 0.1, 0.0), (0, 1.0, 0), (0, 0, 0.8), 0.1), wall)
+    _sun(bpy, scene, (-0.35, 0.55, -0.76), 3.0)
+    return scene
+
+
 MODELS = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data", "models")
 
 
