@@ -19,7 +19,6 @@ sys.path[:0] = [os.path.join(ROOT, "addon"), ROOT]
 from bench.refs import reference_path  # noqa: E402
 from tests.support.agreement import reference_corners, relative_rms  # noqa: E402
 
-
 # objects left out of the colour-attribute error: the light, and surfaces whose look is
 # view-dependent (a mirror, a glass ball), which a radiosity bake does not claim to give;
 # their COMBINED bake in Cycles is what the bake's view from the normal reflects

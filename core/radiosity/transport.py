@@ -118,7 +118,8 @@ def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, 
     """Direct light at settings.light_samples points spread over each of `sides`:
     tr.light_side, tr.shadow_edge (the sides something casts a shadow edge over) and
     tr.uneven (the sides whose samples disagree, shadowed or by a lamp hiding part of
-    itself, and the sides by an emitter: their gather hits get light samples of their own). Returns the emitter records (rows, triangles, weights) and the rays cast."""
+    itself, and the sides by an emitter: their gather hits get light samples of their own).
+    Returns the emitter records (rows, triangles, weights) and the rays cast."""
     S = 2 * patches.count
     N = int(settings.rays_per_patch)
     M = int(settings.light_samples)
