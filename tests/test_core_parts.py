@@ -302,3 +302,23 @@ def test_peak_memory_by_sampling_sees_a_held_allocation():
         time.sleep(0.1)
         del block
     assert 150e6 <= m.bytes <= 260e6
+
+
+def test_a_side_pressed_in_part_collects_no_more_than_its_rays_bring():
+    """Two plates 1 cm apart and a stack of boxes standing on a floor: the sides pressed in
+    part are scaled up to their free part, but never past what all their rays reach (a
+    scaled row that gathers more than its rays bring lets two such sides feed each other;
+    in the Sponza atrium that left sides negative). Uncapped, this scene's draft bake has
+    a side at 1.65 x its rays."""
+    from tests.support.shapes import merge, quad, solid_box
+    v, t = merge(quad((-1, -1, 0), (2, 0, 0), (0, 2, 0), 40, 40),
+                 solid_box((-0.25, -0.025, 0), (0.25, -0.005, 0.5)), solid_box((-0.25, 0.005, 0), (0.25, 0.025, 0.5)),
+                 solid_box((0.4, 0.4, 0), (0.6, 0.6, 0.2)), solid_box((0.45, 0.45, 0.2), (0.55, 0.55, 0.3)))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.9), sky=(0.3, 0.3, 0.3),
+                       lights=[core.SunLight((0.45, 0.2, -0.87), 3.0)])
+    res = core.bake(scene, "draft", seed=0)
+    tr = res.gather_inputs().transport
+    assert (tr.scale > 1).sum() > 50  # the footprints are there
+    reach = (tr.F_csr @ tr.active[:, None].astype(float))[:, 0] + tr.sky
+    assert np.all(tr.scale * reach <= 1 + 1e-6)
+    assert res.patch_irradiance.min() >= 0

@@ -94,8 +94,11 @@ class Lightmap:
 
 
 def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int) -> int:
-    """Upper estimate of bake_lightmap's peak memory, from counts alone."""
-    return int(n_texels * (gather_rays * 24 + 600) + width * height * 160 + CHUNK_RAYS * 400)
+    """Upper estimate of bake_lightmap's peak memory, from counts alone. The rays live one
+    chunk at a time, so a texel costs about 0.9 KB whatever its ray count (measured on the
+    Cornell box, 256 to 1024 texels square: 99, 225 and 676 MiB over the process's size at
+    the start, this estimate 1.3 to 1.5 times that), plus the images and one chunk per thread."""
+    return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400)
 
 
 def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit: int | None = None) -> None:
@@ -111,42 +114,50 @@ def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit
 class _Footprint:
     """Points spread over the middle of each texel (JITTER wide), as Cycles bakes a texel:
     the light over a footprint, not at one point, so a texel half under a box is half lit. An
-    offset that leaves the texel's triangle is mirrored back into it (_hard_block)."""
+    offset that leaves the texel's triangle is mirrored back into it (_hard_block).
 
-    def __init__(self, p, uvp, u, v, x, eps):
-        self.p, self.u, self.v, self.x, self.eps = p, u, v, x, eps
+    What depends on the triangle alone (its edges, and the steps a texel's square makes in
+    the world and in barycentrics) is kept once per triangle; per texel only the triangle,
+    the two corners of its square and whether it lies whole in the triangle (about 30 bytes),
+    so a large atlas costs little more than its texel count."""
+
+    def __init__(self, p, uvp, k, u, v, x, eps):
+        """p (K, 3, 3) world and uvp (K, 3, 2) texel-space corners of the lightmap's
+        triangles; k (n,) each texel's triangle among them; u, v (n,) its barycentrics and x
+        (n, 3) its point."""
+        self.k, self.eps = k, eps
         e1, e2 = uvp[:, 1] - uvp[:, 0], uvp[:, 2] - uvp[:, 0]
         det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
         det = np.where(np.abs(det) > 1e-12, det, 1e-12)
         # (da, db) per texel step in (x, y): the inverse of [e1 e2]
-        self.inv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1),
-                             np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
+        inv = np.stack([np.stack([e2[:, 1], -e2[:, 0]], 1),
+                        np.stack([-e1[:, 1], e1[:, 0]], 1)], 1) / det[:, None, None]
         # world step per texel step, and the texels whose whole square lies in their triangle
         # (most of them), which need no test
-        edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], 2)  # (n, 3, 2)
-        self.jac = np.einsum("nij,njk->nik", edges, self.inv)
+        edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], 2)  # (K, 3, 2)
+        jac = np.einsum("nij,njk->nik", edges, inv)
         h = 0.5 * JITTER
         safe = np.ones(len(u), bool)
         for sx in (-h, h):
             for sy in (-h, h):
-                dab = self.inv @ np.array([sx, sy])
+                dab = (inv @ np.array([sx, sy]))[k]
                 a, b = u + dab[:, 0], v + dab[:, 1]
                 safe &= (a > 1e-4) & (b > 1e-4) & (a + b < 1 - 1e-4)
         self.safe = safe
-        self.x32, self.jac32 = x.astype(np.float32), self.jac.astype(np.float32)
-        self.inv32 = self.inv.astype(np.float32)
+        self.x32 = x.astype(np.float32)
         # block(): a point is base + r @ step for r uniform in [0, 1)^2, the jitter's
-        # centring and width folded into per-texel constants (one small matmul per block)
+        # centring and width folded into constants (one small matmul per block)
         J = np.float32(JITTER)
-        self.base32 = self.x32 - np.float32(0.5) * J * self.jac32.sum(2)
-        self.step32 = np.ascontiguousarray(J * self.jac32.transpose(0, 2, 1))  # (n, 2, 3)
+        jac32, inv32 = jac.astype(np.float32), inv.astype(np.float32)
+        self.base32 = self.x32 - (np.float32(0.5) * J * jac32.sum(2))[k]
+        self.step32 = np.ascontiguousarray(J * jac32.transpose(0, 2, 1))  # (K, 2, 3)
         # and the same for the barycentrics (a, b) of a point, and the triangle's edges
         uv32 = np.stack([u, v], 1).astype(np.float32)
-        self.ab_base32 = uv32 - np.float32(0.5) * J * self.inv32.sum(2)
-        self.ab_step32 = np.ascontiguousarray(J * self.inv32.transpose(0, 2, 1))
+        self.ab_base32 = uv32 - (np.float32(0.5) * J * inv32.sum(2))[k]
+        self.ab_step32 = np.ascontiguousarray(J * inv32.transpose(0, 2, 1))  # (K, 2, 2)
         p32 = p.astype(np.float32)
         self.p0_32, self.centre32 = p32[:, 0].copy(), p32.mean(1)
-        self.edges32 = np.ascontiguousarray((p32[:, 1:] - p32[:, :1]))  # (n, 2, 3)
+        self.edges32 = np.ascontiguousarray((p32[:, 1:] - p32[:, :1]))  # (K, 2, 3)
 
     def block(self, t, r, lift):
         """World points of texels t (G,) from uniform numbers r (G, per, 2) float32, plus
@@ -154,7 +165,7 @@ class _Footprint:
         its rays, not gathered ray by ray (the costly part)."""
         if not JITTER:
             return np.repeat((self.x32[t] + lift)[:, None], r.shape[1], axis=1)
-        out = np.matmul(r, np.take(self.step32, t, 0))
+        out = np.matmul(r, np.take(self.step32, np.take(self.k, t), 0))
         out += (np.take(self.base32, t, 0) + lift)[:, None]
         hard = np.flatnonzero(~self.safe[t])
         if len(hard):
@@ -168,14 +179,15 @@ class _Footprint:
         the footprint beyond an edge weighs on the strip inside it (a texel just inside a
         gap's rim takes the rim's light twice, as in Cycles). Points then move a hair towards
         the triangle's middle, as the texel's own point does."""
-        ab = np.matmul(r, self.ab_step32[t])
+        k = self.k[t]
+        ab = np.matmul(r, self.ab_step32[k])
         ab += self.ab_base32[t][:, None]
         a = _mirror(ab[..., 0], np.float32(1))
         b = _mirror(ab[..., 1], np.float32(1) - a)
         ab = np.stack([a, b], -1)
-        y = np.matmul(ab, self.edges32[t])
-        y += self.p0_32[t][:, None]
-        towards = self.centre32[t][:, None] - y
+        y = np.matmul(ab, self.edges32[k])
+        y += self.p0_32[k][:, None]
+        towards = self.centre32[k][:, None] - y
         length = np.sqrt(np.einsum("gpi,gpi->gp", towards, towards))
         y += towards * (np.minimum(np.float32(self.eps), np.float32(0.25) * length)
                         / np.maximum(length, np.float32(1e-30)))[..., None]
@@ -200,12 +212,13 @@ class TexelPoints:
 
     def __init__(self, scene, triangles, tex, uv, width, height, eps):
         st = triangles[tex.tri]
-        p = scene.vertices[scene.triangles[st]]
-        x = p[:, 0] + tex.u[:, None] * (p[:, 1] - p[:, 0]) + tex.v[:, None] * (p[:, 2] - p[:, 0])
+        p_tri = scene.vertices[scene.triangles[triangles]]  # (K, 3, 3)
+        p0 = p_tri[tex.tri, 0]
+        x = p0 + tex.u[:, None] * (p_tri[tex.tri, 1] - p0) + tex.v[:, None] * (p_tri[tex.tri, 2] - p0)
         # a hair (one ray offset) towards the triangle's middle: a texel on an edge where two
         # walls meet would start its rays on the other wall's plane and see through the crease;
         # more than a hair moves a texel on a gap's rim into the gap
-        towards = p.mean(1) - x
+        towards = p_tri.mean(1)[tex.tri] - x
         length = np.linalg.norm(towards, axis=1, keepdims=True)
         x += towards / np.maximum(length, 1e-300) * np.minimum(eps, 0.25 * length)
         # a texel's world size: its triangle's area over its UV area in texels
@@ -217,7 +230,7 @@ class TexelPoints:
         self.shade = scene.shading_at(st, tex.u, tex.v)
         self.shade32 = self.shade.astype(np.float32)
         self.valid = scene.valid[st]
-        self.foot = _Footprint(p, uvp[tex.tri], tex.u, tex.v, x, eps)
+        self.foot = _Footprint(p_tri, uvp, tex.tri, tex.u, tex.v, x, eps)
 
 
 def patch_sends(result, solution):

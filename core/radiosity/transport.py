@@ -196,6 +196,13 @@ def merge_gather(tr, results, direct_records, threads, flag):
         r.piece = None
     tr.F_csr = PiecesCSR(pieces, S, threads)
     tr.nnz = tr.F_csr.nnz
+    # scaled up to its free part, a side pressed in part still collects at most what all its
+    # rays bring: where the pressed points and the rays disagree (a sliver's free part that
+    # the points miss), a larger scale lets two such sides facing each other feed each other
+    # more than they receive, and the solve has no positive answer there (the Sponza atrium:
+    # 27 sides came out negative, the lightmap's texels that saw them infinite)
+    reach = (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky
+    tr.scale = np.maximum(1.0, np.minimum(tr.scale, 1.0 / np.maximum(reach, 1e-12)))
     # first-bounce records: (side, hit patch, source, weight); source < L is a light,
     # else L + triangle
     tr.X_rows = _take(results, "x_rows", np.zeros(0, np.int32))
