@@ -180,6 +180,81 @@ def fmt_s(x):
     return "-" if x is None else (f"{x:.1f}" if x >= 1 else f"{x:.2f}")
 
 
+# what stops a goal the run does not meet, and what would meet it (measured outside the
+# report: the commands are named)
+GOAL_NOTES = {
+    "attributes": "What is left at \"medium\" is mostly the corner gathers' own noise (K cosine rays per crease "
+                  "corner): at \"high\" the Cornell box's short block drops from 4.4 % to 0.9 % RMS, while its "
+                  "red and green walls stay near 2.5 %, held by the corners along the ceiling's crease next to the "
+                  "lamp 0.8 mm under it. cornell_spheres is off by about 37 % because its walls and floor take "
+                  "light off the mirror and through the glass (caustics), which the radiosity transport does not "
+                  "follow; gather rays continued through the specular surfaces would carry it.",
+    "lightmap": "The Cornell lightmap's error at medium is the texels' gather noise by the creases and the lamp's "
+                "gap; \"high\" (more rays) gets closer, so more gather rays where the light changes fast would.",
+    "scale": "The level's draft bake splits patches by its gaps (props against walls: about twice the patches, "
+             "bench.refine_bench) and the form-factor pass runs at about half of raw embreex's rate on the 1M "
+             "level, whose BVH outgrows the caches; `--no-refine-gaps` and a patch count that grows slower than "
+             "the triangles would be the first steps.",
+    "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
+            "holds the GIL and costs about as much as the tracing itself (bench.core_bench).",
+    "first": "",
+}
+
+
+def goals_lines(res):
+    """The goals this report is held to, each with the figure the run reached."""
+    att, lm, rr, sc = res["attribute"], res["lightmap"], res["rays"], res["scaling"]
+    rows = []
+
+    def row(goal, reached, met, key):
+        rows.append((goal, reached, met, key))
+
+    for scene, r in att.items():
+        med, high = r["ours"].get("medium"), r["ours"].get("high")
+        if med:
+            row(f"{scene}: colour attributes at medium within 2 % RMS", f"{100 * med['error']:.2f} %",
+                med["error"] <= 0.02, "attributes")
+        if high:
+            row(f"{scene}: colour attributes at high within 1 % RMS", f"{100 * high['error']:.2f} %",
+                high["error"] <= 0.01, "attributes")
+        for target, x in r["reach"].items():
+            if float(target) <= 0.02:
+                met = x["ratio"] is not None and x["ratio"] <= 0.1
+                got = "not reached" if x["ours"] is None else f"{x['ratio']:.3f} x Cycles' time"
+                row(f"{scene}: {100 * float(target):g} % in at most 0.1 x Cycles' time", got, met, "attributes")
+    if "cornell_box" in lm and "medium" in lm["cornell_box"]["ours"]:
+        e = lm["cornell_box"]["ours"]["medium"]["error"]
+        row("Cornell lightmap 256 x 256 at medium within 1.5 % RMS", f"{100 * e:.2f} %", e <= 0.015, "lightmap")
+    big = sc[-1]
+    row(f"scaling level of {big['triangles']:,} triangles at draft in 120 s and 2 GB",
+        f"{big['seconds']:.0f} s, {big['peak_bytes'] / 2**30:.2f} GB",
+        big["triangles"] >= 900_000 and big["seconds"] <= 120 and big["peak_bytes"] <= 2 * 10**9, "scale")
+    if rr.get("whole_share") is not None:
+        row("whole bake at least 70 % of raw embreex's ray rate", f"{100 * rr['whole_share']:.0f} %",
+            rr["whole_share"] >= 0.7, "rays")
+    lamp = att.get("lamp_room", {}).get("ours", {}).get("medium")
+    if lamp:
+        row("a first bake (lamp room, ~2k triangles, default quality) in 2 s within 2 %",
+            f"{lamp['seconds']:.2f} s, {100 * lamp['error']:.2f} %", lamp["seconds"] <= 2 and lamp["error"] <= 0.02,
+            "first")
+    real = os.path.join(HERE, "results", "real_scene.json")
+    if os.path.exists(real):
+        with open(real) as f:
+            rs = json.load(f)
+        for b in rs["bakes"]:
+            if b["bake"].startswith("lightmap, default"):
+                row(f"{rs['source']}: default lightmap bake in 10 min and 4 GB (`python -m bench.real_scene`)",
+                    f"{b['seconds']:.0f} s, {b['peak_bytes'] / 2**30:.2f} GB",
+                    b["rc"] == 0 and b["seconds"] <= 600 and b["peak_bytes"] <= 4 * 10**9, "first")
+    lines = ["## Goals", "", "| goal | reached | met |", "|---|---|---|"]
+    lines += [f"| {g} | {r} | {'yes' if m else 'no'} |" for g, r, m, _ in rows]
+    unmet = dict.fromkeys(k for _, _, m, k in rows if not m and GOAL_NOTES.get(k))
+    if unmet:
+        lines += ["", "Where a goal is not met:", ""]
+        lines += [f"- {GOAL_NOTES[k]}" for k in unmet]
+    return lines + [""]
+
+
 def write_report(res, args, seconds):
     from bench import report_plots
     lines = ["# Radiosity Baker against Cycles", "",
@@ -192,6 +267,7 @@ def write_report(res, args, seconds):
              "corner for colour attributes (COMBINED), per texel for lightmaps at 256 x 256 (DIFFUSE, the "
              "reference's own noise taken out). Time is wall time of the whole bake, each in a fresh process; "
              "memory is that process's peak resident size (Blender included, about 0.3 GB of it).", ""]
+    lines += goals_lines(res)
     headline = []
     for kind in ("attribute", "lightmap"):
         for scene, r in res[kind].items():

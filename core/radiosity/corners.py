@@ -93,8 +93,9 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     chunks = chunks_of(edge, K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "corners",
                      span=(0.5, 1.0), grow=grow) if len(edge) else []
+    rays = len(edge) * K + sum(r.rays for r in res)
     _store_crease(tr, chunks, res, K)
-    return len(edge) * K + sum(r.rays for r in res)
+    return rays
 
 
 class CreaseRecords(NamedTuple):
@@ -109,8 +110,8 @@ class CreaseRecords(NamedTuple):
     albedo                 (records, 3) float32 mean albedo where the far hits of each
                            form-factor record landed, or None without textures
     x_albedo               (x records, 3) the albedo at each first-bounce record's hit, or None
-    second                 (rows, first side, second side or -1, albedo or None) of the close
-                           hits on uneven sides, which take their indirect light from a second ray
+    second                 (rows, first side, second side or -1, albedo or None, weight over
+                           K) of the close hits that take their indirect light from a second ray
     ind_w                  per form-factor record, the share of its hits (over K) that take
                            their side's mean indirect light
     """
@@ -194,8 +195,21 @@ class _CreaseGather:
         ny *= -np.sign(facing)[:, None]
         rows_x, src_x, w_x, pat_x, alb_x, extra = self.first_bounce(y, ny, u, hit, g_hit, dst, alb)
         second, n_second = self.second_rays(y, ny, u, hit, close, g_hit, dst, alb)
-        return CreaseRecords(uk // S, uk % S, cnt / K, sky / K, rows_x, src_x, w_x / K, pat_x, extra + n_second,
-                             alb_k, alb_x, second, n_far / K)
+        if alb is None:
+            # untextured, records that differ only in their ray are one: a corner's rays that
+            # land on one patch lit by one source, or whose second rays go from one side to
+            # another (a large share of them by a crease), weigh as many as they are
+            n_src = len(self.scene.lights) + len(self.scene.triangles)
+            rows_x, src_x, pat_x, w_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
+            rows_2, first_2, side_2, w_2 = _merged(groups, second[0], second[1], S, second[2] + 1, S + 1,
+                                                   np.ones(len(second[0]), np.float32))
+            second = (_small(rows_2), _small(first_2), (side_2 - 1).astype(np.int32), None, w_2 / K)
+        else:
+            second = (_small(second[0]), _small(second[1]), second[2].astype(np.int32), second[3],
+                      np.full(len(second[0]), 1 / K, np.float32))
+        return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
+                             _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + n_second, alb_k,
+                             alb_x, second, (n_far / K).astype(np.float32))
 
     def first_bounce(self, y, ny, u, hit, g_hit, dst, alb):
         """First-bounce records of the hits at y (normals ny): one light sample each, and
@@ -230,10 +244,36 @@ class _CreaseGather:
         return (g_hit[near], dst[near], side2, alb[near] if alb is not None else None), len(near)
 
 
+def _small(a):
+    """Indices as int32 where they fit: the records are as many as the gather's hits."""
+    return a.astype(np.int32) if len(a) and a.max(initial=0) < 2**31 - 1 and a.min(initial=0) >= 0 else a
+
+
+def _merged(groups, rows, a, a_count, b, b_count, w):
+    """Records (rows, a, b) of one chunk of corners (groups, sorted) with equal keys summed:
+    (rows, a, b, summed w). rows are corner indices among groups; a < a_count, b < b_count."""
+    if not len(rows) or float(len(groups)) * a_count * b_count >= 2.0 ** 62:
+        return rows, a, b, w
+    local = np.searchsorted(groups, rows).astype(np.int64)
+    key = (local * a_count + a) * b_count + b
+    uk, inv = np.unique(key, return_inverse=True)
+    summed = np.bincount(inv.reshape(-1), weights=w, minlength=len(uk)).astype(np.float32)
+    b_u = uk % b_count
+    rest = uk // b_count
+    return groups[rest // a_count], rest % a_count, b_u, summed
+
+
 def _store_crease(tr, chunks, res, K):
-    """The chunks' CreaseRecords joined into tr's arrays (empty ones without crease corners)."""
+    """The chunks' CreaseRecords joined into tr's arrays (empty ones without crease corners),
+    each chunk's copy let go as its field is joined."""
+    textured = bool(res) and res[0].albedo is not None
+    parts = [r._asdict() for r in res]
+    res.clear()
+    for p in parts:
+        p["c2_rows"], p["c2_first"], p["c2_side"], p["c2_albedo"], p["c2_w"] = p.pop("second")
+
     def joined(field, dtype=np.float64):
-        return np.concatenate([getattr(r, field) for r in res]) if res else np.zeros(0, dtype)
+        return np.concatenate([p.pop(field) for p in parts]) if parts else np.zeros(0, dtype)
 
     tr.cg_rows = joined("rows", np.int64)
     tr.cg_cols = joined("cols", np.int64)
@@ -243,20 +283,20 @@ def _store_crease(tr, chunks, res, K):
     tr.cX_w = joined("x_w")
     tr.cX_patch = joined("x_patch", np.int64)
     # albedo where the gather rays landed, per cg and cX record (None: the patches' albedo)
-    textured = bool(res) and res[0].albedo is not None
     tr.cg_albedo = joined("albedo") if textured else None
     tr.cX_albedo = joined("x_albedo") if textured else None
     # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
-    # light; c2_*: the close hits on uneven sides that take it from a second ray instead
+    # light; c2_*: the close hits that take it from a second ray instead (c2_w: their share
+    # over K; c2_side -1 for the sky)
     tr.cg_ind_w = joined("ind_w")
-    tr.c2_rows = np.concatenate([r.second[0] for r in res]) if res else np.zeros(0, np.int64)
-    tr.c2_first = np.concatenate([r.second[1] for r in res]) if res else np.zeros(0, np.int64)
-    tr.c2_side = np.concatenate([r.second[2] for r in res]) if res else np.zeros(0, np.int64)
-    tr.c2_albedo = np.concatenate([r.second[3] for r in res]) if textured else None
-    tr.c2_w = 1.0 / K
+    tr.c2_rows = joined("c2_rows", np.int64)
+    tr.c2_first = joined("c2_first", np.int64)
+    tr.c2_side = joined("c2_side", np.int64)
+    tr.c2_albedo = joined("c2_albedo") if textured else None
+    tr.c2_w = joined("c2_w")
     tr.csky = np.zeros(len(tr.cpoint))
-    for groups, r in zip(chunks, res):
-        tr.csky[groups] = r.sky
+    for groups, p in zip(chunks, parts):
+        tr.csky[groups] = p["sky"]
 
 
 def corner_geometry(tr, scene, patches, settings, caster):
@@ -301,9 +341,9 @@ def corner_geometry(tr, scene, patches, settings, caster):
         key = np.concatenate([key, np.round(cs * 1e4).astype(np.int64)], 1)
     # ... and, where a wall stands on the vertex (an open box on a floor's grid line), on one
     # side of it: the floor's corners inside the box and outside it see different rooms
-    walled, side, wall_rays = _walls_between(key, point + caster.eps * cn, caster)
-    key = np.concatenate([key, side[:, None]], 1)
-    ukey, first, inv = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    group = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    walled, side, wall_rays = _walls_between(group, point + caster.eps * cn, caster)
+    _, first, inv = np.unique(group * (len(group) + WALL_ROUNDS + 2) + side, return_index=True, return_inverse=True)
     inv = inv.reshape(-1)
     tr.corner_of = np.full((T, 3), -1, np.int64)
     tr.corner_of[ct, ck] = inv
@@ -370,19 +410,19 @@ def corner_geometry(tr, scene, patches, settings, caster):
 WALL_ROUNDS = 3
 
 
-def _walls_between(key, lifted, caster):
-    """Which triangle corners sharing a key (vertex, plane, ...) are cut off from each other
-    by a surface standing on the vertex: one short ray from each corner's lifted point
+def _walls_between(group, lifted, caster):
+    """Which triangle corners of one group (n,) (one vertex, plane, ...) are cut off from each
+    other by a surface standing on the vertex: one short ray from each corner's lifted point
     (n, 3) to its group's first corner's. Returns (n,) bool whether the corner's vertex is
-    walled, (n,) int64 side ids that split the groups, and the rays cast."""
-    n = len(key)
+    walled, (n,) int64 side ids (below n + WALL_ROUNDS + 2) that split the groups, and the
+    rays cast."""
+    n = len(group)
     side = np.zeros(n, np.int64)
     settled = np.zeros(n, bool)
     walled = np.zeros(n, bool)
     rays = 0
     for r in range(1, WALL_ROUNDS + 1):
-        _, first, inv = np.unique(np.concatenate([key, side[:, None]], 1), axis=0, return_index=True,
-                                  return_inverse=True)
+        _, first, inv = np.unique(group * (n + WALL_ROUNDS + 2) + side, return_index=True, return_inverse=True)
         rep = first[inv.reshape(-1)]
         settled[rep] = True
         test = np.flatnonzero(~settled)

@@ -48,13 +48,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
             a = tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
             gathered[:, c] += np.bincount(tr.cg_rows, weights=w_ind * a * ind[tr.cg_cols, c], minlength=C)
         if len(tr.c2_rows):
-            # what the second ray met: a side's reflected light and unsampled emission, or the sky
-            far = np.vstack([R_side + Le_gather, scene.sky[None, :]])
-            seen = far[np.where(tr.c2_side >= 0, tr.c2_side, len(R_side))]
-            on = rho_side[tr.c2_first] > 0
-            for c in range(3):
-                a = tr.c2_albedo[:, c] if hit_albedo else rho_side[tr.c2_first, c]
-                gathered[:, c] += np.bincount(tr.c2_rows, weights=tr.c2_w * a * on[:, c] * seen[:, c], minlength=C)
+            _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered)
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(tr.cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, tr.cX_w, tr.cX_patch, patch_albedo, scene,
@@ -74,6 +68,27 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     L = emission[:, None, :] + corner_albedo * H
     L[~scene.valid] = 0
     return H, L, ind
+
+
+def _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered):
+    """Add into gathered (C, 3) what the crease corners' second rays met (a side's reflected
+    light and unsampled emission, or the sky) times the albedo where the first ray landed:
+    one channel and one block of records at a time, since they are as many as the hits."""
+    C = len(gathered)
+    step = 1 << 22
+    for c in range(3):
+        far = np.append(R_side[:, c] + Le_gather[:, c], scene.sky[c])
+        rho_c = rho_side[:, c]
+        for a in range(0, len(tr.c2_rows), step):
+            b = a + step
+            side, first = tr.c2_side[a:b], tr.c2_first[a:b]
+            w = far[np.where(side >= 0, side, len(R_side))]
+            w *= tr.c2_w[a:b]
+            if hit_albedo:
+                w *= tr.c2_albedo[a:b, c] * (rho_c[first] > 0)
+            else:
+                w *= rho_c[first]
+            gathered[:, c] += np.bincount(tr.c2_rows[a:b], weights=w, minlength=C)
 
 
 def per_vertex(scene, corner_values):
