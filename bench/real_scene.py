@@ -12,7 +12,8 @@ Sponza atrium (Marko Dabrovic's, 66,454 triangles, 35 m long) is the scene this 
 for; the model is not in the repository (no licence stated with the copy used).
 
 Bakes: colour attributes at draft and medium; the lightmap at its default (automatic
-density, medium) and at 2048 x 2048.
+density, medium) and at 2048 x 2048. "warnings" counts the Python warnings (a NumPy
+RuntimeWarning, say) the CLI printed: none should reach a user.
 """
 import argparse
 import json
@@ -67,8 +68,9 @@ def run_bake(blend, extra, tmp):
     code = ("import resource, subprocess, sys, json\n"
             "p = subprocess.run(sys.argv[1:], capture_output=True, text=True)\n"
             "r = resource.getrusage(resource.RUSAGE_CHILDREN)\n"
-            "print(json.dumps(dict(rc=p.returncode, peak=r.ru_maxrss * 1024, tail=(p.stdout + p.stderr)"
-            ".replace(chr(13), chr(10)).strip().splitlines()[-3:])))\n")
+            "out = (p.stdout + p.stderr).replace(chr(13), chr(10)).strip().splitlines()\n"
+            "print(json.dumps(dict(rc=p.returncode, peak=r.ru_maxrss * 1024, tail=out[-3:],"
+            " warnings=[ln for ln in out if 'Warning:' in ln])))\n")
     cli = [os.path.join(os.path.dirname(VPY), "radiosity"), "bake", blend, "-o", out] + extra
     t0 = time.perf_counter()
     p = subprocess.run([VPY, "-c", code] + cli, capture_output=True, text=True, check=True)
@@ -90,13 +92,15 @@ def main():
         if args.obj:
             blend = os.path.join(tmp, "scene.blend")
             build_blend(os.path.abspath(args.obj), blend)
-        print("| bake | seconds | peak MiB | result |")
-        print("|---|---:|---:|---|")
+        print("| bake | seconds | peak MiB | warnings | result |")
+        print("|---|---:|---:|---:|---|")
         for label, extra in BAKES:
             r = run_bake(blend, extra, tmp)
             said = next((ln for ln in reversed(r["tail"]) if "baked" in ln or "refuse" in ln.lower()), r["tail"][-1])
-            rows.append(dict(bake=label, seconds=r["seconds"], peak_bytes=r["peak"], rc=r["rc"], said=said))
-            print(f"| {label} | {r['seconds']:.1f} | {r['peak'] / 2**20:.0f} | {said} |", flush=True)
+            rows.append(dict(bake=label, seconds=r["seconds"], peak_bytes=r["peak"], rc=r["rc"], said=said,
+                             warnings=r["warnings"]))
+            print(f"| {label} | {r['seconds']:.1f} | {r['peak'] / 2**20:.0f} | {len(r['warnings'])} | {said} |",
+                  flush=True)
     from bench.save import save_json
     save_json("real_scene", dict(source=os.path.basename(args.obj or args.blend), bakes=rows))
 

@@ -183,12 +183,14 @@ def fmt_s(x):
 # what stops a goal the run does not meet, and what would meet it (measured outside the
 # report: the commands are named)
 GOAL_NOTES = {
-    "attributes": "What is left at \"medium\" is mostly the corner gathers' own noise (K cosine rays per crease "
-                  "corner): at \"high\" the Cornell box's short block drops from 4.4 % to 0.9 % RMS, while its "
-                  "red and green walls stay near 2.5 %, held by the corners along the ceiling's crease next to the "
-                  "lamp 0.8 mm under it. cornell_spheres is off by about 37 % because its walls and floor take "
-                  "light off the mirror and through the glass (caustics), which the radiosity transport does not "
-                  "follow; gather rays continued through the specular surfaces would carry it.",
+    "attributes": "At \"medium\" the indirect part is the error: against a Cycles bake of the direct light "
+                  "alone, the Cornell box's corners are 0.4-1.7 % off in their direct light and 2-4.5 % in their "
+                  "indirect light. Four times the crease corners' gather rays take the box only from 2.77 % to "
+                  "2.60 % and four times their light samples change nothing; \"high\" (smaller patches, more "
+                  "rays per patch) reaches 1.96 %, so the patches' own light is what is left. cornell_spheres is "
+                  "off by about 36 % because its walls and floor take light off the mirror and through the glass "
+                  "(caustics), which the radiosity transport does not follow; gather rays continued through the "
+                  "specular surfaces would carry it.",
     "lightmap": "The Cornell lightmap's error at medium is the texels' gather noise by the creases and the lamp's "
                 "gap; \"high\" (more rays) gets closer, so more gather rays where the light changes fast would.",
     "scale": "The level's draft bake splits patches by its gaps (props against walls: about twice the patches, "
