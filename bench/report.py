@@ -229,7 +229,7 @@ def goals_lines(res):
         row("Cornell lightmap 256 x 256 at medium within 1.5 % RMS", f"{100 * e:.2f} %", e <= 0.015, "lightmap")
     big = sc[-1]
     row(f"scaling level of {big['triangles']:,} triangles at draft in 120 s and 2 GB",
-        f"{big['seconds']:.0f} s, {big['peak_bytes'] / 2**30:.2f} GB",
+        f"{big['seconds']:.0f} s, {big['peak_bytes'] / 1e9:.2f} GB",
         big["triangles"] >= 900_000 and big["seconds"] <= 120 and big["peak_bytes"] <= 2 * 10**9, "scale")
     if rr.get("whole_share") is not None:
         row("whole bake at least 70 % of raw embreex's ray rate", f"{100 * rr['whole_share']:.0f} %",
@@ -246,7 +246,7 @@ def goals_lines(res):
         for b in rs["bakes"]:
             if b["bake"].startswith("lightmap, default"):
                 row(f"{rs['source']}: default lightmap bake in 10 min and 4 GB (`python -m bench.real_scene`)",
-                    f"{b['seconds']:.0f} s, {b['peak_bytes'] / 2**30:.2f} GB",
+                    f"{b['seconds']:.0f} s, {b['peak_bytes'] / 1e9:.2f} GB",
                     b["rc"] == 0 and b["seconds"] <= 600 and b["peak_bytes"] <= 4 * 10**9, "first")
     lines = ["## Goals", "", "| goal | reached | met |", "|---|---|---|"]
     lines += [f"| {g} | {r} | {'yes' if m else 'no'} |" for g, r, m, _ in rows]
