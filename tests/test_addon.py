@@ -202,7 +202,7 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 # every side (the Cornell box's corners 29.6 %). At "medium" measured 2.77 / 1.31 / 2.19 %;
 # the bound holds the split of corners by a wall standing on their vertex, the crease
 # corners' second ray and the gather beside shadow edges: without all three the scenes
-# measure about 5.1 / 3.1 / 3.5 %
+# measure about 5.0 / 3.1 / 3.3 %
 CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
               "medium": {"cornell_box": 0.032, "lamp_room": 0.016, "window_room": 0.026}}
 
