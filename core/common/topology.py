@@ -28,7 +28,18 @@ def components(triangles, n_vertices):
 
 
 def interior_backs(scene):
-    """Boolean per triangle: its back side faces the inside of a closed solid."""
+    """Boolean per triangle (read-only): its back side faces the inside of a closed solid.
+    Worked out once per scene (the bake, its emitters and a lightmap's gather all ask; 0.8 s
+    at a million triangles) and kept on it: a Scene's geometry does not change."""
+    cached = getattr(scene, "_interior_backs", None)
+    if cached is None:
+        cached = _interior_backs(scene)
+        cached.setflags(write=False)
+        scene._interior_backs = cached
+    return cached
+
+
+def _interior_backs(scene):
     tris = scene.triangles
     valid = scene.valid
     out = np.zeros(len(tris), bool)

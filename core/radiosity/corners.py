@@ -177,7 +177,7 @@ class _CreaseGather:
         # Facing surfaces (a gap's two sides) keep the mean: there almost every ray is close,
         # and one more ray each is noise, not light found (frame_gap 9.9 %, 4.9 % with the
         # means), unless the side is unevenly lit
-        across = np.abs(row_dot(np.take(self.normal32, th, 0), repeat_rows(self.cshade32[groups], K)[hit])) < FACING
+        across = np.abs(row_dot(np.take(self.normal32, th, 0), np.take(n, hit, 0))) < FACING
         close = (dist[hit] < self.patches.patch_size) & (self.uneven[dst] | across)
         n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
         if alb is not None:

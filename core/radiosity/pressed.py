@@ -59,6 +59,17 @@ def _pressed_share(contact, patches, cells, k):
     return out
 
 
+def capped_scale(scale, reach):
+    """scale (S,) no higher than 1 / reach (S,), the share of each side's rays that meet a
+    surface or the sky (and never below 1). Scaled up to its free part, a side pressed in
+    part still collects at most what all its rays bring: where the pressed points and the
+    rays disagree (a sliver's free part that the points miss), a larger scale lets two such
+    sides facing each other feed each other more than they receive, and the solve has no
+    positive answer there (the Sponza atrium: 27 sides came out negative, the lightmap's
+    texels that saw them infinite)."""
+    return np.maximum(1.0, np.minimum(scale, 1.0 / np.maximum(reach, 1e-12)))
+
+
 def side_scale(free, active):
     """(S,) the factor on each side's incident light: 1 / its free fraction on the fronts
     (the fraction at least LEAST_FREE), 1 on the backs and on inactive sides."""

@@ -22,7 +22,7 @@ from ..common.topology import interior_backs
 from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
-from .pressed import pressed_patches, side_scale
+from .pressed import capped_scale, pressed_patches, side_scale
 from .solve import CSR, PiecesCSR
 
 
@@ -35,7 +35,8 @@ class Transport:
     corner_*              the same for corner points (light_corner, cemit_*), plus
     interp_rows, interp_cols, interp_w   corner <- side weights for the indirect part
     scale                 (S,) factor on each side's incident light: 1 / the part of it that
-                          no other surface presses (pressed.side_scale)
+                          no other surface presses (pressed.side_scale), capped once the
+                          gather is merged by what its rays reach (pressed.capped_scale)
     uneven                (S,) sides whose hit points get their own direct-light samples
     shadow_edge           (S,) the uneven sides something casts a shadow edge over
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
@@ -182,9 +183,9 @@ def form_factors(ctx, sides, threads, tracker):
 
 def merge_gather(tr, results, direct_records, threads, flag):
     """The gather chunks' records (results, emptied) into the solve's arrays, the emitter
-    records of the sides' direct light (direct_records) before the gather's. Only the solve
-    needs them, so this runs on its thread while the corners are traced; flag (Tracker or
-    StopFlag) is polled between fields."""
+    records of the sides' direct light (direct_records) before the gather's, and tr.scale
+    capped by what each side's rays reach. Only the solve needs them, so this runs on its
+    thread while the corners are traced; flag (Tracker or StopFlag) is polled between fields."""
     S = len(tr.active)
     eparts = [(r.e_rows, r.e_tri, r.e_w) for r in results if r.e_rows is not None]
     for r in results:
@@ -196,13 +197,8 @@ def merge_gather(tr, results, direct_records, threads, flag):
         r.piece = None
     tr.F_csr = PiecesCSR(pieces, S, threads)
     tr.nnz = tr.F_csr.nnz
-    # scaled up to its free part, a side pressed in part still collects at most what all its
-    # rays bring: where the pressed points and the rays disagree (a sliver's free part that
-    # the points miss), a larger scale lets two such sides facing each other feed each other
-    # more than they receive, and the solve has no positive answer there (the Sponza atrium:
-    # 27 sides came out negative, the lightmap's texels that saw them infinite)
-    reach = (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky
-    tr.scale = np.maximum(1.0, np.minimum(tr.scale, 1.0 / np.maximum(reach, 1e-12)))
+    # a side's scale is capped by what its rays reach (pressed.capped_scale)
+    tr.scale = capped_scale(tr.scale, (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky)
     # first-bounce records: (side, hit patch, source, weight); source < L is a light,
     # else L + triangle
     tr.X_rows = _take(results, "x_rows", np.zeros(0, np.int32))
