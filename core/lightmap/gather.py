@@ -95,9 +95,10 @@ class Lightmap:
 
 def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int) -> int:
     """Upper estimate of bake_lightmap's peak memory, from counts alone. The rays live one
-    chunk at a time, so a texel costs about 0.9 KB whatever its ray count (measured on the
-    Cornell box, 256 to 1024 texels square: 99, 225 and 676 MiB over the process's size at
-    the start, this estimate 1.3 to 1.5 times that), plus the images and one chunk per thread."""
+    chunk at a time, so a texel costs about 0.9 KB whatever its ray count (bench.lightmap_memory:
+    the Cornell box at 256 to 1024 texels square peaks 82, 188 and 678 MiB over the process's
+    size at the start, this estimate 1.3 to 1.7 times that), plus the images and one chunk per
+    thread."""
     return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400)
 
 

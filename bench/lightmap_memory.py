@@ -1,0 +1,54 @@
+"""The lightmap pass's memory against its estimate: the Cornell box's lightmap at 256, 512
+and 1024 texels square (medium), each in its own process, the peak resident size over the
+process's size when bake_lightmap starts, next to core.lightmap.gather.estimate_bytes.
+
+    .venv/bin/python -m bench.lightmap_memory
+"""
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+ONE = """
+import sys, threading, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+import core
+from core.common.memory import resident_bytes
+from core.lightmap.gather import estimate_bytes
+from sample_blends.scenes import cornell_box
+size = int(sys.argv[2])
+v, t, a, e, _, _ = cornell_box()
+res = core.bake(core.Scene(v, t, a, e), "medium", seed=1)
+u = core.unwrap([(v, t)], resolution=size, padding=2)
+base = peak = resident_bytes()
+done = threading.Event()
+def sample():
+    global peak
+    while not done.is_set():
+        peak = max(peak, resident_bytes())
+        time.sleep(0.01)
+watcher = threading.Thread(target=sample)
+watcher.start()
+lm = core.bake_lightmap(res, np.arange(len(t)), u.uv[0], u.chart[0], u.width, u.height, memory_limit=1 << 50)
+done.set()
+watcher.join()
+s = lm.stats
+est = estimate_bytes(s["texels"], u.width, u.height, s["gather_rays"])
+used = max(peak - base, 1)
+print(f"| {size} | {s['texels']:,} | {used / 2**20:.0f} | {est / 2**20:.0f} | {est / used:.2f} |")
+"""
+
+
+def main():
+    print("| size | texels | peak over start MiB | estimate MiB | estimate / peak |")
+    print("|---:|---:|---:|---:|---:|")
+    for size in (256, 512, 1024):
+        out = subprocess.run([sys.executable, "-c", ONE, ROOT, str(size)], capture_output=True, text=True,
+                             check=True).stdout
+        print(out.strip().splitlines()[-1], flush=True)
+
+
+if __name__ == "__main__":
+    main()
