@@ -5,7 +5,8 @@
               [--light-samples N] [--tolerance T] [--seed S] [--json]
               [--target attribute|lightmap] [--texel-density T | --resolution N]
               [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv | --no-reuse-uv]
-              [--objects NAME,...] [--threads N] [--dry-run]
+              [--objects NAME,...] [--threads N] [--dry-run] [--cache DIR]
+    radiosity relight scene.blend -o relit.blend --cache DIR [--json]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--json]
     radiosity render scene.blend -o out.png|out.exr [--samples N] [--resolution WxH]
               [--sharp-shadows] [--json]
@@ -58,6 +59,14 @@ def _parser():
                                                "renders: every logical core unless a fixed count is set)")
     b.add_argument("--dry-run", action="store_true",
                    help="print patches, rays, texels, the memory estimate and an expected time; bake nothing")
+    b.add_argument("--cache", help="folder to keep the bake's transport in, for `radiosity relight` "
+                                   "(colour attributes)")
+    rl = sub.add_parser("relight", help="re-solve a baked .blend with its new light values from a kept "
+                                        "transport (no rays) and save the result")
+    rl.add_argument("input", help="the .blend file, baked with --cache DIR and changed since")
+    rl.add_argument("-o", "--output", required=True, help="where to save the relit .blend")
+    rl.add_argument("--cache", required=True, help="the folder the bake kept its transport in")
+    rl.add_argument("--json", action="store_true", help="print the result as one JSON line")
     e = sub.add_parser("export", help="write the lightmaps of a baked .blend for game engines")
     e.add_argument("input", help="a .blend baked with --target lightmap")
     e.add_argument("--dir", required=True, help="folder for the EXR/HDR/PNG files, lightmaps.json and scene.glb")
@@ -197,9 +206,14 @@ def bake_command(args):
     written = job.finish()
     for level, text in job.messages[reported:]:
         print(f"{level.lower()}: {text}", file=sys.stderr)
-    tmp = os.path.abspath(args.output) + ".tmp.blend"
-    bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, compress=True)
-    os.replace(tmp, os.path.abspath(args.output))
+    if args.cache:
+        from . import relight
+        try:
+            path, size = relight.save(job, os.path.abspath(args.cache), scene)
+        except OSError as exc:
+            return _fail(f"cannot keep the transport in {args.cache}: {exc}", args.json)
+        print(f"kept the transport in {path} ({size / 2**20:.1f} MiB)", file=sys.stderr)
+    _save(args.output)
     summary = job.summary()
     if args.json:
         print(json.dumps({"done": True, "output": args.output, "meshes": written, **{
@@ -207,6 +221,42 @@ def bake_command(args):
             "read_seconds": job.read_seconds, "write_seconds": job.write_seconds}), flush=True)
     else:
         print(f"{summary}; wrote {len(written)} mesh(es) to {args.output}", file=sys.stderr)
+    return 0
+
+
+def _save(output):
+    """Save the open file to output whole (a temporary file renamed over it)."""
+    tmp = os.path.abspath(output) + ".tmp.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=tmp, copy=True, compress=True)
+    os.replace(tmp, os.path.abspath(output))
+
+
+def relight_command(args):
+    from . import relight
+    problem = _check_output(args.output) if os.path.isfile(args.input) else None
+    problem = problem or _open_input(args.input)
+    if problem:
+        return _fail(problem, args.json)
+    scene = bpy.context.scene
+    path = relight.cache_path(os.path.abspath(args.cache), scene)
+    t0 = time.perf_counter()
+    try:
+        job = relight.job_from_cache(bpy.context, path)
+        run = relight.Relight(bpy.context, job)
+        run.run()
+    except ValueError as exc:  # SceneChanged says what changed; a missing or foreign cache says so
+        return _fail(f"cannot relight: {exc}", args.json)
+    written = run.finish()
+    for level, text in job.messages:
+        print(f"{level.lower()}: {text}", file=sys.stderr)
+    _save(args.output)
+    seconds = time.perf_counter() - t0
+    if args.json:
+        print(json.dumps({"done": True, "output": args.output, "meshes": written, "rays": 0,
+                          "patches": run.result.stats["patches"], "iterations": run.result.stats["iterations"],
+                          "seconds": seconds}), flush=True)
+    else:
+        print(f"{run.summary(seconds)} on {len(written)} mesh(es); saved {args.output}", file=sys.stderr)
     return 0
 
 
@@ -233,6 +283,8 @@ def command(argv):
         return int(exc.code or 0)
     if args.command == "bake":
         return bake_command(args)
+    if args.command == "relight":
+        return relight_command(args)
     if args.command == "export":
         return export_command(args)
     if args.command == "render":

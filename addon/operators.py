@@ -4,10 +4,13 @@ in the panel and the status bar, and Esc to cancel. A file opened or made new, o
 closed, while the worker runs cancels it (load_pre, and the modal operator's cancel()).
 Meshes in Edit Mode are taken out of it for the read and the write, and put back."""
 import contextlib
+import os
+import time
 
 import bpy
 from bpy.app.handlers import persistent
 
+from . import relight
 from .job import BakeJob
 from .lightmap.write import MARK, clear_lightmaps
 from .properties import PNG_ITEMS
@@ -68,6 +71,7 @@ def stop_running_bake(wm=None):
 def _on_load_pre(*_args):
     # the modal handler goes with the old file: the worker must not outlive it
     stop_running_bake(bpy.context.window_manager)
+    relight.forget()  # the kept bakes belong to the old file's scenes
 
 
 @persistent
@@ -145,6 +149,7 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             self.report({"WARNING"}, w)
         what = "lightmaps" if job.target == "LIGHTMAP" else f"'{job.attribute_name}'"
         self.report({"INFO"}, f"{job.summary()}; wrote {what} on {len(written)} mesh(es)")
+        keep_for_relight(self, context, job)
         return {"FINISHED"}
 
     def execute(self, context):
@@ -206,6 +211,82 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             return {"RUNNING_MODAL"}
         self._end(context)
         return self._complete(context, job)
+
+
+def keep_for_relight(op, context, job):
+    """Keep the finished job for Relight, and with Keep on Disk its transport in the cache
+    folder (a failure there is reported; the bake itself stands)."""
+    relight.keep(job, context.scene)
+    s = context.scene.radiosity
+    if not s.keep_on_disk:
+        return
+    try:
+        path, size = relight.save(job, relight.resolve_cache_folder(s.cache_folder), context.scene)
+    except (ValueError, OSError) as exc:
+        op.report({"WARNING"}, f"Radiosity: the transport was not kept on disk: {exc}")
+        return
+    op.report({"INFO"}, f"Kept the transport for Relight in {path} ({size / 2**20:.1f} MiB)")
+
+
+def relight_source(context):
+    """The kept job to relight the scene from (memory, else the cache on disk), or None;
+    and the reason when there is none."""
+    job = relight.kept(context.scene)
+    if job is not None:
+        return job, None
+    s = context.scene.radiosity
+    if s.keep_on_disk:
+        try:
+            path = relight.cache_path(relight.resolve_cache_folder(s.cache_folder), context.scene)
+        except ValueError as exc:
+            return None, str(exc)
+        if os.path.isfile(path):
+            return path, None
+    return None, "Bake first: Relight re-solves the last bake of this scene with new light values"
+
+
+class RADIOSITY_OT_relight(bpy.types.Operator):
+    """Re-solve the last bake with the lights', emission's and colours' new values and rewrite
+    it, casting no ray (moved geometry or lights need a bake)"""
+    bl_idname = "radiosity.relight"
+    bl_label = "Relight"
+    bl_options = {"UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        if context.window_manager.radiosity_runtime.running:
+            cls.poll_message_set("A radiosity bake is running")
+            return False
+        # runs at every redraw: a dictionary look-up, or one file test with Keep on Disk
+        source, why = relight_source(context)
+        if source is None:
+            cls.poll_message_set(why)
+            return False
+        return True
+
+    def execute(self, context):
+        t0 = time.perf_counter()
+        source, why = relight_source(context)
+        if source is None:
+            self.report({"ERROR"}, f"Radiosity: {why}")
+            return {"CANCELLED"}
+        try:
+            with object_mode(context):
+                job = source if not isinstance(source, str) else relight.job_from_cache(context, source)
+                run = relight.Relight(context, job)
+                if run.reasons:
+                    self.report({"ERROR"}, "Radiosity: cannot relight, " + "; ".join(run.reasons)
+                                + " since the bake: press Bake Radiosity instead")
+                    return {"CANCELLED"}
+                run.run()
+                written = run.finish()
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Radiosity: {exc}")
+            return {"CANCELLED"}
+        _report_messages(self, run.job.messages)
+        relight.keep(run.job, context.scene)
+        self.report({"INFO"}, f"{run.summary(time.perf_counter() - t0)} on {len(written)} mesh(es)")
+        return {"FINISHED"}
 
 
 class RADIOSITY_OT_cancel(bpy.types.Operator):
@@ -289,7 +370,7 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_cancel, RADIOSITY_OT_clear, RADIOSITY_OT_export_lightmaps)
+CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_relight, RADIOSITY_OT_cancel, RADIOSITY_OT_clear, RADIOSITY_OT_export_lightmaps)
 
 
 HANDLERS = ((bpy.app.handlers.load_pre, _on_load_pre), (bpy.app.handlers.load_post, _on_load_post))

@@ -45,6 +45,7 @@ class RENDER_PT_radiosity(bpy.types.Panel):
         else:
             row = layout.row(align=True)
             row.operator("radiosity.bake", icon="LIGHT_SUN")
+            row.operator("radiosity.relight", icon="LIGHT")
             row.operator("radiosity.clear", icon="X")
             if settings.target == "LIGHTMAP":
                 col = layout.column(align=True)
@@ -79,6 +80,10 @@ class RENDER_PT_radiosity_advanced(bpy.types.Panel):
         layout.prop(s, "refine_gaps")
         layout.prop(s, "attribute_name")
         layout.prop(s, "seed")
+        layout.prop(s, "keep_on_disk")
+        row = layout.row()
+        row.active = s.keep_on_disk
+        row.prop(s, "cache_folder")
 
 
 class RENDER_PT_radiosity_preview(bpy.types.Panel):

@@ -90,6 +90,12 @@ class RadiositySettings(bpy.types.PropertyGroup):
                            description="Keep an existing \"Lightmap\" UV map instead of unwrapping anew")
     reunwrap_invalid: BoolProperty(name="Re-unwrap Invalid", default=True,
                                    description="When a reused \"Lightmap\" map overlaps or is degenerate, unwrap anew")
+    keep_on_disk: BoolProperty(name="Keep on Disk", default=False,
+                               description="Also write each bake's transport into the cache folder, so Relight "
+                                           "works after Blender restarts and `radiosity relight` can use it "
+                                           "(colour attributes; lightmaps relight within the session)")
+    cache_folder: StringProperty(name="Cache Folder", default="//radiosity_cache", subtype="DIR_PATH",
+                                 description="Where Keep on Disk writes (// is the .blend's folder)")
     png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",
                                description="How Export Lightmaps encodes the 8-bit PNG beside the EXR and HDR")
     png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,

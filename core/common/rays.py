@@ -5,6 +5,11 @@ from embreex import mesh_construction, rtcore_scene
 from .arrays import row_dot
 
 
+def lift(scene):
+    """The offset that lifts a ray's origin off its surface in scene (RayCaster.eps)."""
+    return 2e-5 * max(scene.extent, 1e-12)
+
+
 class RayCaster:
     """One Embree BVH over a core.Scene's valid triangles (vertices as float32), and batched
     queries on it: intersect (the nearest hit of each ray: triangle, barycentric u, v,
@@ -27,7 +32,7 @@ class RayCaster:
         verts = scene.vertices.astype(np.float32)
         mesh_construction.TriangleMesh(self._embree, verts, scene.triangles[keep].astype(np.int32))
         # offset that lifts ray origins off their surface: relative to the scene's size
-        self.eps = 2e-5 * max(scene.extent, 1e-12)
+        self.eps = lift(scene)
         # embreex commits the scene (builds the BVH) on its first query and is not guarded
         # against two threads doing that at once: make the first query here, on one thread
         one = np.zeros((1, 3), np.float32)

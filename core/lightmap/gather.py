@@ -80,7 +80,8 @@ class Lightmap:
     the bottom; valid (H, W) texels sampled on the surface (the rest are filled from their
     neighbours); direct, indirect (H, W, 3) the two parts of the irradiance (indirect_raw:
     after the firefly cap, before the sharing with neighbours); texels
-    (core.lightmap.texels.Texels) with points, normals (n, 3) where each was sampled; stats."""
+    (core.lightmap.texels.Texels) with points, normals (n, 3) where each was sampled; stats;
+    kept, what a relight needs (KeptLightmap), or None when the gather was not kept."""
     irradiance: np.ndarray
     radiance: np.ndarray
     valid: np.ndarray
@@ -306,6 +307,7 @@ class GatherChunk(NamedTuple):
     inside        (G,) bool: inside or under a closed solid
     inv_dist      (G,) sum over the hits of 1 / distance
     emitter_hits  EmitterHits, or None when no ray hit an emitter
+    kept          KeptGather of the chunk, when the gather keeps its records for a relight
     """
     indirect: np.ndarray
     sky: np.ndarray
@@ -313,6 +315,18 @@ class GatherChunk(NamedTuple):
     inside: np.ndarray
     inv_dist: np.ndarray
     emitter_hits: EmitterHits | None
+    kept: KeptGather | None = None
+
+
+class KeptGather(NamedTuple):
+    """A chunk's gather as records that a relight evaluates against a new solution (all
+    texel indices the lightmap's own): hits (texel, side, count), the number of the texel's
+    rays that landed on patch side `side`; bounce, the uneven hits' FirstBounce records with
+    the texel as row and their weight over one ray."""
+    texel: np.ndarray
+    side: np.ndarray
+    count: np.ndarray
+    bounce: FirstBounce
 
 
 class TexelGather:
@@ -322,8 +336,9 @@ class TexelGather:
     are kept for the direct light's multiple importance sampling. Each chunk is evaluated as
     soon as it is traced, so no record outlives its chunk."""
 
-    def __init__(self, result, solution, points, caster, emitters, threads, tracker):
+    def __init__(self, result, solution, points, caster, emitters, threads, tracker, keep=False):
         scene = solution.scene
+        self.keep = keep
         self.scene, self.patches, self.uneven = scene, solution.patches, solution.transport.uneven
         self.points, self.foot, self.caster, self.emitters = points, points.foot, caster, emitters
         self.sources = Sources(scene, emitters)
@@ -360,8 +375,17 @@ class TexelGather:
             sky -= rays.lost
         bounce, extra = self.uneven_hits(rays, K, seq)
         hits = self.emitter_hits(rays)
+        kept = self.kept(groups, rays, bounce) if self.keep else None
         return GatherChunk(self.indirect(rays, bounce, G, K), sky / K, len(rays.texel) + extra + G * ni, inside,
-                           inv_d, hits)
+                           inv_d, hits, kept)
+
+    def kept(self, groups, rays, bounce):
+        """KeptGather of a chunk: its hits counted per (texel, side)."""
+        S = np.int64(2 * self.patches.count)
+        key, count = np.unique(rays.local.astype(np.int64) * S + rays.side, return_counts=True)
+        return KeptGather(groups[key // S].astype(np.int32), (key % S).astype(np.int32), count.astype(np.float32),
+                          FirstBounce(groups[bounce.row].astype(np.int32), bounce.source, bounce.weight,
+                                      bounce.patch))
 
     def trace(self, groups, K, seq):
         """GatherRays of texels groups, K each: cosine-sampled directions from points spread
@@ -468,6 +492,7 @@ class Gathered:
         self.rays = sum(r.rays for r in results)
         self.rays_of = np.full(m, float(K))
         self.emitter_hits = [r.emitter_hits for r in results if r.emitter_hits is not None]
+        self.kept = [r.kept for r in results if r.kept is not None]
 
     def reach(self, size):
         """(m,) harmonic mean distance to what each texel sees, in texels of world size `size`."""
@@ -509,6 +534,7 @@ def refine_gather(gathered, gather, ok, size, K, rng, indirect_share):
             inv_d[groups] += r.inv_dist
         gathered.rays_of[fine] += K2
         gathered.emitter_hits += [r.emitter_hits for r in res if r.emitter_hits is not None]
+        gathered.kept += [r.kept for r in res if r.kept is not None]
 
 
 class _DirectPoints:
@@ -569,14 +595,14 @@ def direct_irradiance(found, idx, m, scene, light_scale, emission):
     return D
 
 
-def add_emitter_hits(D, hits, rays_of, m_of, emission):
-    """D (m, 3) += the emitters the gather's rays hit (a list of EmitterHits), each weighted
-    by the power heuristic against the texel's m_of light samples, over its rays_of rays."""
+def emitter_hit_records(hits, rays_of, m_of, m):
+    """(rows, triangles, weights): E/pi per unit emission at the m texels from the emitters
+    the gather's rays hit (a list of EmitterHits), each weighted by the power heuristic
+    against the texel's m_of light samples, over its rays_of rays."""
     if not hits:
-        return
+        return np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.float32)
     gh, th, pb, pl = (np.concatenate([e[j] for e in hits]) for j in range(4))
-    m = len(D)
-    D += spmv(*emit_records(gh, th, power_heuristic(rays_of[gh] * pb, m_of[gh] * pl) / rays_of[gh], m), emission, m)
+    return emit_records(gh, th, power_heuristic(rays_of[gh] * pb, m_of[gh] * pl) / rays_of[gh], m)
 
 
 def cap_fireflies(I, tex, ok, floor):
@@ -646,17 +672,64 @@ def _black_lightmap(tex, width, height, M, K, t0):
     out.radiance, out.direct, out.indirect = (out.irradiance.copy() for _ in range(3))
     out.valid, out.texels = np.zeros((height, width), bool), tex
     out.points = out.normals = np.zeros((0, 3))
+    out.kept = None
     out.stats = dict(texels=0, valid_texels=0, inside_geometry=0, rays=0, light_samples=M, gather_rays=K,
                      seconds=time.perf_counter() - t0)
     return out
 
 
+# a lightmap keeps its gather's records for a relight when they take at most this many bytes
+# (about 10 bytes per texel and side its rays hit: 30 MB for the Cornell box at 256 x 256)
+KEEP_BYTES = 1 << 30
+
+
+class KeptLightmap(NamedTuple):
+    """What a relight of a lightmap needs (core.lightmap.relight): its texels and where they
+    sample, which of them take light (ok, the valid ones idx) and which are pressed dark,
+    the gather's records (KeptGather, concatenated), the rays and sky fraction of each
+    texel, how far its indirect light is shared (reach, texels), its direct light samples
+    (DirectSamples) and the emitters its gather rays hit (records), the padding; and the
+    fingerprint and patch count of the solution it was gathered from."""
+    tex: Texels
+    points: TexelPoints
+    ok: np.ndarray
+    idx: np.ndarray
+    pressed: np.ndarray
+    gather: KeptGather
+    rays_of: np.ndarray
+    sky: np.ndarray
+    reach: np.ndarray
+    direct: object
+    emitter_hits: tuple
+    padding: int
+    fingerprint: dict
+    patches: int
+
+
+def _joined(kept):
+    cat = [np.concatenate([getattr(k, f) for k in kept]) for f in ("texel", "side", "count")]
+    bounce = FirstBounce(*(np.concatenate([getattr(k.bounce, f) for k in kept]) for f in FirstBounce._fields))
+    return KeptGather(*cat, bounce)
+
+
+def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding):
+    """The Lightmap from the texels' direct light D and gathered indirect light I (m, 3),
+    the sky included: fireflies capped, the indirect light shared over reach (m,) texels,
+    albedo applied; stats left to the caller. pI (m,) the patches' indirect light, the
+    cap's floor. Returns it and the texels capped."""
+    hot = cap_fireflies(I, tex, ok, FIREFLY_PATCH * pI)
+    I_img = share_indirect(I, reach, tex, ok)
+    return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed)), hot
+
+
 def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart: ArrayLike, width: int, height: int,
                   padding: int = 2, light_samples: int | None = None, gather_rays: int | None = None, seed: int = 0,
                   progress: Progress | None = None, cancel: Cancel | None = None,
-                  memory_limit: int | None = None) -> Lightmap:
+                  memory_limit: int | None = None, keep: bool | None = None) -> Lightmap:
     """Lightmap of the scene triangles `triangles` (k,) whose lightmap UVs are uv (k, 3, 2) in
-    [0, 1] (chart (k,) per triangle, from core.lightmap.atlas), from a core.bake result."""
+    [0, 1] (chart (k,) per triangle, from core.lightmap.atlas), from a core.bake result.
+    With keep (default: when the records fit in KEEP_BYTES), the lightmap keeps its gather
+    (Lightmap.kept, a KeptLightmap) so that core.relight_lightmap can relight it."""
     t0 = time.perf_counter()
     solution = result.gather_inputs()
     scene, settings = solution.scene, solution.settings
@@ -670,13 +743,15 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     tracker.check("texels")
     if len(tex) == 0:
         return _black_lightmap(tex, width, height, M, K, t0)
+    if keep is None:
+        keep = len(tex) * K * 10 <= KEEP_BYTES
     caster = RayCaster(scene)
     points = TexelPoints(scene, triangles, tex, uv, width, height, caster.eps)
     rng = np.random.default_rng(seed + 0x11A7)
     tracker.update("texels", 1.0, force=True)
     m = len(tex)
     emitters = Emitters(scene)
-    gather = TexelGather(result, solution, points, caster, emitters, settings.threads, tracker)
+    gather = TexelGather(result, solution, points, caster, emitters, settings.threads, tracker, keep)
     gathered = Gathered(m, K, *gather.run(np.arange(m), K, PaddedLattice(m, GATHER_BLOCKS, K, rng), gather.has_solids))
     # texels pressed against another surface (a box's bottom on the floor) take no light;
     # those inside a solid (a floor under a wall) are filled from their chart instead
@@ -691,16 +766,19 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     lighting = DirectLight(scene, caster, emitters, settings.threads, tracker)
     found, m_of = direct_light(lighting, points, tex, ok, near, M, gathered.rays_of, rng)
     idx = np.flatnonzero(ok)
+    hits = emitter_hit_records(gathered.emitter_hits, gathered.rays_of, m_of, m)
     D = direct_irradiance(found, idx, m, scene, result.light_scale, result.emission)
-    add_emitter_hits(D, gathered.emitter_hits, gathered.rays_of, m_of, result.emission)
-
+    D += spmv(*hits, result.emission, m)
     I = gathered.indirect
     I += gathered.sky[:, None] * scene.sky[None, :]
-    hot = cap_fireflies(I, tex, ok, FIREFLY_PATCH * pI)
-    I_img = share_indirect(I, gathered.reach(points.size), tex, ok)
-    out = assemble(tex, points, idx, D, I, I_img, scene, result.emission, padding, np.flatnonzero(pressed))
+    reach = gathered.reach(points.size)
+    out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding)
+    out.kept = None
+    if keep:
+        out.kept = KeptLightmap(tex, points, ok, idx, pressed, _joined(gathered.kept), gathered.rays_of, gathered.sky,
+                                reach, found, hits, int(padding), result.fingerprint, solution.patches.count)
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(gathered.inside.sum()),
                      rays=int(gathered.rays + found.rays), fireflies=int(hot.sum()),
-                     light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0)
+                     light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0, kept=bool(keep))
     tracker.update("lightmap direct", 1.0, force=True)
     return out

@@ -19,6 +19,7 @@ from ..scene.scene import Scene
 from ..scene.textures import patch_and_corner_albedo
 from . import reconstruct, transport
 from .direct import CHUNK_RAYS
+from . import relight as relight_checks
 from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
@@ -85,11 +86,13 @@ class BakeResult:
     """
 
     def __init__(self, scene, patches, tr, settings, albedo, emission, light_scale, stats, tracker=None,
-                 patch_albedo=None, corner_albedo=None, solved=None):
+                 patch_albedo=None, corner_albedo=None, solved=None, textured=None, fingerprint=None):
         self._scene, self._patches, self._transport, self._settings = scene, patches, tr, settings
         self.albedo, self.emission, self.light_scale = albedo, emission, light_scale
-        # the bake's textures apply unless a relight replaces the albedo
-        self._textured = patch_albedo is not None
+        # what a relight must find unchanged (relight.fingerprint), of the baked geometry
+        self.fingerprint = fingerprint if fingerprint is not None else relight_checks.fingerprint(scene)
+        # the gather records' own texture colours apply unless a relight replaced the albedo
+        self._textured = (patch_albedo is not None) if textured is None else textured
         if patch_albedo is None:
             patch_albedo = albedo[patches.tri]
             corner_albedo = np.repeat(albedo[:, None, :], 3, axis=1)
@@ -155,9 +158,46 @@ class BakeResult:
         light_scale = self.light_scale if light_scale is None else _light_scale(light_scale, len(scene.lights))
         stats = dict(self.stats, rays=0, relit=True)
         r = BakeResult(scene, self._patches, self._transport, self._settings, albedo, emission, light_scale, stats,
-                       patch_albedo=pa, corner_albedo=ca)
+                       patch_albedo=pa, corner_albedo=ca, fingerprint=self.fingerprint)
         r.stats["seconds"] = time.perf_counter() - t0
         return r
+
+    def changes(self, scene: Scene) -> list[str]:
+        """What of scene only a new bake can follow (relight.changes): empty when relit()
+        can take it."""
+        if not isinstance(scene, Scene):
+            raise TypeError("changes() takes a core.Scene")
+        return relight_checks.changes(self.fingerprint, self._transport.emitter_tris, scene)
+
+    def relit(self, scene: Scene, progress: Progress | None = None, cancel: Cancel | None = None) -> BakeResult:
+        """This bake's transport under scene's light values: its lights' power and colour,
+        its sky, emission, albedo and textures; no ray is cast. scene must have the baked
+        geometry, light placement and emitters (changes() lists what differs; SceneChanged
+        says it). Equals a new bake of scene with the same seed wherever the bake's sampling
+        choices, which follow the lights' power, stand: exactly for albedo, texture, sky and
+        colour changes and for lights and emitters scaled together (docs/RELIGHT.md)."""
+        return from_transport(scene, self._patches, self._transport, self._settings, self.stats, self.fingerprint,
+                              progress, cancel)
+
+
+def from_transport(scene, patches, tr, settings, stats, fingerprint, progress=None, cancel=None):
+    """A BakeResult of scene from a transport made for its geometry (a bake's, kept or read
+    back by core.radiosity.stored): solved anew with scene's light values, no ray cast."""
+    reasons = relight_checks.changes(fingerprint, tr.emitter_tris, scene)
+    if reasons:
+        raise relight_checks.SceneChanged(reasons)
+    t0 = time.perf_counter()
+    tracker = Tracker(progress, cancel, (("solve", 90), ("reconstruct", 10)))
+    pa, ca = patch_and_corner_albedo(scene, patches)
+    # the corners' records hold the albedo their rays landed on: right while the textures
+    # and the albedo are the baked ones, else each patch's own is used
+    same_colours = relight_checks.fingerprint(scene)["colours"] == fingerprint["colours"]
+    r = BakeResult(scene, patches, tr, settings, scene.albedo, scene.emission, np.ones(len(scene.lights)),
+                   dict(stats, rays=0, relit=True), tracker, patch_albedo=pa, corner_albedo=ca,
+                   textured=same_colours, fingerprint=fingerprint)
+    r.stats["seconds"] = r.stats["solve_seconds"] = time.perf_counter() - t0
+    r.stats["transport_seconds"] = 0.0
+    return r
 
 
 def _checked_albedo(a, T, scene):

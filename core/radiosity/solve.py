@@ -41,6 +41,17 @@ class CSR:
         self.rows_present = rows[self.starts]
         del rows
         self.n = n
+        self._split()
+
+    @classmethod
+    def from_arrays(cls, cols, w, starts, rows_present, n):
+        """A CSR from the four arrays another one holds (core.radiosity.stored reads them back)."""
+        out = cls.__new__(cls)
+        out.cols, out.w, out.starts, out.rows_present, out.n = cols, w, starts, rows_present, n
+        out._split()
+        return out
+
+    def _split(self):
         k = len(self.starts)
         cuts = np.searchsorted(self.starts, np.arange(0, len(self.w), self.BLOCK)[1:])
         bounds = np.unique(np.concatenate([[0], cuts, [k]]))

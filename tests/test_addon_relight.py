@@ -1,0 +1,138 @@
+"""Relight in the real bpy module: the panel's operator and `radiosity relight` against full
+bakes of the changed scene, and the refusals when only a bake can follow a change."""
+import json
+import os
+import sys
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+bpy = pytest.importorskip("bpy")
+sys.path.insert(0, os.path.join(ROOT, "addon"))
+import standalone  # noqa: E402
+
+from tests.support.agreement import loop_colours  # noqa: E402
+
+standalone.load_extension()
+cli = sys.modules[standalone.MODULE + ".addon.cli"]
+relight = sys.modules[standalone.MODULE + ".addon.relight"]
+
+
+def _cornell(tmp_path):
+    """The Cornell box, made with this Blender (4.x cannot read 5.0's files)."""
+    sys.path.insert(0, ROOT)
+    from sample_blends import make_samples
+    path = str(tmp_path / "cornell_box.blend")
+    make_samples.cornell(path)
+    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    return path
+
+
+def _colours(scene, name="Radiosity"):
+    return {ob.name: loop_colours(ob, name) for ob in scene.objects if ob.type == "MESH"}
+
+
+def _change_light_and_colours():
+    """What an artist changes between bakes: the lamp twice as bright, a wall recoloured."""
+    lamp = bpy.data.materials["light"].node_tree.nodes["Emission"]
+    lamp.inputs["Strength"].default_value *= 2.0
+    wall = bpy.data.materials["red"].node_tree.nodes["Principled BSDF"]
+    wall.inputs["Base Color"].default_value = (0.2, 0.3, 0.7, 1.0)
+
+
+def _assert_same(got, want, rtol=1e-4):
+    for name, w in want.items():
+        scale = max(float(np.abs(w).max()), 1e-12)
+        assert np.abs(got[name] - w).max() <= rtol * scale, name
+
+
+def test_relight_equals_a_bake_of_the_changed_scene_and_casts_no_ray(tmp_path):
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    scene.radiosity.quality = "draft"
+    assert bpy.ops.radiosity.relight.poll() is False  # nothing baked yet
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    before = _colours(scene)
+    _change_light_and_colours()
+    assert bpy.ops.radiosity.relight() == {"FINISHED"}
+    relit = _colours(scene)
+    assert relight.kept(scene).result.stats["rays"] == 0
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    _assert_same(relit, _colours(scene))
+    # the lamp doubled: everything lit by it is brighter, and the recoloured wall bluer
+    assert relit["floor"].mean() > 1.5 * before["floor"].mean()
+    new, old = relit["red_wall"].mean(0), before["red_wall"].mean(0)
+    assert new[2] / new[0] > 5 * old[2] / old[0]
+
+
+def test_relight_refuses_moved_geometry_and_leaves_the_scene_as_it_was(tmp_path):
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    scene.radiosity.quality = "draft"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    baked = _colours(scene)
+    scene.objects["tall_block"].location.x += 0.05
+    _change_light_and_colours()
+    run = relight.Relight(bpy.context, relight.kept(scene))
+    assert any("geometry" in r for r in run.reasons)
+    with pytest.raises(RuntimeError, match="geometry"):
+        bpy.ops.radiosity.relight()
+    _assert_same(_colours(scene), baked, rtol=0)
+
+
+def test_relit_lightmap_equals_a_bake_of_the_changed_scene(tmp_path):
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    s = scene.radiosity
+    s.quality, s.target, s.lightmap_size, s.lightmap_resolution = "draft", "LIGHTMAP", "RESOLUTION", 64
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
+    first = np.array(image.pixels[:]).copy()
+    # the lamp's strength alone: the gather spends its rays where it did (docs/RELIGHT.md)
+    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    assert bpy.ops.radiosity.relight() == {"FINISHED"}
+    relit = np.array(image.pixels[:]).copy()
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
+    want = np.array(image.pixels[:])
+    assert np.abs(relit - want).max() <= 1e-4 * np.abs(want).max()
+    np.testing.assert_allclose(relit.reshape(-1, 4)[:, :3].mean(), 2 * first.reshape(-1, 4)[:, :3].mean(),
+                               rtol=0.02)
+
+
+def test_cli_relights_from_its_cache_and_refuses_a_scene_that_moved(tmp_path, capsys):
+    src = _cornell(tmp_path)
+    cache = tmp_path / "cache"
+    baked = str(tmp_path / "baked.blend")
+    assert cli.command(["bake", src, "-o", baked, "--quality", "draft", "--cache", str(cache)]) == 0
+    assert len(os.listdir(cache)) == 1
+    # an artist's change in another session, saved
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    relight.forget()
+    _change_light_and_colours()
+    changed = str(tmp_path / "changed.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=changed)
+    relit = str(tmp_path / "relit.blend")
+    capsys.readouterr()
+    assert cli.command(["relight", changed, "-o", relit, "--cache", str(cache), "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["done"] and line["rays"] == 0 and len(line["meshes"]) == 8
+    full = str(tmp_path / "full.blend")
+    assert cli.command(["bake", changed, "-o", full, "--quality", "draft"]) == 0
+    bpy.ops.wm.open_mainfile(filepath=full, load_ui=False)
+    want = _colours(bpy.context.scene)
+    bpy.ops.wm.open_mainfile(filepath=relit, load_ui=False)
+    _assert_same(_colours(bpy.context.scene), want)
+    # a moved block: refused with the reason, nothing written
+    bpy.context.scene.objects["short_block"].location.y += 0.1
+    moved = str(tmp_path / "moved.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=moved)
+    out = tmp_path / "never.blend"
+    capsys.readouterr()
+    assert cli.command(["relight", moved, "-o", str(out), "--cache", str(cache)]) == 1
+    assert "geometry" in capsys.readouterr().err and not out.exists()
+    # no cache there at all
+    assert cli.command(["relight", moved, "-o", str(out), "--cache", str(tmp_path / "empty")]) == 1
+    assert "no stored transport" in capsys.readouterr().err and not out.exists()
