@@ -29,6 +29,7 @@ class Target:
     loops: np.ndarray  # (count, 3) loop index of every triangle corner
     n_loops: int
     lightmap_uv: np.ndarray = None  # (n_loops, 2) of an existing "Lightmap" UV map
+    texel_scale: float = 1.0  # the object's lightmap texel density over the atlas's
 
 
 @dataclass
@@ -246,7 +247,8 @@ class _SceneReader:
         target = _writable(inst, ob, mesh, self.messages, self.instanced)
         if target is not None:
             self.targets.append(Target(target.name, target.data.name, self.tri_count, len(vt), loops.copy(),
-                                       len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV)))
+                                       len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV),
+                                       float(getattr(target, "radiosity_texel_scale", 1.0))))
         rows = [self._cached(self._surface_cache, m, _surface_row) for m in slots]
         self.surface.append(np.array(rows, np.float64)[mi])
         self.normals.append(_corner_normals(mesh, loops, M))

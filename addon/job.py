@@ -265,6 +265,8 @@ class BakeJob:
                         units="W m^-2 sr^-1" if self.content == "COMBINED" else "W m^-2 sr^-1 (E/pi)",
                         texels_per_metre=atlas.texels_per_metre, padding=self.lightmap_opts["padding"],
                         reused_uv=atlas.reused, objects=[self.data.targets[k].object_name for k in atlas.targets],
+                        texel_scale={self.data.targets[k].object_name: self.data.targets[k].texel_scale
+                                     for k in atlas.targets},
                         valid_texels=lm.stats["valid_texels"])
             written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid, hooked, self.messages)
         # this bake's images replace the last one's: an atlas no object shows any more goes

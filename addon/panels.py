@@ -122,7 +122,9 @@ class OBJECT_PT_radiosity(bpy.types.Panel):
     def draw(self, context):
         ob = context.object
         if ob.type == "MESH":
+            self.layout.use_property_split = True
             self.layout.prop(ob, "radiosity_include")
+            self.layout.prop(ob, "radiosity_texel_scale")
         else:
             # the bake writes colour attributes and lightmaps to meshes only
             col = self.layout.column(align=True)

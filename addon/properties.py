@@ -167,6 +167,10 @@ def register():
         bpy.utils.register_class(c)
     bpy.types.Scene.radiosity = PointerProperty(type=RadiositySettings)
     bpy.types.WindowManager.radiosity_runtime = PointerProperty(type=RadiosityRuntime)
+    bpy.types.Object.radiosity_texel_scale = FloatProperty(
+        name="Texel Density Scale", default=1.0, min=0.01, max=100.0, soft_min=0.1, soft_max=8.0,
+        description="This object's lightmap texels per metre over the atlas's: 2 gives it twice the detail "
+                    "(four times the texels), 0.5 half; unwrapped lightmaps only (reused UVs keep their size)")
     bpy.types.Object.radiosity_include = BoolProperty(
         name="Include in Radiosity", default=True,
         description="Bake light into this object; when off it still blocks and reflects light")
@@ -174,6 +178,7 @@ def register():
 
 def unregister():
     del bpy.types.Object.radiosity_include
+    del bpy.types.Object.radiosity_texel_scale
     del bpy.types.WindowManager.radiosity_runtime
     del bpy.types.Scene.radiosity
     for c in reversed(CLASSES):

@@ -173,6 +173,43 @@ def test_one_image_per_object_and_the_settings_saved(tmp_path):
     assert image_pixels(floor)[..., :3].max() > 0  # the packed float image survived the save
 
 
+def _texels_per_metre(ob, side):
+    """An object's lightmap density: its Lightmap UV area in texels over its world area."""
+    m = ob.data
+    m.calc_loop_triangles()
+    loops = np.array([lt.loops[:] for lt in m.loop_triangles])
+    verts = np.array([lt.vertices[:] for lt in m.loop_triangles])
+    uv = uv_of(m, "Lightmap")[loops] * side
+    e1, e2 = uv[:, 1] - uv[:, 0], uv[:, 2] - uv[:, 0]
+    uv_area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]).sum()
+    M = np.array(ob.matrix_world)
+    p = np.array([v.co[:] for v in m.vertices]) @ M[:3, :3].T + M[:3, 3]
+    p = p[verts]
+    world = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1).sum()
+    return np.sqrt(uv_area / world)
+
+
+def test_an_objects_texel_scale_sets_its_density_and_is_recorded(tmp_path):
+    scene = open_blend(CORNELL)
+    s = scene.radiosity
+    s.lightmap_size, s.texel_density = "DENSITY", 40.0
+    scene.objects["tall_block"].radiosity_texel_scale = 2.0
+    scene.objects["floor"].radiosity_texel_scale = 0.5
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
+    side = image.size[0]
+    density = {n: _texels_per_metre(scene.objects[n], side) for n in ("tall_block", "floor", "back_wall")}
+    assert density["back_wall"] == pytest.approx(40.0, rel=0.1)
+    assert density["tall_block"] == pytest.approx(80.0, rel=0.1)
+    assert density["floor"] == pytest.approx(20.0, rel=0.1)
+    folder = tmp_path / "set"
+    assert bpy.ops.radiosity.export_lightmaps(directory=str(folder)) == {"FINISHED"}
+    manifest = json.loads((folder / "lightmaps.json").read_text())
+    tall = manifest["objects"]["tall_block"]
+    assert tall["texel_scale"] == 2.0 and tall["texels_per_metre"] == pytest.approx(2 * 40.0, rel=0.1)
+    assert manifest["objects"]["back_wall"]["texel_scale"] == 1.0
+
+
 def test_cancelled_lightmap_bake_changes_nothing():
     scene = open_blend(CORNELL, resolution=256)
     before = {ob.name: [l.name for l in ob.data.uv_layers] for ob in meshes(scene)}

@@ -97,7 +97,10 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
                     continue
                 lo, hi = _uv_rect(ob.data)
                 names = [l.name for l in ob.data.uv_layers]
+                scale = info.get("texel_scale", {}).get(name, 1.0)
+                tpm = info.get("texels_per_metre")
                 objects[name] = dict(image=image.name, uv_map=LIGHTMAP_UV, uv_channel=gltf.uv_channel(ob),
+                                     texel_scale=scale, texels_per_metre=None if tpm is None else tpm * scale,
                                      blender_uv_index=names.index(LIGHTMAP_UV),
                                      # the Lightmap UVs are already atlas coordinates
                                      scale=[1.0, 1.0], offset=[0.0, 0.0], atlas_rect=[lo, hi])

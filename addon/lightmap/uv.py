@@ -36,11 +36,15 @@ def plan(targets, opts):
 
 
 def target_mesh(scene, t, metres_per_unit=1.0):
-    """(world vertices x metres_per_unit, local triangles) of one target."""
+    """(world vertices x metres_per_unit x the target's texel scale, local triangles) of
+    one target. The texel scale (Object > Radiosity > Texel Density Scale) enlarges the mesh
+    as xatlas and the atlas sizes see it, so its charts get that many times the texels per
+    metre and its share of an atlas grows with it."""
     tri = scene.triangles[t.first:t.first + t.count]
     used, local = np.unique(tri, return_inverse=True)
+    factor = metres_per_unit * t.texel_scale
     v = scene.vertices[used]
-    return (v if metres_per_unit == 1 else v * metres_per_unit), local.reshape(-1, 3)
+    return (v if factor == 1 else v * factor), local.reshape(-1, 3)
 
 
 def uv_charts(corner_uv, triangles):
