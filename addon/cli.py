@@ -85,19 +85,28 @@ def _parser():
 
 class _Progress:
     def __init__(self, as_json):
+        from .job import eta_text, time_left
         self.as_json = as_json
         self.last = 0.0
+        self.started = time.perf_counter()
+        self._left, self._text = time_left, eta_text
 
     def __call__(self, fraction, stage):
         now = time.monotonic()
         if now - self.last < 0.25 and fraction < 1:
             return
         self.last = now
+        left = self._left(self.started, fraction) if fraction < 1 else 0.0
         if self.as_json:
-            print(json.dumps({"progress": round(fraction, 4), "stage": stage}), flush=True)
+            line = {"progress": round(fraction, 4), "stage": stage}
+            if left is not None:
+                line["seconds_left"] = round(left, 1)
+            print(json.dumps(line), flush=True)
         else:
             bar = "#" * int(30 * fraction)
-            print(f"\r[{bar:<30s}] {100 * fraction:5.1f} % {stage:<14s}", end="", file=sys.stderr, flush=True)
+            eta = self._text(left) if fraction < 1 else ""
+            print(f"\r[{bar:<30s}] {100 * fraction:5.1f} % {stage:<16s} {eta:<18s}", end="", file=sys.stderr,
+                  flush=True)
 
 
 def _fail(msg, as_json):

@@ -52,6 +52,7 @@ class BakeJob:
         self.stage = "reading scene"
         self._cancel = threading.Event()
         self._thread = None
+        self._started = None
         t0 = time.perf_counter()
         with as_rendered(context) as depsgraph:
             self.data = extract(depsgraph)
@@ -85,10 +86,12 @@ class BakeJob:
                              "shared or linked: see the messages)")
         self.data.targets = [t for t in self.data.targets if t.object_name in self.only]
 
-    def estimate(self):
-        """What this bake will cost (core.estimate): patches, rays, texels, bytes, seconds."""
+    def estimate(self, rate=None):
+        """What this bake will cost (core.estimate): patches, rays, texels, bytes, seconds;
+        rate: the rays per second to assume (default: measured now)."""
         texels = sum(int(self._atlas_texels(self._atlas_meshes(a))[0]) for a in self.atlases)
-        return core.estimate(self.scene, texels=texels, for_lightmaps=self.target == "LIGHTMAP", **self.core_kw)
+        return core.estimate(self.scene, texels=texels, for_lightmaps=self.target == "LIGHTMAP", rate=rate,
+                             **self.core_kw)
 
     def _check_lightmaps(self, context):
         """Refuse, before any work, what the lightmap pass could not write or fit."""
@@ -152,7 +155,14 @@ class BakeJob:
 
     # ---- core, off the main thread ----
     def _progress(self, fraction, stage):
+        if self._started is None:
+            self._started = time.perf_counter()
         self.progress, self.stage = fraction, stage
+
+    def seconds_left(self):
+        """Time left at the pace so far, or None before there is a pace to go by (the first
+        second, or the first 2 %)."""
+        return time_left(self._started, self.progress)
 
     def _span(self, a, b):
         return lambda f, stage: self._progress(a + (b - a) * f, stage)
@@ -289,6 +299,26 @@ class BakeJob:
             auto = " (automatic)" if self.lightmap_opts["automatic"] else ""
             text += f"; lightmaps {sizes} at {density} texels per metre{auto}"
         return text
+
+
+def time_left(started, fraction):
+    """Seconds left of a run started at perf_counter() time started and fraction done, at
+    its pace so far; None for the first second or 2 %."""
+    if started is None:
+        return None
+    elapsed = time.perf_counter() - started
+    if elapsed < 1.0 or fraction < 0.02:
+        return None
+    return elapsed * (1 - fraction) / fraction
+
+
+def eta_text(seconds):
+    """'about 40 s left', '' when unknown."""
+    if seconds is None:
+        return ""
+    if seconds >= 90:
+        return f"about {seconds / 60:.0f} min left"
+    return f"about {max(seconds, 1):.0f} s left"
 
 
 def _same_scene(a, b):

@@ -11,7 +11,7 @@ import bpy
 from bpy.app.handlers import persistent
 
 from . import relight
-from .job import BakeJob
+from .job import BakeJob, eta_text
 from .lightmap.write import MARK, clear_lightmaps
 from .properties import PNG_ITEMS
 from .writeback import clear_attribute
@@ -200,9 +200,10 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}  # the rest of Blender stays usable while the bake runs
         rt = context.window_manager.radiosity_runtime
-        rt.progress, rt.stage = job.progress, job.stage
+        left = eta_text(job.seconds_left())
+        rt.progress, rt.stage = job.progress, f"{job.stage}, {left}" if left else job.stage
         if context.workspace is not None:
-            context.workspace.status_text_set(f"Radiosity: {job.stage} {100 * job.progress:.0f} %  "
+            context.workspace.status_text_set(f"Radiosity: {rt.stage} {100 * job.progress:.0f} %  "
                                               "(Esc anywhere cancels it)")
         for area in context.screen.areas if context.screen else ():
             if area.type == "PROPERTIES":
@@ -289,6 +290,40 @@ class RADIOSITY_OT_relight(bpy.types.Operator):
         return {"FINISHED"}
 
 
+# (scene name, triangles, threads) -> rays per second measured there: the calibration is
+# made once per scene shape while Blender runs
+RATES = {}
+
+
+class RADIOSITY_OT_estimate(bpy.types.Operator):
+    """What a bake with these settings will take: patches, rays, texels, memory and time (from
+    a short measurement of this machine's ray rate on the scene); bakes nothing"""
+    bl_idname = "radiosity.estimate"
+    bl_label = "Estimate"
+
+    @classmethod
+    def poll(cls, context):
+        return RADIOSITY_OT_bake.poll(context)
+
+    def execute(self, context):
+        try:
+            with object_mode(context):
+                job = BakeJob(context, context.scene.radiosity)
+        except ValueError as exc:
+            self.report({"ERROR"}, f"Radiosity: {exc}")
+            return {"CANCELLED"}
+        key = (context.scene.name, len(job.scene.triangles), job.core_kw["threads"])
+        e = job.estimate(rate=RATES.get(key))
+        RATES[key] = e["rays_per_second"]
+        texels = f", {e['texels']:,} texels" if e["texels"] else ""
+        text = (f"{e['patches']:,} patches, {e['rays'] / 1e6:.1f} M rays{texels}, about "
+                f"{e['bytes'] / 2**30:.2f} GiB, about {eta_text(e['seconds']).replace(' left', '')}")
+        rt = context.window_manager.radiosity_runtime
+        rt.estimate, rt.estimate_scene = text, context.scene.name
+        self.report({"INFO"}, f"Radiosity estimate: {text}")
+        return {"FINISHED"}
+
+
 class RADIOSITY_OT_cancel(bpy.types.Operator):
     """Stop the running radiosity bake; the scene is left as it was"""
     bl_idname = "radiosity.cancel"
@@ -370,7 +405,8 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
         return {"FINISHED"}
 
 
-CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_relight, RADIOSITY_OT_cancel, RADIOSITY_OT_clear, RADIOSITY_OT_export_lightmaps)
+CLASSES = (RADIOSITY_OT_bake, RADIOSITY_OT_relight, RADIOSITY_OT_estimate, RADIOSITY_OT_cancel, RADIOSITY_OT_clear,
+           RADIOSITY_OT_export_lightmaps)
 
 
 HANDLERS = ((bpy.app.handlers.load_pre, _on_load_pre), (bpy.app.handlers.load_post, _on_load_post))

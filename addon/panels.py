@@ -47,6 +47,10 @@ class RENDER_PT_radiosity(bpy.types.Panel):
             row.operator("radiosity.bake", icon="LIGHT_SUN")
             row.operator("radiosity.relight", icon="LIGHT")
             row.operator("radiosity.clear", icon="X")
+            row = layout.row(align=True)
+            row.operator("radiosity.estimate", icon="TIME")
+            if rt.estimate and rt.estimate_scene == context.scene.name:
+                layout.label(text=rt.estimate, icon="INFO")
             if settings.target == "LIGHTMAP":
                 col = layout.column(align=True)
                 col.prop(settings, "png_encoding")

@@ -157,6 +157,8 @@ class RadiosityRuntime(bpy.types.PropertyGroup):
     running: BoolProperty(default=False)
     progress: FloatProperty(default=0.0, min=0.0, max=1.0, subtype="FACTOR")
     stage: StringProperty(default="")
+    estimate: StringProperty(default="")  # the last Estimate's figures, for the panel
+    estimate_scene: StringProperty(default="")  # ... and the scene it was made for
 
 
 CLASSES = (RadiositySettings, RadiosityRuntime)

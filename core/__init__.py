@@ -20,6 +20,7 @@ from .scene.textures import Texture
 __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate", "estimate_bytes",
-    "unwrap", "unwrap_isolated", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport", "load_transport", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
+    "unwrap", "unwrap_isolated", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport",
+    "load_transport", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
     "render_preview",
 ]

@@ -275,3 +275,16 @@ def test_ray_hits_report_the_side_they_land_on():
     expect = np.einsum("ij,ij->i", d[hit], scene.normal[tri[hit]])
     assert (expect > 0).any() and (expect < 0).any()
     assert np.all(np.sign(facing[hit]) == np.sign(expect))
+
+
+def test_estimate_counts_the_bakes_rays_within_a_factor_of_two(room):
+    from sample_blends.scenes import cornell_box
+    v, t, a, e, _, _ = cornell_box()
+    for scene in (room[0], core.Scene(v, t, a, e)):
+        for quality in ("draft", "medium"):
+            est = core.estimate(scene, quality, rate=1e7)
+            r = core.bake(scene, quality, seed=0)
+            assert est["patches"] == r.stats["patches"]  # the gaps' refinement included
+            assert 0.5 <= est["rays"] / r.stats["rays"] <= 2.0, (quality, est["rays"], r.stats["rays"])
+            m = core.radiosity.estimate
+            assert est["seconds"] == pytest.approx(m.SETUP_SECONDS + est["rays"] / (m.BAKE_EFFICIENCY * 1e7))

@@ -18,8 +18,8 @@ from ..common.topology import interior_backs
 from ..scene.scene import Scene
 from ..scene.textures import patch_and_corner_albedo
 from . import reconstruct, transport
-from .direct import CHUNK_RAYS
 from . import relight as relight_checks
+from .direct import CHUNK_RAYS
 from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits

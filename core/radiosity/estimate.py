@@ -4,8 +4,11 @@ The time comes from this machine's ray rate, measured on the scene itself: a sho
 incoherent rays (cosine directions from random points on its triangles, as the gathers
 cast them) through the scene's own BVH, on the bake's threads. The whole bake runs at about
 half that raw rate (the per-ray NumPy work around embree), so the estimate divides by
-BAKE_EFFICIENCY. Counts are what the bake casts before refinement and adaptive extras, so
-the time is a lower estimate of the same order.
+BAKE_EFFICIENCY, and adds SETUP_SECONDS. The patches are counted after the gaps'
+refinement, made as the bake makes it; the rays are the sides' gather rays and light
+samples and the corners' light samples. Sides that see only the sky cast fewer gather rays,
+and crease corners cast rays of their own, so the count is off by up to about 2 x either
+way (bench.estimate_bench: 0.7-1.9 x on the sample scenes and the scaling series).
 """
 from __future__ import annotations
 
@@ -14,16 +17,21 @@ from typing import Any
 
 import numpy as np
 
+from ..common.contact import Contact
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
+from ..common.topology import interior_backs
 from ..common.warps import cosine_directions, fold_into_triangle
 from ..scene.scene import Scene
 from .bake import estimate_bytes
-from .patches import patch_size_for, split_counts
+from .patches import Patches, patch_size_for, split_counts
+from .pressed import free_fraction
+from .refine import gap_splits
 from .settings import BakeSettings, lightmap_solve
 
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
+SETUP_SECONDS = 0.15  # what any bake spends besides its rays (the BVHs, the patches, the solve's start)
 CALIBRATION_RAYS = 1 << 16  # per thread
 
 
@@ -58,13 +66,28 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     cfg = BakeSettings.from_quality(kw.pop("quality"), **{k: v for k, v in kw.items() if k != "seed"})
     size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
     n = split_counts(scene, size)
-    patches = int(np.sum(n * n))
-    sides = 2 * patches
+    caster = RayCaster(scene)
+    probes = 0
+    if cfg.refine_gaps:
+        # the gaps' refinement, as the bake makes it (its probes cost about a fifth of a draft
+        # bake's rays, a twentieth of a medium one's): it can add more patches than there were
+        patches_ = Patches(scene, size, n)
+        contact = Contact(scene, caster.eps)
+        free = free_fraction(contact, patches_)
+        sub, probes = gap_splits(scene, caster, patches_, ~interior_backs(scene), np.random.default_rng(0x6A9),
+                                 partly_pressed=(free > 0) & (free < 1))
+        cells_of_tri = np.repeat(np.arange(len(n)), n * n)
+        per_tri = np.bincount(cells_of_tri, weights=sub * sub, minlength=len(n))
+    else:
+        per_tri = (n * n).astype(np.float64)
+    patches = int(per_tri.sum())
+    # the back of a closed solid's face takes no part
+    sides = patches + int(per_tri[~interior_backs(scene)].sum())
     corners = 3 * int(np.sum(scene.valid))
-    rays = sides * (cfg.rays_per_patch + cfg.light_samples) + corners * cfg.corner_samples
+    rays = probes + sides * (cfg.rays_per_patch + cfg.light_samples) + corners * cfg.corner_samples
     rays += texels * (cfg.texel_rays + cfg.texel_light_samples)
     if rate is None:
-        rate = ray_rate(scene, cfg.threads)
+        rate = ray_rate(scene, cfg.threads, caster=caster)
     return dict(patches=patches, rays=int(rays), texels=int(texels), threads=cfg.threads,
                 bytes=estimate_bytes(patches, len(scene.triangles), len(scene.lights), cfg),
-                rays_per_second=float(rate), seconds=float(rays / (BAKE_EFFICIENCY * rate)))
+                rays_per_second=float(rate), seconds=float(SETUP_SECONDS + rays / (BAKE_EFFICIENCY * rate)))
