@@ -107,8 +107,15 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
     _job = None
     _timer = None
 
+    selected_only: bpy.props.BoolProperty(
+        name="Selected Only", default=False, options={"SKIP_SAVE"},
+        description="Bake and write only the selected meshes; the rest still blocks and reflects light")
+
     @classmethod
     def description(cls, context, properties):
+        if properties.selected_only:
+            return ("Bake only the selected meshes (the rest still blocks and reflects light); with the last "
+                    "bake's transport still fitting the scene, its light is re-solved with no new rays")
         if context.scene.radiosity.target == "LIGHTMAP":
             return ("Bake diffuse global illumination into lightmaps: float images on a \"Lightmap\" UV map "
                     "of every included mesh, shown in EEVEE")
@@ -124,10 +131,45 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
             return False
         return True
 
+    def _selection(self, context):
+        """The selected meshes' names (None: the whole scene); raises ValueError on none."""
+        if not self.selected_only:
+            return None
+        names = [ob.name for ob in context.selected_objects if ob.type == "MESH"]
+        if not names:
+            raise ValueError("select the meshes to bake (Selected Only bakes the selected meshes)")
+        return names
+
+    def _reuse(self, context, only):
+        """Bake Selected from the last bake's transport when it still fits the scene and the
+        settings: re-solved with no ray and written to the selection only. Whether it did."""
+        job = relight.kept(context.scene)
+        s = context.scene.radiosity
+        if (only is None or job is None or job.target != "ATTRIBUTE" or s.target != "ATTRIBUTE"
+                or job.core_kw != s.core_settings() or job.content != s.content
+                or job.attribute_name != (s.attribute_name or "Radiosity")
+                or not set(only) <= {t.object_name for t in job.data.targets}):
+            return False
+        with object_mode(context):
+            run = relight.Relight(context, job)
+            if run.reasons:
+                self.report({"INFO"}, "Radiosity: the last bake's transport no longer fits (" + "; ".join(run.reasons)
+                                      + "): tracing anew")
+                return False
+            run.run()
+            written = run.finish(only=set(only))
+        _report_messages(self, run.job.messages)
+        self.report({"INFO"}, f"Radiosity: reused the last bake's transport ({run.result.stats['patches']} patches, "
+                              f"no ray traced); wrote '{job.attribute_name}' on {len(written)} selected mesh(es)")
+        return True
+
     def _prepare(self, context):
         try:
+            only = self._selection(context)
+            if self._reuse(context, only):
+                return "REUSED"
             with object_mode(context):
-                job = BakeJob(context, context.scene.radiosity)
+                job = BakeJob(context, context.scene.radiosity, only=only)
         except ValueError as exc:
             self.report({"ERROR"}, f"Radiosity: {exc}")
             return None
@@ -156,6 +198,8 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
+        if job == "REUSED":
+            return {"FINISHED"}
         job.run()
         return self._complete(context, job)
 
@@ -165,6 +209,8 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         job = self._prepare(context)
         if job is None:
             return {"CANCELLED"}
+        if job == "REUSED":
+            return {"FINISHED"}
         self._job = job
         begin_threaded(context, job)
         wm = context.window_manager

@@ -45,6 +45,7 @@ class RENDER_PT_radiosity(bpy.types.Panel):
         else:
             row = layout.row(align=True)
             row.operator("radiosity.bake", icon="LIGHT_SUN")
+            row.operator("radiosity.bake", text="Selected", icon="RESTRICT_SELECT_OFF").selected_only = True
             row.operator("radiosity.relight", icon="LIGHT")
             row.operator("radiosity.clear", icon="X")
             row = layout.row(align=True)

@@ -126,14 +126,21 @@ class Relight:
         self.result = self.job.result.relit(self.scene)
         self.lightmaps = [core.relight_lightmap(lm, self.result) for lm in self.job.lightmaps]
 
-    def finish(self):
+    def finish(self, only=None):
         """Write through the kept job, which then holds the relit state (a second relight
-        starts from it: the transport is the same)."""
+        starts from it: the transport is the same); with only (names), to those meshes alone
+        (colour attributes)."""
         job = self.job
         job.data, job.scene, job.result, job.lightmaps = self.data, self.scene, self.result, self.lightmaps
-        job.messages = []
-        written = job.finish()
-        return written
+        job.messages, job._thread = [], None
+        if only is None:
+            return job.finish()
+        every = job.data.targets
+        job.data.targets = [t for t in every if t.object_name in only]
+        try:
+            return job.finish()
+        finally:
+            job.data.targets = every
 
     def summary(self, seconds):
         what = "lightmaps" if self.job.target == "LIGHTMAP" else f"'{self.job.attribute_name}'"

@@ -136,3 +136,32 @@ def test_cli_relights_from_its_cache_and_refuses_a_scene_that_moved(tmp_path, ca
     # no cache there at all
     assert cli.command(["relight", moved, "-o", str(out), "--cache", str(tmp_path / "empty")]) == 1
     assert "no stored transport" in capsys.readouterr().err and not out.exists()
+
+
+def test_bake_selected_reuses_a_fitting_transport_and_writes_only_the_selection(tmp_path):
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    scene.radiosity.quality = "draft"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    first = _colours(scene)
+    _change_light_and_colours()
+    for ob in scene.objects:
+        ob.select_set(ob.name in ("floor", "red_wall"))
+    kept = relight.kept(scene)
+    assert bpy.ops.radiosity.bake(selected_only=True) == {"FINISHED"}
+    assert relight.kept(scene) is kept and kept.result.stats["rays"] == 0  # reused: nothing traced
+    selected = _colours(scene)
+    for name in first:
+        if name not in ("floor", "red_wall"):
+            np.testing.assert_array_equal(selected[name], first[name])
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}  # the whole changed scene, for reference
+    full = _colours(scene)
+    _assert_same({n: selected[n] for n in ("floor", "red_wall")}, {n: full[n] for n in ("floor", "red_wall")})
+    # moved geometry: the selection is traced anew, and still only it is written
+    scene.objects["tall_block"].location.x += 0.05
+    for ob in scene.objects:
+        ob.select_set(ob.name == "floor")
+    assert bpy.ops.radiosity.bake(selected_only=True) == {"FINISHED"}
+    after = _colours(scene)
+    assert not np.allclose(after["floor"], full["floor"])
+    np.testing.assert_array_equal(after["back_wall"], full["back_wall"])
