@@ -26,7 +26,7 @@ import bpy
 
 
 def _parser():
-    p = argparse.ArgumentParser(prog="radiosity", description="Bake radiosity into colour attributes")
+    p = argparse.ArgumentParser(prog="radiosity", description="Bake radiosity into colour attributes or lightmaps")
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bake", help="bake a .blend file and save the result")
     b.add_argument("input", help="the .blend file to bake")
@@ -59,8 +59,8 @@ def _parser():
                                                "renders: every logical core unless a fixed count is set)")
     b.add_argument("--dry-run", action="store_true",
                    help="print patches, rays, texels, the memory estimate and an expected time; bake nothing")
-    b.add_argument("--cache", help="folder to keep the bake's transport in, for `radiosity relight` "
-                                   "(colour attributes)")
+    b.add_argument("--cache", help="folder to keep the bake's transport (and a lightmap's gather) in, for "
+                                   "`radiosity relight`")
     rl = sub.add_parser("relight", help="re-solve a baked .blend with its new light values from a kept "
                                         "transport (no rays) and save the result")
     rl.add_argument("input", help="the .blend file, baked with --cache DIR and changed since")
@@ -217,9 +217,10 @@ def bake_command(args):
         print(f"{level.lower()}: {text}", file=sys.stderr)
     if args.cache:
         from . import relight
+        relight.keep(job, scene)
         try:
             path, size = relight.save(job, os.path.abspath(args.cache), scene)
-        except OSError as exc:
+        except (OSError, ValueError) as exc:
             return _fail(f"cannot keep the transport in {args.cache}: {exc}", args.json)
         print(f"kept the transport in {path} ({size / 2**20:.1f} MiB)", file=sys.stderr)
     _save(args.output)

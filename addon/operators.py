@@ -113,7 +113,7 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
 
     @classmethod
     def description(cls, context, properties):
-        if properties.selected_only:
+        if properties is not None and properties.selected_only:
             return ("Bake only the selected meshes (the rest still blocks and reflects light); with the last "
                     "bake's transport still fitting the scene, its light is re-solved with no new rays")
         if context.scene.radiosity.target == "LIGHTMAP":

@@ -92,8 +92,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                    description="When a reused \"Lightmap\" map overlaps or is degenerate, unwrap anew")
     keep_on_disk: BoolProperty(name="Keep on Disk", default=False,
                                description="Also write each bake's transport into the cache folder, so Relight "
-                                           "works after Blender restarts and `radiosity relight` can use it "
-                                           "(colour attributes; lightmaps relight within the session)")
+                                           "works after Blender restarts and `radiosity relight` can use it")
     cache_folder: StringProperty(name="Cache Folder", default="//radiosity_cache", subtype="DIR_PATH",
                                  description="Where Keep on Disk writes (// is the .blend's folder)")
     png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",

@@ -67,7 +67,14 @@ def save(job, folder, scene):
     path = cache_path(folder, scene)
     meta = dict(target=job.target, content=job.content, attribute_name=job.attribute_name,
                 objects=sorted(t.object_name for t in job.data.targets))
-    size = core.save_transport(job.result, path, extra=meta)
+    if job.target == "LIGHTMAP":
+        if any(lm.kept is None for lm in job.lightmaps):
+            raise ValueError("the lightmaps were too large to keep their gather records")
+        names = [t.object_name for t in job.data.targets]
+        meta.update(uv_digest=job.uv_digest, atlases=[
+            dict(image_name=a.image_name, objects=[names[k] for k in a.targets], width=a.width, height=a.height,
+                 texels_per_metre=a.texels_per_metre, reused=a.reused) for a in job.atlases])
+    size = core.save_transport(job.result, path, extra=meta, lightmaps=job.lightmaps)
     return path, size
 
 
@@ -164,12 +171,33 @@ def job_from_cache(context, path):
     ValueError, SceneChanged among them, when it cannot be used)."""
     from .job import BakeJob
     meta = core.radiosity.stored.read_header(path).get("extra", {})
-    if meta.get("target") != "ATTRIBUTE":
-        raise ValueError("the cached bake made lightmaps, whose gather is kept only while Blender runs: "
-                         "bake again to relight them")
-    settings = _Overrides(context.scene.radiosity, target="ATTRIBUTE", content=meta["content"],
-                          attribute_name=meta["attribute_name"])
+    lightmaps = meta.get("target") == "LIGHTMAP"
+    settings = _Overrides(context.scene.radiosity, target=meta["target"], attribute_name=meta["attribute_name"],
+                          **{"lightmap_content" if lightmaps else "content": meta["content"]})
     job = BakeJob(context, settings, only=meta.get("objects"))
     job.result = core.load_transport(path, job.scene)
-    job.uv_digest = None
+    job.uv_digest = meta.get("uv_digest")
+    if lightmaps:
+        job.lightmaps = core.load_lightmaps(path, job.result)
+        job.atlases = _stored_atlases(job, meta["atlases"])
     return job
+
+
+def _stored_atlases(job, infos):
+    """The atlases of a cached lightmap bake, on the meshes' Lightmap UV maps as they are now
+    (Relight refuses when those differ from the ones the bake wrote)."""
+    from .lightmap import uv as lightmap_uv
+    index = {t.object_name: k for k, t in enumerate(job.data.targets)}
+    atlases = []
+    for info, lm in zip(infos, job.lightmaps):
+        atlas = lightmap_uv.Atlas(info["image_name"], [index[n] for n in info["objects"]], info["width"],
+                                  info["height"], reused=info["reused"], texels_per_metre=info["texels_per_metre"])
+        first = 0
+        for k in atlas.targets:
+            t = job.data.targets[k]
+            atlas.corner_uv[k] = lm.kept.uv[first:first + t.count]
+            atlas.chart[k] = lm.kept.chart[first:first + t.count]
+            atlas.loop_uv[k] = t.lightmap_uv if t.lightmap_uv is not None else np.zeros((t.n_loops, 2))
+            first += t.count
+        atlases.append(atlas)
+    return atlases

@@ -12,6 +12,7 @@ from .radiosity.estimate import estimate
 from .radiosity.relight import SceneChanged
 from .radiosity.settings import QUALITY_PRESETS, BakeSettings
 from .radiosity.stored import load as load_transport
+from .radiosity.stored import load_lightmaps
 from .radiosity.stored import save as save_transport
 from .scene.lights import AreaLight, PointLight, SpotLight, SunLight
 from .scene.scene import BakeWarning, Scene
@@ -21,6 +22,6 @@ __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate", "estimate_bytes",
     "unwrap", "unwrap_isolated", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport",
-    "load_transport", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
+    "load_transport", "load_lightmaps", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
     "render_preview",
 ]

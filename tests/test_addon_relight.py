@@ -165,3 +165,38 @@ def test_bake_selected_reuses_a_fitting_transport_and_writes_only_the_selection(
     after = _colours(scene)
     assert not np.allclose(after["floor"], full["floor"])
     np.testing.assert_array_equal(after["back_wall"], full["back_wall"])
+
+
+def test_cli_relights_a_lightmap_bake_from_its_cache(tmp_path, capsys):
+    src = _cornell(tmp_path)
+    cache = tmp_path / "cache"
+    baked = str(tmp_path / "baked.blend")
+    args = ["--quality", "draft", "--target", "lightmap", "--resolution", "64"]
+    assert cli.command(["bake", src, "-o", baked, "--cache", str(cache)] + args) == 0
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    relight.forget()
+    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    changed = str(tmp_path / "changed.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=changed)
+    relit = str(tmp_path / "relit.blend")
+    capsys.readouterr()
+    assert cli.command(["relight", changed, "-o", relit, "--cache", str(cache), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["rays"] == 0
+    full = str(tmp_path / "full.blend")
+    assert cli.command(["bake", changed, "-o", full] + args) == 0
+
+    def pixels(path):
+        bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+        image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
+        return np.array(image.pixels[:])
+
+    want, got = pixels(full), pixels(relit)
+    assert np.abs(got - want).max() <= 1e-4 * np.abs(want).max()
+    # the Lightmap UVs edited since: refused
+    floor = bpy.context.scene.objects["floor"].data
+    floor.uv_layers["Lightmap"].data[0].uv = (0.5, 0.5)
+    edited = str(tmp_path / "edited.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=edited)
+    capsys.readouterr()
+    assert cli.command(["relight", edited, "-o", str(tmp_path / "never.blend"), "--cache", str(cache)]) == 1
+    assert "Lightmap UV" in capsys.readouterr().err

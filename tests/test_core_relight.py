@@ -102,3 +102,22 @@ def test_relit_lightmap_equals_a_bake_of_the_changed_scene():
     unkept = core.bake_lightmap(result, *args, seed=0, keep=False)
     with pytest.raises(ValueError, match="kept no gather"):
         core.relight_lightmap(unkept, result)
+
+
+def test_a_lightmap_stored_with_its_transport_relights_as_the_kept_one(tmp_path):
+    v, t, a, e, _, _ = cornell_box()
+    result = core.bake(core.Scene(v, t, a, e), "draft", seed=0)
+    u = core.unwrap([(v, t)], resolution=64, padding=2)
+    lm = core.bake_lightmap(result, np.arange(len(t)), u.uv[0], u.chart[0], u.width, u.height, seed=0)
+    path = str(tmp_path / "box.npz")
+    core.save_transport(result, path, lightmaps=[lm])
+    alb = a.copy()
+    alb[::3] = (0.3, 0.6, 0.2)
+    changed = core.Scene(v, t, alb, 3 * e)
+    read = core.load_transport(path, changed)
+    (stored,) = core.load_lightmaps(path, read)
+    want = core.relight_lightmap(lm, result.relit(changed))
+    got = core.relight_lightmap(stored, read)
+    for name in ("radiance", "irradiance"):
+        assert worst(getattr(got, name), getattr(want, name)) <= 1e-6, name
+    assert got.valid.sum() == want.valid.sum() > 0

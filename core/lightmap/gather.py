@@ -688,8 +688,9 @@ class KeptLightmap(NamedTuple):
     sample, which of them take light (ok, the valid ones idx) and which are pressed dark,
     the gather's records (KeptGather, concatenated), the rays and sky fraction of each
     texel, how far its indirect light is shared (reach, texels), its direct light samples
-    (DirectSamples) and the emitters its gather rays hit (records), the padding; and the
-    fingerprint and patch count of the solution it was gathered from."""
+    (DirectSamples) and the emitters its gather rays hit (records), the padding; the
+    fingerprint and patch count of the solution it was gathered from; and the lightmap's
+    triangles, uv and chart, from which tex and points are made again (stored.py)."""
     tex: Texels
     points: TexelPoints
     ok: np.ndarray
@@ -704,6 +705,9 @@ class KeptLightmap(NamedTuple):
     padding: int
     fingerprint: dict
     patches: int
+    triangles: np.ndarray
+    uv: np.ndarray
+    chart: np.ndarray
 
 
 def _joined(kept):
@@ -776,7 +780,8 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     out.kept = None
     if keep:
         out.kept = KeptLightmap(tex, points, ok, idx, pressed, _joined(gathered.kept), gathered.rays_of, gathered.sky,
-                                reach, found, hits, int(padding), result.fingerprint, solution.patches.count)
+                                reach, found, hits, int(padding), result.fingerprint, solution.patches.count,
+                                triangles, np.asarray(uv, np.float64), np.asarray(chart, np.int64))
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(gathered.inside.sum()),
                      rays=int(gathered.rays + found.rays), fireflies=int(hot.sum()),
                      light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0, kept=bool(keep))

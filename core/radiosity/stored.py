@@ -35,9 +35,10 @@ class StoredTransportError(ValueError):
     """The file is not a stored transport this version can read."""
 
 
-def save(result: BakeResult, path: str, extra: dict | None = None) -> int:
+def save(result: BakeResult, path: str, extra: dict | None = None, lightmaps=()) -> int:
     """Write result's transport to path (.npz); returns the bytes written. extra: plain
-    values a front end wants back with it (read_header()["extra"])."""
+    values a front end wants back with it (read_header()["extra"]); lightmaps: Lightmaps
+    baked from result whose kept gather goes along (load_lightmaps reads them back)."""
     tr, patches = result._transport, result._patches
     arrays, plain = {}, {}
     for name, value in vars(tr).items():
@@ -56,7 +57,13 @@ def save(result: BakeResult, path: str, extra: dict | None = None) -> int:
             raise TypeError(f"Transport.{name} ({type(value).__name__}) has no stored form: add one to stored.py")
     if patches.sub is not None:
         arrays["patches/sub"] = patches.sub
+    kept = []
+    for i, lm in enumerate(lightmaps):
+        if lm.kept is None:
+            raise ValueError(f"lightmap {i} kept no gather records: it cannot be stored for a relight")
+        kept.append(_lightmap_arrays(arrays, i, lm))
     header = dict(format=FORMAT, version=VERSION, settings=asdict(result._settings), patch_size=patches.patch_size,
+                  lightmaps=kept,
                   stats=_plain_stats(result.stats), fingerprint=result.fingerprint, transport=plain,
                   triangles=len(result._scene.triangles), extra=dict(extra or {}))
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
@@ -141,6 +148,59 @@ def load(path: str, scene, progress=None, cancel=None) -> BakeResult:
     patches = Patches(scene, size, split_counts(scene, size), sub)
     tr.contact = Contact(scene, lift(scene))
     return from_transport(scene, patches, tr, settings, header["stats"], fp, progress, cancel)
+
+
+# a kept lightmap's arrays (gather.KeptLightmap), stored as they are
+LIGHTMAP_ARRAYS = ("triangles", "uv", "chart", "ok", "idx", "pressed", "rays_of", "sky", "reach")
+
+
+def _lightmap_arrays(arrays, i, lm):
+    """lm's kept records into arrays under lm/i/; returns its plain values."""
+    k, p = lm.kept, f"lm/{i}/"
+    for name in LIGHTMAP_ARRAYS:
+        arrays[p + name] = getattr(k, name)
+    for name in ("texel", "side", "count"):
+        arrays[p + "gather/" + name] = getattr(k.gather, name)
+    for name in k.gather.bounce._fields:
+        arrays[p + "bounce/" + name] = getattr(k.gather.bounce, name)
+    arrays[p + "direct/light"] = k.direct.light
+    for j, a in enumerate(k.direct.records):
+        arrays[p + f"direct/records/{j}"] = a
+    for j, a in enumerate(k.emitter_hits):
+        arrays[p + f"emitter_hits/{j}"] = a
+    return dict(width=k.tex.W, height=k.tex.H, padding=k.padding, patches=k.patches, stats=_plain_stats(lm.stats))
+
+
+def load_lightmaps(path: str, result: BakeResult) -> list:
+    """The lightmaps stored with the transport at path, as Lightmaps holding only their kept
+    gather and stats (what core.relight_lightmap needs), for result: the transport read
+    back (load()), whose scene makes their texels' points again."""
+    from ..lightmap.gather import FirstBounce, KeptGather, KeptLightmap, Lightmap, TexelPoints
+    from ..lightmap.texels import Texels
+    from .direct import DirectSamples
+    scene = result._scene
+    out = []
+    with _open(path) as data:
+        header = _header(data, path)
+        for i, info in enumerate(header.get("lightmaps", [])):
+            p = f"lm/{i}/"
+            a = {name: data[p + name] for name in LIGHTMAP_ARRAYS}
+            W, H = info["width"], info["height"]
+            tex = Texels(a["uv"], a["chart"], W, H)
+            points = TexelPoints(scene, a["triangles"], tex, a["uv"], W, H, lift(scene))
+            bounce = FirstBounce(*(data[p + "bounce/" + f] for f in FirstBounce._fields))
+            gather = KeptGather(*(data[p + "gather/" + f] for f in ("texel", "side", "count")), bounce)
+            n = len(a["idx"])
+            direct = DirectSamples(data[p + "direct/light"], tuple(data[p + f"direct/records/{j}"] for j in range(3)),
+                                   0, np.zeros(n, bool), np.zeros(n, bool))
+            hits = tuple(data[p + f"emitter_hits/{j}"] for j in range(3))
+            lm = Lightmap()
+            lm.kept = KeptLightmap(tex, points, a["ok"], a["idx"], a["pressed"], gather, a["rays_of"], a["sky"],
+                                   a["reach"], direct, hits, info["padding"], header["fingerprint"], info["patches"],
+                                   a["triangles"], a["uv"], a["chart"])
+            lm.stats = info["stats"]
+            out.append(lm)
+    return out
 
 
 def _piece(data, i, n):
