@@ -1,5 +1,5 @@
 """The Blender side: the only package that imports bpy (operators, panels, scene I/O)."""
-from . import operators, panels, properties, render_engine
+from . import live, operators, panels, properties, render_engine
 
 _cli_handle = None
 
@@ -10,6 +10,7 @@ def register():
     operators.register()
     panels.register()
     render_engine.register()
+    live.register()
     import bpy
 
     from . import cli
@@ -22,6 +23,7 @@ def unregister():
     if _cli_handle is not None:
         bpy.utils.unregister_cli_command(_cli_handle)
         _cli_handle = None
+    live.unregister()
     render_engine.unregister()
     panels.unregister()
     operators.unregister()

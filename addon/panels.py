@@ -49,7 +49,10 @@ class RENDER_PT_radiosity(bpy.types.Panel):
             row.operator("radiosity.relight", icon="LIGHT")
             row.operator("radiosity.clear", icon="X")
             row = layout.row(align=True)
+            row.prop(settings, "live_relight", toggle=True, icon="LIGHT")
             row.operator("radiosity.estimate", icon="TIME")
+            if settings.live_relight and rt.live_status:
+                layout.label(text=rt.live_status)
             if rt.estimate and rt.estimate_scene == context.scene.name:
                 layout.label(text=rt.estimate, icon="INFO")
             if settings.target == "LIGHTMAP":

@@ -90,6 +90,9 @@ class RadiositySettings(bpy.types.PropertyGroup):
                            description="Keep an existing \"Lightmap\" UV map instead of unwrapping anew")
     reunwrap_invalid: BoolProperty(name="Re-unwrap Invalid", default=True,
                                    description="When a reused \"Lightmap\" map overlaps or is degenerate, unwrap anew")
+    live_relight: BoolProperty(name="Live Relight", default=False,
+                               description="Relight the last bake a moment after a light, a material or the world "
+                                           "changes (no rays: strengths, colours, emission, albedo)")
     keep_on_disk: BoolProperty(name="Keep on Disk", default=False,
                                description="Also write each bake's transport into the cache folder, so Relight "
                                            "works after Blender restarts and `radiosity relight` can use it")
@@ -158,6 +161,7 @@ class RadiosityRuntime(bpy.types.PropertyGroup):
     stage: StringProperty(default="")
     estimate: StringProperty(default="")  # the last Estimate's figures, for the panel
     estimate_scene: StringProperty(default="")  # ... and the scene it was made for
+    live_status: StringProperty(default="")  # what Live Relight did last
 
 
 CLASSES = (RadiositySettings, RadiosityRuntime)

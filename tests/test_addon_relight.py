@@ -200,3 +200,35 @@ def test_cli_relights_a_lightmap_bake_from_its_cache(tmp_path, capsys):
     capsys.readouterr()
     assert cli.command(["relight", edited, "-o", str(tmp_path / "never.blend"), "--cache", str(cache)]) == 1
     assert "Lightmap UV" in capsys.readouterr().err
+
+
+def test_live_relight_follows_a_light_change_and_ignores_its_own_writes(tmp_path):
+    live = sys.modules[standalone.MODULE + ".addon.live"]
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    scene.radiosity.quality = "draft"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    before = _colours(scene)
+    scene.radiosity.live_relight = True
+    if bpy.app.timers.is_registered(live.tick):
+        bpy.app.timers.unregister(live.tick)
+    bpy.context.view_layer.update()
+    assert not bpy.app.timers.is_registered(live.tick)  # a settings change is no light change
+    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    bpy.context.view_layer.update()
+    # the change scheduled one relight (timers do not run in background mode: run it here)
+    assert bpy.app.timers.is_registered(live.tick)
+    bpy.app.timers.unregister(live.tick)
+    live.tick()
+    after = _colours(scene)
+    np.testing.assert_allclose(after["floor"], 2 * before["floor"], rtol=1e-4)
+    assert bpy.context.window_manager.radiosity_runtime.live_status.startswith("Live: relit")
+    bpy.context.view_layer.update()  # the relight's own writes
+    assert not bpy.app.timers.is_registered(live.tick)
+    scene.objects["tall_block"].location.x += 0.05
+    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    bpy.context.view_layer.update()
+    bpy.app.timers.unregister(live.tick)
+    live.tick()
+    assert "geometry" in bpy.context.window_manager.radiosity_runtime.live_status
+    np.testing.assert_array_equal(_colours(scene)["floor"], after["floor"])
