@@ -195,6 +195,10 @@ def bake_command(args):
         only = {n.strip() for n in args.objects.split(",") if n.strip()}
         if not only:
             return _fail("--objects needs at least one object name", args.json)
+    if only is not None and args.cache and not args.dry_run:
+        done = _selected_from_cache(args, scene, only)
+        if done is not None:
+            return done
     try:
         job = BakeJob(bpy.context, s, only=only)
     except (ValueError, MemoryError) as exc:  # MemoryEstimateError: the estimate says it would not fit
@@ -267,6 +271,40 @@ def relight_command(args):
                           "seconds": seconds}), flush=True)
     else:
         print(f"{run.summary(seconds)} on {len(written)} mesh(es); saved {args.output}", file=sys.stderr)
+    return 0
+
+
+def _selected_from_cache(args, scene, only):
+    """bake --objects with --cache: when the cached transport fits the scene and the settings,
+    the selection is relit from it (no ray) and written alone; the exit code, or None to bake
+    as usual (what did not fit is said)."""
+    from . import relight
+    path = relight.cache_path(os.path.abspath(args.cache), scene)
+    if not os.path.isfile(path):
+        return None
+    t0 = time.perf_counter()
+    try:
+        job = relight.job_from_cache(bpy.context, path)
+        why = relight.unfit_settings(job, scene.radiosity, only)
+        run = relight.Relight(bpy.context, job) if why is None else None
+    except ValueError as exc:
+        why = str(exc)
+    if why is None and run.reasons:
+        why = "; ".join(run.reasons)
+    if why is not None:
+        print(f"info: the cached transport does not fit ({why}): tracing anew", file=sys.stderr)
+        return None
+    run.run()
+    written = run.finish(only=only)
+    _save(args.output)
+    seconds = time.perf_counter() - t0
+    text = (f"reused the cached transport ({run.result.stats['patches']} patches, no ray traced) for "
+            f"{len(written)} selected mesh(es); saved {args.output}")
+    if args.json:
+        print(json.dumps({"done": True, "output": args.output, "meshes": written, "rays": 0, "reused": True,
+                          "patches": run.result.stats["patches"], "seconds": seconds}), flush=True)
+    else:
+        print(text, file=sys.stderr)
     return 0
 
 

@@ -144,11 +144,7 @@ class RADIOSITY_OT_bake(bpy.types.Operator):
         """Bake Selected from the last bake's transport when it still fits the scene and the
         settings: re-solved with no ray and written to the selection only. Whether it did."""
         job = relight.kept(context.scene)
-        s = context.scene.radiosity
-        if (only is None or job is None or job.target != "ATTRIBUTE" or s.target != "ATTRIBUTE"
-                or job.core_kw != s.core_settings() or job.content != s.content
-                or job.attribute_name != (s.attribute_name or "Radiosity")
-                or not set(only) <= {t.object_name for t in job.data.targets}):
+        if only is None or job is None or relight.unfit_settings(job, context.scene.radiosity, only) is not None:
             return False
         with object_mode(context):
             run = relight.Relight(context, job)

@@ -66,7 +66,7 @@ def save(job, folder, scene):
     """Write job's transport into folder; returns the file's path and bytes."""
     path = cache_path(folder, scene)
     meta = dict(target=job.target, content=job.content, attribute_name=job.attribute_name,
-                objects=sorted(t.object_name for t in job.data.targets))
+                objects=sorted(t.object_name for t in job.data.targets), core_kw=job.core_kw)
     if job.target == "LIGHTMAP":
         if any(lm.kept is None for lm in job.lightmaps):
             raise ValueError("the lightmaps were too large to keep their gather records")
@@ -76,6 +76,24 @@ def save(job, folder, scene):
                  texels_per_metre=a.texels_per_metre, reused=a.reused) for a in job.atlases])
     size = core.save_transport(job.result, path, extra=meta, lightmaps=job.lightmaps)
     return path, size
+
+
+def unfit_settings(job, settings, only):
+    """Why a kept job cannot serve a bake of the meshes `only` with these settings (the
+    same preset, seed, refinement, target, content and attribute; threads do not change a
+    bake), or None when it can."""
+    def same(kw):
+        return {k: v for k, v in kw.items() if k != "threads"}
+    if job.target != "ATTRIBUTE" or settings.target != "ATTRIBUTE":
+        return "lightmaps are baked anew"
+    if same(job.core_kw) != same(settings.core_settings()):
+        return "the bake settings differ from the cached bake's"
+    if job.content != settings.content or job.attribute_name != (settings.attribute_name or "Radiosity"):
+        return "the content or the attribute differs from the cached bake's"
+    missing = set(only) - {t.object_name for t in job.data.targets}
+    if missing:
+        return f"{', '.join(sorted(missing)[:5])} were not in the cached bake"
+    return None
 
 
 def _uv_digest(names):
@@ -175,6 +193,7 @@ def job_from_cache(context, path):
     settings = _Overrides(context.scene.radiosity, target=meta["target"], attribute_name=meta["attribute_name"],
                           **{"lightmap_content" if lightmaps else "content": meta["content"]})
     job = BakeJob(context, settings, only=meta.get("objects"))
+    job.core_kw = meta.get("core_kw", job.core_kw)  # the settings it was baked with
     job.result = core.load_transport(path, job.scene)
     job.uv_digest = meta.get("uv_digest")
     if lightmaps:

@@ -232,3 +232,34 @@ def test_live_relight_follows_a_light_change_and_ignores_its_own_writes(tmp_path
     live.tick()
     assert "geometry" in bpy.context.window_manager.radiosity_runtime.live_status
     np.testing.assert_array_equal(_colours(scene)["floor"], after["floor"])
+
+
+def test_cli_bake_of_some_objects_reuses_a_fitting_cache(tmp_path, capsys):
+    src = _cornell(tmp_path)
+    cache = tmp_path / "cache"
+    baked = str(tmp_path / "baked.blend")
+    assert cli.command(["bake", src, "-o", baked, "--quality", "draft", "--cache", str(cache)]) == 0
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    first = _colours(bpy.context.scene)
+    _change_light_and_colours()
+    changed = str(tmp_path / "changed.blend")
+    bpy.ops.wm.save_as_mainfile(filepath=changed)
+    part = str(tmp_path / "part.blend")
+    capsys.readouterr()
+    assert cli.command(["bake", changed, "-o", part, "--quality", "draft", "--objects", "floor",
+                        "--cache", str(cache), "--json"]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line["reused"] and line["rays"] == 0 and line["meshes"] == ["floor"]
+    full = str(tmp_path / "full.blend")
+    assert cli.command(["bake", changed, "-o", full, "--quality", "draft"]) == 0
+    bpy.ops.wm.open_mainfile(filepath=full, load_ui=False)
+    want = _colours(bpy.context.scene)
+    bpy.ops.wm.open_mainfile(filepath=part, load_ui=False)
+    got = _colours(bpy.context.scene)
+    _assert_same({"floor": got["floor"]}, {"floor": want["floor"]})
+    np.testing.assert_array_equal(got["back_wall"], first["back_wall"])
+    # other settings than the cached bake's: traced anew, and said
+    capsys.readouterr()
+    assert cli.command(["bake", changed, "-o", part, "--quality", "medium", "--objects", "floor",
+                        "--cache", str(cache)]) == 0
+    assert "tracing anew" in capsys.readouterr().err
