@@ -90,16 +90,14 @@ def test_relit_lightmap_equals_a_bake_of_the_changed_scene(tmp_path):
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
     first = np.array(image.pixels[:]).copy()
-    # the lamp's strength alone: the gather spends its rays where it did (docs/RELIGHT.md)
-    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    _change_light_and_colours()
     assert bpy.ops.radiosity.relight() == {"FINISHED"}
     relit = np.array(image.pixels[:]).copy()
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
     want = np.array(image.pixels[:])
     assert np.abs(relit - want).max() <= 1e-4 * np.abs(want).max()
-    np.testing.assert_allclose(relit.reshape(-1, 4)[:, :3].mean(), 2 * first.reshape(-1, 4)[:, :3].mean(),
-                               rtol=0.02)
+    assert relit.reshape(-1, 4)[:, :3].mean() > 1.5 * first.reshape(-1, 4)[:, :3].mean()
 
 
 def test_cli_relights_from_its_cache_and_refuses_a_scene_that_moved(tmp_path, capsys):

@@ -30,9 +30,11 @@ def baked():
     return core.bake(lamp_room(), "draft", seed=3)
 
 
-@pytest.mark.parametrize("change", [dict(floor=(0.2, 0.5, 0.3)), dict(p1=600.0, p2=400.0),
-                                    dict(c1=(0.2, 0.4, 1.0)), dict(sky=(0.1, 0.2, 0.3))],
-                         ids=["albedo", "both lights x2", "colour", "sky"])
+@pytest.mark.parametrize("change", [dict(floor=(0.2, 0.5, 0.3)), dict(p1=600.0, p2=400.0), dict(p1=900.0),
+                                    dict(p1=0.0), dict(c1=(0.2, 0.4, 1.0)), dict(sky=(0.1, 0.2, 0.3)),
+                                    dict(floor=(0.1, 0.8, 0.4), p2=50.0, c1=(1, 0.2, 0.2))],
+                         ids=["albedo", "both lights x2", "one light x3", "one light off", "colour", "sky",
+                              "all at once"])
 def test_relit_equals_a_bake_of_the_changed_scene(baked, change):
     scene = lamp_room(**change)
     relit = baked.relit(scene)
@@ -40,17 +42,6 @@ def test_relit_equals_a_bake_of_the_changed_scene(baked, change):
     assert relit.stats["rays"] == 0 and relit.stats["relit"]
     for name in OUTPUTS:
         assert worst(getattr(relit, name), getattr(again, name)) <= 1e-4, name
-
-
-def test_one_light_changed_alone_stays_within_the_bakes_noise(baked):
-    # a new bake spreads its light samples over the lights by their power, the relight keeps
-    # the bake's spread: both are estimates from as many rays, apart by their noise
-    scene = lamp_room(p1=600.0)
-    relit, again = baked.relit(scene), core.bake(scene, "draft", seed=3)
-    assert 1e-4 < worst(relit.corner_radiance, again.corner_radiance) < 0.03
-    other = core.bake(scene, "draft", seed=4)
-    assert worst(relit.corner_radiance, again.corner_radiance) < 2 * worst(other.corner_radiance,
-                                                                         again.corner_radiance)
 
 
 def test_relight_refuses_what_only_a_bake_can_follow(baked):
@@ -84,21 +75,36 @@ def test_a_kept_transport_read_back_relights_as_the_bake_does(baked, tmp_path):
         core.load_transport(str(tmp_path / "junk.npz"), scene)
 
 
-def test_relit_lightmap_equals_a_bake_of_the_changed_scene():
+@pytest.fixture(scope="module")
+def cornell_lightmap():
     v, t, a, e, _, _ = cornell_box()
     kw = lightmap_solve(dict(quality="draft", seed=0))
     quality = kw.pop("quality")
     result = core.bake(core.Scene(v, t, a, e), quality, **kw)
     u = core.unwrap([(v, t)], resolution=128, padding=2)
     args = (np.arange(len(t)), u.uv[0], u.chart[0], u.width, u.height)
-    lm = core.bake_lightmap(result, *args, seed=0)
+    return (v, t, a, e), (quality, kw), args, result, core.bake_lightmap(result, *args, seed=0)
+
+
+@pytest.mark.parametrize("change", ["emission x2", "emission colour", "albedo", "all at once"])
+def test_relit_lightmap_equals_a_bake_of_the_changed_scene(cornell_lightmap, change):
+    (v, t, a, e), (quality, kw), args, result, lm = cornell_lightmap
     assert lm.stats["kept"]
-    brighter = core.Scene(v, t, a, 2 * e)
-    relit = core.relight_lightmap(lm, result.relit(brighter))
-    again = core.bake_lightmap(core.bake(brighter, quality, **kw), *args, seed=0)
+    recoloured = a.copy()
+    recoloured[: len(t) // 3] = (0.3, 0.6, 0.2)
+    scene = {"emission x2": core.Scene(v, t, a, 2 * e),
+             "emission colour": core.Scene(v, t, a, e * [0.2, 1.0, 3.0]),
+             "albedo": core.Scene(v, t, recoloured, e),
+             "all at once": core.Scene(v, t, recoloured, e * [3.0, 1.0, 0.5], sky=(0.1, 0.1, 0.2))}[change]
+    relit = core.relight_lightmap(lm, result.relit(scene))
+    again = core.bake_lightmap(core.bake(scene, quality, **kw), *args, seed=0)
     assert relit.stats["rays"] == 0
     for name in ("radiance", "irradiance", "direct", "indirect"):
         assert worst(getattr(relit, name), getattr(again, name)) <= 1e-4, name
+
+
+def test_a_lightmap_without_records_is_not_relit(cornell_lightmap):
+    _, _, args, result, _ = cornell_lightmap
     unkept = core.bake_lightmap(result, *args, seed=0, keep=False)
     with pytest.raises(ValueError, match="kept no gather"):
         core.relight_lightmap(unkept, result)

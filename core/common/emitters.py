@@ -14,10 +14,12 @@ NEAR_EMITTERS = 512
 
 
 class Emitters:
-    """Emissive triangles, chosen by area x brightest channel, uniform within a triangle."""
+    """Emissive triangles, chosen by area, uniform within a triangle. Not by how bright each
+    is: the samples then follow the geometry alone, so a bake of the same geometry with other
+    emission values casts the very same rays, and a relight equals it (docs/RELIGHT.md)."""
 
     def __init__(self, scene):
-        power = scene.area * scene.emission.max(axis=1) * scene.valid
+        power = scene.area * (scene.emission.max(axis=1) > 0) * scene.valid
         self.tris = np.flatnonzero(power > 0)
         self.prob = np.zeros(len(scene.triangles))
         if len(self.tris):
@@ -98,26 +100,14 @@ class Emitters:
 
 class Sources:
     """Every light object plus the emissive triangles as one source, for one-sample
-    next-event estimation: a source is picked in proportion to a rough estimate of its power."""
+    next-event estimation: a source is picked with equal probability, whatever its power, so
+    that the rays follow the geometry alone (a relight then equals a new bake, Emitters)."""
 
     def __init__(self, scene, emitters):
         self.scene, self.emitters = scene, emitters
         L = len(scene.lights)
-        est = []
-        for light in scene.lights:
-            if hasattr(light, "strength"):
-                est.append(light.strength * scene.total_area / 4)
-            else:
-                est.append(light.power)
-        if len(emitters):
-            e = scene.emission.max(1) * scene.area
-            est.append(2 * np.pi * e.sum())
-        est = np.asarray(est, float)
+        est = np.ones(L + (1 if len(emitters) else 0))
         if len(est):
-            colour = [max(l.color.max(), 1e-6) for l in scene.lights] + ([1.0] if len(emitters) else [])
-            est = est * np.asarray(colour)
-            floor = 0.05 * est.mean() if est.mean() > 0 else 1.0
-            est = np.maximum(est, floor)
             self.prob = est / est.sum()
             self.cdf = np.cumsum(self.prob)
             self.cdf[-1] = 1.0

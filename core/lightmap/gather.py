@@ -60,7 +60,8 @@ REFINE_PENUMBRA = True
 REFINE_SHARE = 1.0
 REFINE_RAYS = 3
 # a texel lit by indirect light alone takes DIM_RAYS x K more, others their indirect share of
-# that (refine_gather). At medium, 4: the Cornell box's lightmap 2.77 -> 2.26 % RMS, the
+# that (refine_gather; measured with the share under the real lights and albedo, before
+# neutral_share). At medium, 4: the Cornell box's lightmap 2.77 -> 2.26 % RMS, the
 # window room's 1.98 -> 1.38 %, frame_gap's 7.0 -> 3.7 %, for 1.3 x the bake's time; 8 gives
 # 2.16 %, 1.27 % and 3.2 % for 1.8 x; the same time spent on K for every texel (200 rays)
 # 2.39 %, 1.51 % and 3.8 %
@@ -509,14 +510,50 @@ def patch_light(result, solution, points, tex):
     return D.mean(1), (H - D).mean(1)
 
 
+NEUTRAL_ALBEDO = 0.75  # the albedo of every surface in neutral_share's lighting (the Cornell lightmap at
+#                       medium: 2.29 % RMS with 0.5 or 0.75, 2.26 % when the share followed the real lights and albedo)
+NEUTRAL_BOUNCES = 16  # its Jacobi steps: 0.75^16, a share to 1 %
+
+
+def neutral_share(solution, points, tex):
+    """(m,) the share of indirect light in each texel's patch side under a neutral lighting
+    of the same geometry: every light object, and the emitters together, delivering the same
+    power onto the surfaces, and every surface of albedo NEUTRAL_ALBEDO. It follows from the
+    transport alone, not from the light values: the gather then spends its rays the same way
+    whatever the lights' power and colour or the albedo, so a relight of the lightmap
+    equals a new bake of it."""
+    tr, patches = solution.transport, solution.patches
+    S = 2 * patches.count
+    area = np.repeat(patches.area, 2) * tr.active
+    D = np.zeros(S)
+    if tr.light_side.size:
+        total = tr.light_side @ area
+        D += (tr.light_side / np.where(total > 0, total, np.inf)[:, None]).sum(0)
+    if len(tr.emit_w):
+        e = np.bincount(tr.emit_rows, weights=tr.emit_w, minlength=S)
+        total = float(e @ area)
+        if total > 0:
+            D += e / total
+    D *= tr.scale
+    rho = NEUTRAL_ALBEDO * tr.active
+    step = tr.active * tr.scale
+    c = (tr.F_csr @ (rho * D)[:, None])[:, 0] * step
+    indirect = c.copy()
+    for _ in range(NEUTRAL_BOUNCES):
+        indirect = c + (tr.F_csr @ (rho * indirect)[:, None])[:, 0] * step
+    side = 2 * patches.locate(points.tri, tex.u, tex.v).astype(np.int64)
+    return indirect[side] / np.maximum(indirect[side] + D[side], 1e-300)
+
+
 def refine_gather(gathered, gather, ok, size, K, rng, indirect_share):
     """More gather rays where the gather's noise is the error, merged into gathered: texels
     whose light is shared over about one texel only (beside a crease, where the harmonic
     distance is tiny) get no noise out of smooth() and take REFINE_RAYS x K more; the others
     take about DIM_RAYS x indirect_share (m,) x K more, indirect_share being the part of
-    their light that is indirect (the noisy part): that share of rays minimises the summed
-    squared relative error for the rays spent. Texels are chosen by distances and by the
-    solve, not by the light their own rays found, so the choice adds no bias. Without more
+    their light that is indirect (the noisy part; neutral_share's, which the light values
+    do not change): that share of rays minimises the summed squared relative error for the
+    rays spent. Texels are chosen by distances and by the transport, not by the light their
+    own rays found, so the choice adds no bias. Without more
     rays the texels by creases hold most of the indirect noise (in the Cornell box 0.1 % of
     the texels hold 38 % of it)."""
     factor = np.where(SHARE * gathered.reach(size) < REFINE_SHARE, REFINE_RAYS, 0)
@@ -761,8 +798,8 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     # those inside a solid (a floor under a wall) are filled from their chart instead
     pressed = solution.transport.contact.pressed(points.tri, points.x) & points.valid & ~gathered.inside
     ok = points.valid & ~gathered.inside & ~pressed
-    pD, pI = patch_light(result, solution, points, tex)
-    refine_gather(gathered, gather, ok, points.size, K, rng, pI / np.maximum(pI + pD, 1e-30))
+    _, pI = patch_light(result, solution, points, tex)
+    refine_gather(gathered, gather, ok, points.size, K, rng, neutral_share(solution, points, tex))
 
     # texels with an emitter or light close by see it at a steep, grazing angle: their
     # direct light takes many more samples (as corners do)

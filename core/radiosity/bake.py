@@ -173,9 +173,8 @@ class BakeResult:
         """This bake's transport under scene's light values: its lights' power and colour,
         its sky, emission, albedo and textures; no ray is cast. scene must have the baked
         geometry, light placement and emitters (changes() lists what differs; SceneChanged
-        says it). Equals a new bake of scene with the same seed wherever the bake's sampling
-        choices, which follow the lights' power, stand: exactly for albedo, texture, sky and
-        colour changes and for lights and emitters scaled together (docs/RELIGHT.md)."""
+        says it). Equals a new bake of scene with the same seed: the bake's rays follow the
+        geometry alone (transport.py)."""
         return from_transport(scene, self._patches, self._transport, self._settings, self.stats, self.fingerprint,
                               progress, cancel)
 

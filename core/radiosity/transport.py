@@ -1,8 +1,8 @@
 """Light transport that depends on geometry only: form factors and light visibility.
 
-Nothing here looks at albedo, emission values or light power (the emitters' sampling pdf
-uses emission, but any emission on those triangles stays unbiased), so a relight can
-re-solve from these arrays without casting a ray.
+Nothing here looks at albedo, emission values or light power (the emitters are sampled by
+area and the lights with equal chances, common/emitters.py), so a relight can re-solve
+from these arrays without casting a ray, and equals a new bake with the same seed.
 
 Notation: a patch side s = 2 p + b (b = 0 front, 1 back) has normal (1 - 2 b) n_p.
 Incident light is kept as H = E / pi (what a Cycles DIFFUSE bake with no colour gives).
