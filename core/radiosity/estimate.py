@@ -6,9 +6,9 @@ cast them) through the scene's own BVH, on the bake's threads. The whole bake ru
 half that raw rate (the per-ray NumPy work around embree), so the estimate divides by
 BAKE_EFFICIENCY, and adds SETUP_SECONDS. The patches are counted after the gaps'
 refinement, made as the bake makes it; the rays are the sides' gather rays and light
-samples and the corners' light samples. Sides that see only the sky cast fewer gather rays,
-and crease corners cast rays of their own, so the count is off by up to about 2 x either
-way (bench.estimate_bench: 0.7-1.9 x on the sample scenes and the scaling series).
+samples (sides that see only the sky casting the probes alone, sky_share) and the corners'
+light samples. Crease corners and unevenly lit sides cast rays of their own, so the count
+is off by up to about 2 x either way (bench.estimate_bench).
 """
 from __future__ import annotations
 
@@ -56,6 +56,30 @@ def ray_rate(scene: Scene, threads: int, rng=None, caster: RayCaster | None = No
     return threads * CALIBRATION_RAYS / max(time.perf_counter() - t0, 1e-9)
 
 
+SKY_POINTS, SKY_PROBES = 512, 16
+
+
+def sky_share(scene: Scene, caster: RayCaster, rng=None) -> float:
+    """The share of patch sides that see only the sky: of random points on the sides that
+    take part (area-weighted), those whose SKY_PROBES cosine rays all miss, as a side's
+    probe rays do when it casts no more (transport.form_factors)."""
+    rng = rng or np.random.default_rng(1)
+    back = ~interior_backs(scene)
+    tris = np.flatnonzero(scene.valid)
+    w = scene.area[tris] * (1 + back[tris])
+    pick = tris[np.minimum(np.searchsorted(np.cumsum(w) / w.sum(), rng.random(SKY_POINTS)), len(tris) - 1)]
+    r1, r2 = rng.random(SKY_POINTS), rng.random(SKY_POINTS)
+    fold_into_triangle(r1, r2)
+    p = scene.vertices[scene.triangles[pick]]
+    x = p[:, 0] + r1[:, None] * (p[:, 1] - p[:, 0]) + r2[:, None] * (p[:, 2] - p[:, 0])
+    # a side of a two-sided triangle: the back one with half the chance
+    flip = back[pick] & (rng.random(SKY_POINTS) < 0.5)
+    n = np.repeat(scene.normal[pick] * np.where(flip, -1.0, 1.0)[:, None], SKY_PROBES, axis=0)
+    d, _ = cosine_directions(n, rng.random(len(n)), rng.random(len(n)))
+    hit = caster.intersect(np.repeat(x, SKY_PROBES, axis=0) + caster.eps * n, d)[0]
+    return float(np.mean(np.all(hit.reshape(SKY_POINTS, SKY_PROBES) < 0, axis=1)))
+
+
 def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightmaps: bool = False,
              rate: float | None = None, **settings: Any) -> dict:
     """A bake's cost before it runs: dict(patches, rays, texels, bytes, rays_per_second,
@@ -84,7 +108,10 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     # the back of a closed solid's face takes no part
     sides = patches + int(per_tri[~interior_backs(scene)].sum())
     corners = 3 * int(np.sum(scene.valid))
-    rays = probes + sides * (cfg.rays_per_patch + cfg.light_samples) + corners * cfg.corner_samples
+    N = cfg.rays_per_patch
+    probe = min(N, max(16, N // 16))  # as transport.form_factors
+    gather = probe + (N - probe) * (1 - sky_share(scene, caster))
+    rays = probes + sides * (gather + cfg.light_samples) + corners * cfg.corner_samples
     rays += texels * (cfg.texel_rays + cfg.texel_light_samples)
     if rate is None:
         rate = ray_rate(scene, cfg.threads, caster=caster)
