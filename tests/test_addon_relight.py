@@ -261,3 +261,22 @@ def test_cli_bake_of_some_objects_reuses_a_fitting_cache(tmp_path, capsys):
     assert cli.command(["bake", changed, "-o", part, "--quality", "medium", "--objects", "floor",
                         "--cache", str(cache)]) == 0
     assert "tracing anew" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["cornell_box", "lamp_room", "window_room"])
+def test_the_estimate_is_within_a_factor_of_two_of_the_bake(tmp_path, name):
+    # the estimate's own ray-rate measurement and the bake run back to back in this process:
+    # a busy machine slows both alike
+    job_mod = sys.modules[standalone.MODULE + ".addon.job"]
+    sys.path.insert(0, ROOT)
+    from sample_blends import make_samples
+    path = str(tmp_path / f"{name}.blend")
+    {"cornell_box": make_samples.cornell, "lamp_room": make_samples.lamp_room,
+     "window_room": make_samples.window_room}[name](path)
+    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
+    job = job_mod.BakeJob(bpy.context, bpy.context.scene.radiosity)
+    predicted = job.estimate()["seconds"]
+    job.run()
+    measured = job.result.stats["seconds"]
+    assert 0.5 <= predicted / measured <= 2.0, (predicted, measured)

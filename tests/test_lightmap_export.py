@@ -208,6 +208,13 @@ def test_an_objects_texel_scale_sets_its_density_and_is_recorded(tmp_path):
     tall = manifest["objects"]["tall_block"]
     assert tall["texel_scale"] == 2.0 and tall["texels_per_metre"] == pytest.approx(2 * 40.0, rel=0.1)
     assert manifest["objects"]["back_wall"]["texel_scale"] == 1.0
+    # one image per object: each at its own scaled density (images of a hundred texels or
+    # more, where a texel's rounding is below the 10 %)
+    s.atlas, s.texel_density = "OBJECT", 200.0
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    for name, want in (("tall_block", 400.0), ("floor", 100.0), ("back_wall", 200.0)):
+        side = bpy.data.images[f"{name}_lightmap"].size[0]
+        assert _texels_per_metre(scene.objects[name], side) == pytest.approx(want, rel=0.1), name
 
 
 def test_cancelled_lightmap_bake_changes_nothing():

@@ -31,8 +31,10 @@ from .refine import gap_splits
 from .settings import BakeSettings, lightmap_solve
 
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
+PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the lamp room's three: 2 x)
 SETUP_SECONDS = 0.15  # what any bake spends besides its rays (the BVHs, the patches, the solve's start)
 CALIBRATION_RAYS = 1 << 16  # per thread
+CALIBRATION_ROUNDS = 4
 
 
 def ray_rate(scene: Scene, threads: int, rng=None, caster: RayCaster | None = None) -> float:
@@ -50,10 +52,15 @@ def ray_rate(scene: Scene, threads: int, rng=None, caster: RayCaster | None = No
     o = (x + caster.eps * n).astype(np.float32)
     d = d.astype(np.float32)
     caster.intersect(o[:1024], d[:1024])  # warm
-    t0 = time.perf_counter()
-    run_chunks([0] * threads, lambda _: caster.intersect(o, d), threads, Tracker(None, None, (("rate", 1),)),
-               "rate")
-    return threads * CALIBRATION_RAYS / max(time.perf_counter() - t0, 1e-9)
+    # the fastest of a few rounds: one round's tens of milliseconds swing by 2 x with thread
+    # start-up and the clock's ramp, the fastest by a few per cent
+    best = np.inf
+    for _ in range(CALIBRATION_ROUNDS):
+        t0 = time.perf_counter()
+        run_chunks([0] * threads, lambda _: caster.intersect(o, d), threads, Tracker(None, None, (("rate", 1),)),
+                   "rate")
+        best = min(best, time.perf_counter() - t0)
+    return threads * CALIBRATION_RAYS / max(best, 1e-9)
 
 
 SKY_POINTS, SKY_PROBES = 512, 16
@@ -111,10 +118,12 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     N = cfg.rays_per_patch
     probe = min(N, max(16, N // 16))  # as transport.form_factors
     gather = probe + (N - probe) * (1 - sky_share(scene, caster))
-    rays = probes + sides * (gather + cfg.light_samples) + corners * cfg.corner_samples
-    rays += texels * (cfg.texel_rays + cfg.texel_light_samples)
+    light = sides * cfg.light_samples + corners * cfg.corner_samples + texels * cfg.texel_light_samples
+    rays = probes + sides * gather + texels * cfg.texel_rays + light
+    # a light sample's NumPy work grows with the light objects it is weighed against
+    work = rays + light * PER_LIGHT * len(scene.lights)
     if rate is None:
         rate = ray_rate(scene, cfg.threads, caster=caster)
     return dict(patches=patches, rays=int(rays), texels=int(texels), threads=cfg.threads,
                 bytes=estimate_bytes(patches, len(scene.triangles), len(scene.lights), cfg),
-                rays_per_second=float(rate), seconds=float(SETUP_SECONDS + rays / (BAKE_EFFICIENCY * rate)))
+                rays_per_second=float(rate), seconds=float(SETUP_SECONDS + work / (BAKE_EFFICIENCY * rate)))
