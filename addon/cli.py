@@ -7,7 +7,7 @@
               [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv | --no-reuse-uv]
               [--objects NAME,...] [--threads N] [--dry-run] [--cache DIR]
     radiosity relight scene.blend -o relit.blend --cache DIR [--json]
-    radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--json]
+    radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--exr half|float] [--json]
     radiosity render scene.blend -o out.png|out.exr [--samples N] [--resolution WxH]
               [--sharp-shadows] [--json]
 
@@ -72,6 +72,9 @@ def _parser():
     e.add_argument("--dir", required=True, help="folder for the EXR/HDR/PNG files, lightmaps.json and scene.glb")
     e.add_argument("--png", choices=["rgbm", "srgb"], help="8-bit PNG encoding (default: the file's setting)")
     e.add_argument("--exposure", type=float, help="scale before the sRGB tone map")
+    e.add_argument("--exr", choices=["half", "float"],
+                   help="EXR pixels: half floats (what engines load) or full floats, both ZIP compressed "
+                        "(default: the file's setting)")
     e.add_argument("--json", action="store_true", help="print the result as one JSON line")
     r = sub.add_parser("render", help="render the scene's camera with the ray-traced Radiosity Preview")
     r.add_argument("input", help="the .blend file to render (baked or not: a draft bake is made when it is not)")
@@ -348,7 +351,8 @@ def export_command(args):
     s = bpy.context.scene.radiosity
     try:
         report = export_lightmaps(bpy.context, args.dir, (args.png or s.png_encoding).upper(),
-                                  args.exposure if args.exposure is not None else s.png_exposure)
+                                  args.exposure if args.exposure is not None else s.png_exposure,
+                                  (args.exr or s.exr_encoding).upper())
     except (ValueError, OSError) as exc:
         return _fail(str(exc), args.json)
     if args.json:

@@ -13,7 +13,7 @@ from bpy.app.handlers import persistent
 from . import relight
 from .job import BakeJob, eta_text
 from .lightmap.write import MARK, clear_lightmaps
-from .properties import PNG_ITEMS
+from .properties import EXR_ITEMS, PNG_ITEMS
 from .writeback import clear_attribute
 
 
@@ -414,6 +414,8 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
                                         description="Folder the images, lightmaps.json and the .glb go into")
     png_encoding: bpy.props.EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",
                                          description="How the 8-bit PNG beside the EXR and HDR is encoded")
+    exr_encoding: bpy.props.EnumProperty(name="EXR", items=EXR_ITEMS, default="HALF",
+                                         description="Half floats (engines) or full floats, ZIP compressed")
     exposure: bpy.props.FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
                                       description="Scale before the sRGB tone map of the PNG")
 
@@ -427,7 +429,7 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
 
     def invoke(self, context, event):
         s = context.scene.radiosity
-        self.png_encoding, self.exposure = s.png_encoding, s.png_exposure
+        self.png_encoding, self.exposure, self.exr_encoding = s.png_encoding, s.png_exposure, s.exr_encoding
         context.window_manager.fileselect_add(self)
         return {"RUNNING_MODAL"}
 
@@ -437,7 +439,7 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
             self.report({"ERROR"}, "Radiosity: choose a folder to export the lightmaps into")
             return {"CANCELLED"}
         try:
-            report = export_lightmaps(context, self.directory, self.png_encoding, self.exposure)
+            report = export_lightmaps(context, self.directory, self.png_encoding, self.exposure, self.exr_encoding)
         except (ValueError, OSError) as exc:
             self.report({"ERROR"}, f"Radiosity: {exc}")
             return {"CANCELLED"}

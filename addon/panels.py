@@ -57,6 +57,7 @@ class RENDER_PT_radiosity(bpy.types.Panel):
                 layout.label(text=rt.estimate, icon="INFO")
             if settings.target == "LIGHTMAP":
                 col = layout.column(align=True)
+                col.prop(settings, "exr_encoding")
                 col.prop(settings, "png_encoding")
                 if settings.png_encoding == "SRGB":
                     col.prop(settings, "png_exposure")

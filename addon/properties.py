@@ -34,6 +34,10 @@ ATLAS_ITEMS = [
 ]
 # the atlas an automatic texel density (texel_density 0) aims at, by quality
 AUTO_SIDE = {"draft": 256, "medium": 512, "high": 1024}
+EXR_ITEMS = [
+    ("HALF", "Half Float", "16-bit floats, ZIP compressed: what engines load, a quarter of float32 or less"),
+    ("FLOAT", "Full Float", "32-bit floats, ZIP compressed: the baked values exactly"),
+]
 PNG_ITEMS = [
     ("RGBM", "RGBM", "8-bit RGBM: colour x alpha x range, gamma 2.2 (the range goes into lightmaps.json)"),
     ("SRGB", "sRGB", "8-bit sRGB, tone-mapped by the exposure and clipped at 1"),
@@ -98,6 +102,8 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                            "works after Blender restarts and `radiosity relight` can use it")
     cache_folder: StringProperty(name="Cache Folder", default="//radiosity_cache", subtype="DIR_PATH",
                                  description="Where Keep on Disk writes (// is the .blend's folder)")
+    exr_encoding: EnumProperty(name="EXR", items=EXR_ITEMS, default="HALF",
+                               description="How Export Lightmaps stores the EXR")
     png_encoding: EnumProperty(name="PNG", items=PNG_ITEMS, default="RGBM",
                                description="How Export Lightmaps encodes the 8-bit PNG beside the EXR and HDR")
     png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,

@@ -292,9 +292,12 @@ def test_cancel_stops_a_lightmap_bake(cornell):
 
 
 def _exr_channels(data):
-    """Parse our uncompressed scanline EXR by the format's layout (header attributes,
-    offset table, per-line planes), independently of exr_bytes' own code paths."""
+    """Parse our scanline EXR by the format's layout (header attributes, offset table, blocks
+    of per-line planes, half or float, uncompressed or ZIP: zlib, then the running byte sum
+    less 128 undone, then the two halves of the bytes interleaved again), independently of
+    exr_bytes' own code paths."""
     import struct
+    import zlib
     assert struct.unpack("<i", data[:4])[0] == 20000630
     pos, attrs = 8, {}
     while data[pos] != 0:
@@ -306,12 +309,26 @@ def _exr_channels(data):
         pos = end2 + 5 + size
     x0, y0, x1, y1 = struct.unpack("<iiii", attrs["dataWindow"])
     w, h = x1 - x0 + 1, y1 - y0 + 1
-    offsets = struct.unpack(f"<{h}Q", data[pos + 1:pos + 1 + 8 * h])
+    kind = np.float16 if struct.unpack("<i", attrs["channels"][2:6])[0] == 1 else np.float32
+    lines = {0: 1, 3: 16}[attrs["compression"][0]]
+    blocks = -(-h // lines)
+    offsets = struct.unpack(f"<{blocks}Q", data[pos + 1:pos + 1 + 8 * blocks])
     img = np.zeros((h, w, 3), np.float32)
+    size = np.dtype(kind).itemsize
     for off in offsets:
-        line, nbytes = struct.unpack("<ii", data[off:off + 8])
-        planes = np.frombuffer(data[off + 8:off + 8 + nbytes], np.float32).reshape(3, w)  # B, G, R
-        img[line] = planes[::-1].T
+        first, nbytes = struct.unpack("<ii", data[off:off + 8])
+        body = data[off + 8:off + 8 + nbytes]
+        n = min(lines, h - first)
+        if len(body) < n * 3 * w * size:  # compressed
+            d = np.frombuffer(zlib.decompress(body), np.uint8).astype(np.int64)
+            d[1:] -= 128
+            d = (np.cumsum(d) % 256).astype(np.uint8)
+            half = (len(d) + 1) // 2
+            raw = np.empty_like(d)
+            raw[0::2], raw[1::2] = d[:half], d[half:]
+            body = raw.tobytes()
+        planes = np.frombuffer(body, kind).reshape(n, 3, w)  # per line B, G, R
+        img[first:first + n] = planes[:, ::-1].transpose(0, 2, 1)
     return img[::-1]
 
 
@@ -319,8 +336,16 @@ def test_image_files_hold_the_values(tmp_path):
     rng = np.random.default_rng(0)
     rgb = (rng.random((37, 53, 3)) * 4).astype(np.float32)
     rgb[0, 0] = 0
+    rgb[5:20, 10:50] = 1.25  # a flat run, which ZIP packs
     images.write_exr(tmp_path / "a.exr", rgb)
-    np.testing.assert_array_equal(_exr_channels((tmp_path / "a.exr").read_bytes()), rgb)
+    np.testing.assert_array_equal(_exr_channels((tmp_path / "a.exr").read_bytes()),
+                                  rgb.astype(np.float16).astype(np.float32))
+    for half, zipped in ((False, True), (False, False), (True, False)):
+        images.write_exr(tmp_path / "b.exr", rgb, half=half, zip_compression=zipped)
+        want = rgb.astype(np.float16).astype(np.float32) if half else rgb
+        np.testing.assert_array_equal(_exr_channels((tmp_path / "b.exr").read_bytes()), want)
+    big = np.full((64, 64, 3), 1e6, np.float32)
+    assert _exr_channels(images.exr_bytes(big)).max() == 65504.0  # half's largest, not infinity
     images.write_hdr(tmp_path / "a.hdr", rgb)
     data = (tmp_path / "a.hdr").read_bytes()
     head, body = data.split(b"\n\n", 1)

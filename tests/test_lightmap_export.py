@@ -328,7 +328,10 @@ def test_exported_images_read_back_in_blender(exported):
     bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
     ours = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]
     exr = bpy.data.images.load(str(folder / "Radiosity_lightmap.exr"))
-    np.testing.assert_allclose(image_pixels(exr)[..., :3], ours, rtol=1e-6, atol=1e-7)
+    # half floats: 11 significant bits
+    np.testing.assert_allclose(image_pixels(exr)[..., :3], ours, rtol=2 ** -11, atol=1e-7)
+    assert json.load(open(folder / "lightmaps.json"))["lightmaps"][0]["exr"] == dict(pixel_type="half",
+                                                                                  compression="zip")
     hdr = bpy.data.images.load(str(folder / "Radiosity_lightmap.hdr"))
     lit = ours.mean(-1) > 0.05 * ours.mean()
     np.testing.assert_allclose(image_pixels(hdr)[..., :3][lit], ours[lit], rtol=0.02)
@@ -403,6 +406,30 @@ def test_glb_reimports_with_both_uv_maps(exported):
 def _srgb_to_linear(c):
     c = c / 255.0
     return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(LTS, reason="one browser run is enough")
+def test_three_js_reads_the_exported_exr_back(exported_cornell, tmp_path):
+    """three's EXRLoader in headless Chromium decodes the exported half-float ZIP EXR, and a
+    full-float one, to our values: the sums over every texel and the values at a few."""
+    from render_glb import render
+    folder, baked = exported_cornell
+    bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
+    ours = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3].astype(np.float32)  # row 0 at the bottom
+    images.write_exr(str(folder / "float.exr"), ours, half=False)
+    h, w = ours.shape[:2]
+    probe = [(3, 5), (w // 2, h // 3), (w - 7, h - 2)]
+    query = {"probe": ";".join(f"{x},{y}" for x, y in probe)}
+    for name, want in (("Radiosity_lightmap.exr", ours.astype(np.float16).astype(np.float32)),
+                       ("float.exr", ours)):
+        info = render(str(folder / "scene.glb"), str(tmp_path / "shot.png"), 320, 240, query={**query, "exr": name})
+        exr = info["exr"]
+        assert (exr["width"], exr["height"]) == (w, h) and exr["type"] == "Float32Array"
+        np.testing.assert_allclose(exr["sums"][:3], want.reshape(-1, 3).astype(np.float64).sum(0), rtol=1e-6)
+        for (x, y), got in zip(probe, exr["probes"]):
+            np.testing.assert_allclose(got, want[y, x], rtol=1e-6, atol=1e-9)
+    assert (folder / "Radiosity_lightmap.exr").stat().st_size < 0.5 * (folder / "float.exr").stat().st_size
 
 
 @pytest.mark.browser

@@ -55,8 +55,9 @@ def check_directory(directory):
     return directory
 
 
-def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
-    """Write the set into directory; returns a report dict (files, objects, lightmaps)."""
+def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
+    """Write the set into directory; returns a report dict (files, objects, lightmaps). exr:
+    HALF (half floats, ZIP: what engines load) or FLOAT (float32, ZIP)."""
     maps = baked_lightmaps()
     if not maps:
         raise ValueError("there are no baked lightmaps: bake with Target = Lightmap first")
@@ -72,7 +73,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
             rgb = _pixels(image)
             base = bpy.path.clean_name(image.name)
             files = dict(exr=f"{base}.exr", hdr=f"{base}.hdr", png=f"{base}.png")
-            images.write_exr(os.path.join(tmp, files["exr"]), rgb)
+            images.write_exr(os.path.join(tmp, files["exr"]), rgb, half=exr == "HALF")
             images.write_hdr(os.path.join(tmp, files["hdr"]), rgb)
             if png == "RGBM":
                 px8, rng = images.rgbm(rgb)
@@ -90,7 +91,8 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0):
             entries.append(dict(image=image.name, files=files, width=image.size[0], height=image.size[1],
                                 content=info.get("content", "LIGHT"), units=info.get("units"),
                                 texels_per_metre=info.get("texels_per_metre"), padding=info.get("padding"),
-                                encoding=encoding))
+                                encoding=encoding,
+                                exr=dict(pixel_type="half" if exr == "HALF" else "float", compression="zip")))
             for name in info.get("objects", []):
                 ob = bpy.data.objects.get(name)
                 if ob is None or ob.type != "MESH" or ob.data.uv_layers.get(LIGHTMAP_UV) is None:

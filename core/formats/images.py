@@ -1,5 +1,5 @@
 """Image files from arrays, with nothing but numpy and zlib: PNG (8-bit), Radiance HDR (RGBE)
-and OpenEXR (float32, uncompressed scanlines). Arrays are (H, W, C) with row 0 at the
+and OpenEXR (half or float32 scanlines, ZIP compressed or not). Arrays are (H, W, C) with row 0 at the
 bottom, as Blender stores pixels; files are written top row first, as the formats expect.
 Each file is written to a temporary name and moved into place, so it is whole or absent."""
 import os
@@ -108,33 +108,65 @@ def write_hdr(path, rgb):
     _atomic(path, hdr_bytes(rgb))
 
 
-def exr_bytes(rgb):
-    """OpenEXR, float32 R, G, B, no compression, scanline order top to bottom."""
-    img = np.ascontiguousarray(np.asarray(rgb, np.float32)[::-1, :, :3])
+EXR_HALF_MAX = 65504.0  # the largest finite half float
+ZIP_LINES = 16  # scanlines per block in OpenEXR's ZIP compression
+
+
+def exr_bytes(rgb, half=True, zip_compression=True):
+    """OpenEXR of R, G, B, scanlines top to bottom: half floats (values above 65504 clipped
+    to it) or float32; ZIP compressed (zlib over blocks of 16 lines, bytes split in two
+    halves and delta coded first, as the format defines; a block that would grow is stored
+    as it is) or not."""
+    img = np.asarray(rgb, np.float32)[::-1, :, :3]
+    if half:
+        img = np.minimum(img, EXR_HALF_MAX).astype(np.float16)
+    img = np.ascontiguousarray(img)
     h, w, _ = img.shape
 
     def attr(name, kind, value):
         return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
 
-    chans = b"".join(c.encode() + b"\0" + struct.pack("<iBBBBii", 2, 0, 0, 0, 0, 1, 1) for c in "BGR") + b"\0"
+    pixel_type = 1 if half else 2
+    chans = b"".join(c.encode() + b"\0" + struct.pack("<iBBBBii", pixel_type, 0, 0, 0, 0, 1, 1)
+                     for c in "BGR") + b"\0"
     box = struct.pack("<iiii", 0, 0, w - 1, h - 1)
     header = (struct.pack("<ii", 20000630, 2) + attr("channels", "chlist", chans)
-              + attr("compression", "compression", b"\0") + attr("dataWindow", "box2i", box)
+              + attr("compression", "compression", bytes([3 if zip_compression else 0]))
+              + attr("dataWindow", "box2i", box)
               + attr("displayWindow", "box2i", box) + attr("lineOrder", "lineOrder", b"\0")
               + attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
               + attr("screenWindowCenter", "v2f", struct.pack("<ff", 0, 0))
               + attr("screenWindowWidth", "float", struct.pack("<f", 1.0)) + b"\0")
-    line = 8 + w * 3 * 4
-    start = len(header) + 8 * h
-    table = struct.pack(f"<{h}Q", *[start + y * line for y in range(h)])
-    # channels are stored in alphabetical order: B, G, R
+    # per line the channels in alphabetical order, B, G, R, each a row of values
     planes = img[..., ::-1].transpose(0, 2, 1).reshape(h, -1)
-    rows = b"".join(struct.pack("<ii", y, w * 3 * 4) + planes[y].tobytes() for y in range(h))
-    return header + table + rows
+    step = ZIP_LINES if zip_compression else 1
+    blocks = []
+    for y in range(0, h, step):
+        raw = planes[y:y + step].tobytes()
+        blocks.append((y, _zip_block(raw) if zip_compression else raw))
+    start = len(header) + 8 * len(blocks)
+    offsets, pos = [], start
+    for _, data in blocks:
+        offsets.append(pos)
+        pos += 8 + len(data)
+    table = struct.pack(f"<{len(blocks)}Q", *offsets)
+    return header + table + b"".join(struct.pack("<ii", y, len(data)) + data for y, data in blocks)
 
 
-def write_exr(path, rgb):
-    _atomic(path, exr_bytes(rgb))
+def _zip_block(raw):
+    """One block of OpenEXR's ZIP compression: the bytes reordered (the even-numbered ones,
+    then the odd-numbered ones), each then stored as its difference to the one before plus
+    128 (mod 256), then zlib; the raw bytes when that is no smaller."""
+    b = np.frombuffer(raw, np.uint8)
+    order = np.concatenate([b[0::2], b[1::2]])
+    delta = order.copy()
+    delta[1:] = (order[1:].astype(np.int16) - order[:-1] + 128).astype(np.uint8)
+    packed = zlib.compress(delta.tobytes(), 6)
+    return packed if len(packed) < len(raw) else raw
+
+
+def write_exr(path, rgb, half=True, zip_compression=True):
+    _atomic(path, exr_bytes(rgb, half, zip_compression))
 
 
 def rgbm(rgb, max_range=None):

@@ -13,6 +13,10 @@
 //         where in the lightmap it reads (v as glTF stores it: 1 - Blender's v).
 //   pi    '1' (default): in basic mode multiply lightMapIntensity by PI (see below); '0': don't.
 //   bg    clear colour as sRGB hex, default 000000
+//   exr   a file name beside the .glb: before the render, three's EXRLoader reads it, and
+//         data-info's `exr` holds its width, height, the decoded data's type and, per channel,
+//         the sum of every texel (row 0 at the bottom, as the loader gives it) and the values at
+//         `probe`, a list of "x,y" texels (query probe=x,y;x,y...)
 //
 // Colour transform in basic mode (three.js r187 shader meshbasic.glsl.js + colorspace_fragment):
 //   t      = lightmap texel in [0,1] = sRGB_EOTF(PNG byte / 255) (the plugin tags it sRGB), bilinear filtered
@@ -33,6 +37,7 @@
 
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
+import { EXRLoader } from 'three/addons/loaders/EXRLoader.js';
 import { MozLightmapExtension } from './moz_lightmap.js';
 
 const params = new URLSearchParams( location.search );
@@ -112,10 +117,31 @@ function autoCamera( scene, aspect ) {
 
 }
 
+async function readExr( url ) {
+
+	const loader = new EXRLoader();
+	loader.setDataType( THREE.FloatType );
+	const texture = await loader.loadAsync( url );
+	const { width, height, data } = texture.image;
+	const channels = data.length / ( width * height );
+	const sums = new Array( channels ).fill( 0 );
+	for ( let i = 0; i < data.length; i ++ ) sums[ i % channels ] += data[ i ];
+	const probes = ( params.get( 'probe' ) || '' ).split( ';' ).filter( Boolean ).map( ( p ) => {
+
+		const [ x, y ] = p.split( ',' ).map( Number );
+		const k = ( y * width + x ) * channels;
+		return Array.from( data.slice( k, k + 3 ) );
+
+	} );
+	return { width, height, type: data.constructor.name, channels, sums, probes };
+
+}
+
 async function main() {
 
 	const url = params.get( 'glb' );
 	if ( ! url ) throw new Error( 'missing ?glb=<url>' );
+	const exr = params.get( 'exr' ) ? await readExr( url.replace( /[^/]*$/, '' ) + params.get( 'exr' ) ) : null;
 	const width = parseInt( params.get( 'w' ) || window.innerWidth, 10 );
 	const height = parseInt( params.get( 'h' ) || window.innerHeight, 10 );
 	const mode = params.get( 'mode' ) || 'basic';
@@ -191,6 +217,7 @@ async function main() {
 		meshes,
 		lightmaps: plugins.flatMap( ( p ) => p.applied ),
 		centerPixel: Array.from( px ),
+		exr,
 	};
 	document.body.dataset.info = JSON.stringify( info );
 
