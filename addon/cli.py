@@ -226,7 +226,7 @@ def bake_command(args):
         from . import relight
         relight.keep(job, scene)
         try:
-            path, size = relight.save(job, os.path.abspath(args.cache), scene)
+            path, size = relight.save(job, relight.checked_cache_folder(args.cache), scene)
         except (OSError, ValueError) as exc:
             return _fail(f"cannot keep the transport in {args.cache}: {exc}", args.json)
         print(f"kept the transport in {path} ({size / 2**20:.1f} MiB)", file=sys.stderr)

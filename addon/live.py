@@ -9,6 +9,7 @@ only a bake can follow pauses it, with the reason in the panel, until the next b
 import bpy
 from bpy.app.handlers import persistent
 
+from .. import core
 from . import relight
 
 DELAY = 0.15  # seconds after the last change
@@ -58,12 +59,19 @@ def tick():
         say("Live relight waits while a mesh is in Edit Mode")
         return None
     try:
-        run = relight.Relight(context, relight.kept(scene))
+        job = relight.kept(scene)
+        run = relight.Relight(context, job)
         if run.reasons:
             say("Live relight paused: " + "; ".join(run.reasons) + " (bake again)")
             return None
+        # an update that changed no light value (a lightmap's own material hooks, a node
+        # moved): nothing to write, and so no update of ours to answer in turn
+        now = core.radiosity.relight.values(run.scene)
+        if now == getattr(job, "values", None):
+            return None
         run.run()
         run.finish()
+        relight.keep(job, scene)
     except ValueError as exc:
         say(f"Live relight paused: {exc}")
         return None

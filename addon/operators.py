@@ -396,6 +396,7 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
         with object_mode(context):
             cleared = clear_attribute(context.scene.objects, name)
             counts = clear_lightmaps(context.scene.objects)
+        relight.forget(context.scene)  # nothing baked is left to relight
         text = f"Removed '{name}' from {len(cleared)} mesh(es)"
         if any(counts.values()):
             text += (f"; {counts['images']} lightmap image(s), {counts['uv_maps']} Lightmap UV map(s) and "

@@ -24,9 +24,10 @@ CACHE_NAME = "{scene}.radiosity-transport.npz"
 
 
 def keep(job, scene):
-    """Keep a finished job as scene's last bake (what relight() starts from), with the
-    digest of the Lightmap UVs it wrote."""
+    """Keep a finished job as scene's last bake (what Relight starts from), with the digest
+    of the Lightmap UVs it wrote."""
     job.uv_digest = _uv_digest([t.object_name for t in job.data.targets]) if job.target == "LIGHTMAP" else None
+    job.values = core.radiosity.relight.values(job.scene)  # the light values written
     KEPT[scene.name] = job
 
 
@@ -54,9 +55,18 @@ def resolve_cache_folder(path):
     if path.startswith("//") and not bpy.data.filepath:
         raise ValueError("the cache folder is relative to the .blend file (//), but the file is not saved yet: "
                          "save it, or name an absolute folder")
-    folder = os.path.abspath(bpy.path.abspath(path))
+    return checked_cache_folder(bpy.path.abspath(path))
+
+
+def checked_cache_folder(folder):
+    """folder as an absolute path; refused inside the extension's own folder."""
+    folder = os.path.abspath(folder)
     ours = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    if os.path.commonpath([folder, ours]) == ours:
+    try:
+        inside = os.path.commonpath([folder, ours]) == ours
+    except ValueError:  # on two Windows drives
+        inside = False
+    if inside:
         raise ValueError(f"the cache folder {folder} lies inside the extension's folder, which an update "
                          "replaces: choose another")
     return folder

@@ -280,3 +280,28 @@ def test_the_estimate_is_within_a_factor_of_two_of_the_bake(tmp_path, name):
     job.run()
     measured = job.result.stats["seconds"]
     assert 0.5 <= predicted / measured <= 2.0, (predicted, measured)
+
+
+def test_live_relight_of_a_lightmap_settles_after_its_own_writes(tmp_path):
+    live = sys.modules[standalone.MODULE + ".addon.live"]
+    _cornell(tmp_path)
+    scene = bpy.context.scene
+    s = scene.radiosity
+    s.quality, s.target, s.lightmap_size, s.lightmap_resolution = "draft", "LIGHTMAP", "RESOLUTION", 64
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
+    first = np.array(image.pixels[:])
+    s.live_relight = True
+    bpy.data.materials["light"].node_tree.nodes["Emission"].inputs["Strength"].default_value *= 2.0
+    writes = 0
+    for _ in range(4):  # the relight's writes hook materials: updates that must die out
+        bpy.context.view_layer.update()
+        if not bpy.app.timers.is_registered(live.tick):
+            break
+        bpy.app.timers.unregister(live.tick)
+        before = np.array(image.pixels[:])
+        live.tick()
+        writes += not np.array_equal(before, np.array(image.pixels[:]))
+    assert not bpy.app.timers.is_registered(live.tick) and writes == 1
+    np.testing.assert_allclose(np.array(image.pixels[:]).reshape(-1, 4)[:, :3].mean(),
+                               2 * first.reshape(-1, 4)[:, :3].mean(), rtol=1e-3)

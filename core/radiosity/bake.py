@@ -173,8 +173,9 @@ class BakeResult:
         """This bake's transport under scene's light values: its lights' power and colour,
         its sky, emission, albedo and textures; no ray is cast. scene must have the baked
         geometry, light placement and emitters (changes() lists what differs; SceneChanged
-        says it). Equals a new bake of scene with the same seed: the bake's rays follow the
-        geometry alone (transport.py)."""
+        says it). Equals a new bake of scene with the same seed, since the bake's rays follow
+        the geometry alone (transport.py), with two exceptions said in docs/RELIGHT.md: new
+        albedo or textures in a textured scene, and emitters turned off."""
         return from_transport(scene, self._patches, self._transport, self._settings, self.stats, self.fingerprint,
                               progress, cancel)
 
@@ -182,15 +183,16 @@ class BakeResult:
 def from_transport(scene, patches, tr, settings, stats, fingerprint, progress=None, cancel=None):
     """A BakeResult of scene from a transport made for its geometry (a bake's, kept or read
     back by core.radiosity.stored): solved anew with scene's light values, no ray cast."""
-    reasons = relight_checks.changes(fingerprint, tr.emitter_tris, scene)
+    t0 = time.perf_counter()
+    now = relight_checks.fingerprint(scene)
+    reasons = relight_checks.changes(fingerprint, tr.emitter_tris, scene, now)
     if reasons:
         raise relight_checks.SceneChanged(reasons)
-    t0 = time.perf_counter()
     tracker = Tracker(progress, cancel, (("solve", 90), ("reconstruct", 10)))
     pa, ca = patch_and_corner_albedo(scene, patches)
     # the corners' records hold the albedo their rays landed on: right while the textures
     # and the albedo are the baked ones, else each patch's own is used
-    same_colours = relight_checks.fingerprint(scene)["colours"] == fingerprint["colours"]
+    same_colours = now["colours"] == fingerprint["colours"]
     r = BakeResult(scene, patches, tr, settings, scene.albedo, scene.emission, np.ones(len(scene.lights)),
                    dict(stats, rays=0, relit=True), tracker, patch_albedo=pa, corner_albedo=ca,
                    textured=same_colours, fingerprint=fingerprint)

@@ -8,7 +8,7 @@ albedo and the textures; it casts no ray. Anything else (a moved vertex, a light
 resized, added or removed, a surface made glass, a surface that starts to emit, other
 shading normals) changes the rays themselves, and only a bake can follow it.
 
-A Fingerprint holds one digest per such part of a scene, so that a stored transport can
+fingerprint() gives one digest per such part of a scene, so that a kept transport can
 tell a scene it fits from one it does not, by name.
 """
 from __future__ import annotations
@@ -67,6 +67,14 @@ def fingerprint(scene) -> dict:
     )
 
 
+def values(scene) -> str:
+    """One digest of everything a relight follows (albedo, textures, emission, the sky, every
+    light's power and colour): equal digests, equal relights."""
+    light_values = np.array([np.asarray(l.scale, np.float64) for l in scene.lights]).reshape(-1)
+    return _digest(np.frombuffer(fingerprint(scene)["colours"].encode(), np.uint8), scene.emission, scene.sky,
+                   light_values)
+
+
 PART_NAMES = dict(
     geometry="the geometry (vertices, faces or object transforms)",
     glass="which surfaces are glass or have no area",
@@ -76,14 +84,15 @@ PART_NAMES = dict(
 )
 
 
-def changes(baked: dict, emitter_tris: np.ndarray, scene) -> list[str]:
+def changes(baked: dict, emitter_tris: np.ndarray, scene, now: dict | None = None) -> list[str]:
     """What of scene only a bake can follow, against the baked scene's fingerprint and its
     emitting triangles (Transport.emitter_tris): PART_NAMES' words, and surfaces that emit
     now but did not (their light would reach others through gather rays alone). A surface
-    that stops emitting is no change: its emission is a value like any other."""
-    now = fingerprint(scene)
+    that stops emitting is no change: its emission is a value like any other (though a new
+    bake would then sample only the emitters still on). now: scene's fingerprint, if made."""
+    now = fingerprint(scene) if now is None else now
     out = [PART_NAMES[k] for k in PART_NAMES if baked.get(k) != now.get(k)]
-    if "the geometry (vertices, faces or object transforms)" not in out:
+    if PART_NAMES["geometry"] not in out:
         emitting = np.flatnonzero((scene.emission.max(axis=1) > 0) & scene.valid)
         new = np.setdiff1d(emitting, emitter_tris)
         if len(new):
