@@ -123,7 +123,8 @@ class BakeJob:
             meshes = self._atlas_meshes(atlas)
             core.lightmap.atlas.check_request(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"])
             texels, side = self._atlas_texels(meshes)
-            core.lightmap.gather.check_memory(int(texels), side, side, rays)
+            core.lightmap.gather.check_memory(int(texels), side, side, rays,
+                                              keep=core.lightmap.gather.keeps_records(side, side, rays))
 
     def _atlas_meshes(self, atlas):
         """The atlas's targets as (world vertices in metres, triangles)."""

@@ -95,18 +95,20 @@ class Lightmap:
     stats: dict
 
 
-def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int) -> int:
+def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int, keep: bool = False) -> int:
     """Upper estimate of bake_lightmap's peak memory, from counts alone. The rays live one
     chunk at a time, so a texel costs about 0.9 KB whatever its ray count (bench.lightmap_memory:
     the Cornell box at 256 to 1024 texels square peaks 82, 188 and 678 MiB over the process's
     size at the start, this estimate 1.3 to 1.7 times that), plus the images and one chunk per
-    thread."""
-    return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400)
+    thread. With keep, the records kept for a relight (KEPT_BYTES_PER_RAY a gather ray)."""
+    kept = n_texels * gather_rays * KEPT_BYTES_PER_RAY if keep else 0
+    return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400 + kept)
 
 
-def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit: int | None = None) -> None:
+def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit: int | None = None,
+                 keep: bool = False) -> None:
     """Raise MemoryEstimateError when estimate_bytes is above limit (default: what is available)."""
-    need = estimate_bytes(n_texels, width, height, gather_rays)
+    need = estimate_bytes(n_texels, width, height, gather_rays, keep)
     limit = available_memory() if limit is None else limit
     if need > limit:
         raise MemoryEstimateError(
@@ -716,8 +718,10 @@ def _black_lightmap(tex, width, height, M, K, t0):
 
 
 # a lightmap keeps its gather's records for a relight when they take at most this many bytes
-# (about 10 bytes per texel and side its rays hit: 30 MB for the Cornell box at 256 x 256)
+# (12 bytes per texel and patch side its rays hit, most rays of a texel sharing a side with
+# others: 30 MB for the Cornell box at 256 x 256 at medium, about 6 bytes a gather ray)
 KEEP_BYTES = 1 << 30
+KEPT_BYTES_PER_RAY = 10
 
 
 class KeptLightmap(NamedTuple):
@@ -745,6 +749,11 @@ class KeptLightmap(NamedTuple):
     triangles: np.ndarray
     uv: np.ndarray
     chart: np.ndarray
+
+
+def keeps_records(width, height, gather_rays):
+    """Whether a lightmap of this size keeps its gather for a relight by default."""
+    return 0.8 * width * height * gather_rays * KEPT_BYTES_PER_RAY <= KEEP_BYTES
 
 
 def _joined(kept):
@@ -779,13 +788,13 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     triangles = np.asarray(triangles, np.int64)
     M = int(light_samples or settings.texel_light_samples)
     K = int(gather_rays or settings.texel_rays)
-    check_memory(int(0.8 * width * height), width, height, K, memory_limit)
+    if keep is None:
+        keep = keeps_records(width, height, K)
+    check_memory(int(0.8 * width * height), width, height, K, memory_limit, keep)
     tex = Texels(uv, chart, width, height)
     tracker.check("texels")
     if len(tex) == 0:
         return _black_lightmap(tex, width, height, M, K, t0)
-    if keep is None:
-        keep = len(tex) * K * 10 <= KEEP_BYTES
     caster = RayCaster(scene)
     points = TexelPoints(scene, triangles, tex, uv, width, height, caster.eps)
     rng = np.random.default_rng(seed + 0x11A7)
