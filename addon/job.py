@@ -123,8 +123,9 @@ class BakeJob:
             meshes = self._atlas_meshes(atlas)
             core.lightmap.atlas.check_request(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"])
             texels, side = self._atlas_texels(meshes)
-            core.lightmap.gather.check_memory(int(texels), side, side, rays,
-                                              keep=core.lightmap.gather.keeps_records(side, side, rays))
+            directional = opts.get("directional", False)
+            core.lightmap.gather.check_memory(int(texels), side, side, rays, directional=directional,
+                                              keep=core.lightmap.gather.keeps_records(side, side, rays, directional))
 
     def _atlas_meshes(self, atlas):
         """The atlas's targets as (world vertices in metres, triangles)."""
@@ -194,7 +195,8 @@ class BakeJob:
             chart = np.concatenate([atlas.chart[k] for k in atlas.targets])
             lm = core.bake_lightmap(self.result, tris, uv, chart, atlas.width, atlas.height,
                                     padding=opts["padding"], seed=self.core_kw.get("seed", 0),
-                                    progress=self._span(a, b), cancel=self._cancel.is_set)
+                                    progress=self._span(a, b), cancel=self._cancel.is_set,
+                                    directional=opts.get("directional", False))
             self.lightmaps.append(lm)
 
     def start(self):
@@ -268,7 +270,7 @@ class BakeJob:
         return stale
 
     def _write_lightmaps(self):
-        from .lightmap.write import remove_unused, write_atlas
+        from .lightmap.write import remove_unused, write_atlas, write_directional
         written, hooked = [], {}
         for atlas, lm in zip(self.atlases, self.lightmaps):
             pixels = lm.radiance if self.content == "COMBINED" else lm.irradiance
@@ -280,6 +282,8 @@ class BakeJob:
                                      for k in atlas.targets},
                         valid_texels=lm.stats["valid_texels"])
             written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid, hooked, self.messages)
+            l1 = lm.l1_radiance if self.content == "COMBINED" else lm.l1
+            write_directional(atlas.image_name, l1, info, lm.valid)
         # this bake's images replace the last one's: an atlas no object shows any more goes
         removed = remove_unused()
         if removed:

@@ -19,6 +19,7 @@ class RENDER_PT_radiosity(bpy.types.Panel):
         layout.prop(settings, "target")
         if settings.target == "LIGHTMAP":
             layout.prop(settings, "lightmap_content")
+            layout.prop(settings, "directional")
             layout.prop(settings, "lightmap_size")
             if settings.lightmap_size == "DENSITY":
                 layout.prop(settings, "texel_density")

@@ -74,6 +74,11 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                           "there stays there")
     target: EnumProperty(name="Target", items=TARGET_ITEMS, default="ATTRIBUTE",
                          description="Where the baked light goes")
+    directional: EnumProperty(
+        name="Directional", items=[("NONE", "Off", "Plain lightmaps"),
+                                   ("SH", "L1", "Also the light's L1 term per texel (three more images, x y z), so "
+                                                "that normal maps change the baked light in an engine")],
+        default="NONE", description="Directional lightmaps: how the light changes as a normal map tilts the normal")
     lightmap_content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="LIGHT",
                                    description="Light only is what engines multiply by their albedo textures")
     lightmap_size: EnumProperty(name="Size", items=SIZE_ITEMS, default="DENSITY",
@@ -150,6 +155,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
                     resolution=self.lightmap_resolution if self.lightmap_size == "RESOLUTION" else None,
                     padding=self.padding, per_object=self.atlas == "OBJECT",
                     atlas_name=self.atlas_name or "Radiosity", content=self.lightmap_content,
+                    directional=self.directional == "SH",
                     reuse_uv=self.reuse_uv, reunwrap_invalid=self.reunwrap_invalid)
 
 

@@ -529,3 +529,36 @@ def test_a_mesh_with_two_maps_of_its_own_points_at_its_lightmap_set(tmp_path):
     flipped = np.stack([lm[:, 0], 1 - lm[:, 1]], 1)
     a, b = np.unique(np.round(flipped, 4), axis=0), np.unique(np.round(st, 4), axis=0)
     assert a.shape == b.shape and np.allclose(a, b, atol=2e-4)
+
+
+def test_a_directional_bake_writes_exports_and_clears_its_l1_images(tmp_path):
+    scene = open_blend(CORNELL, resolution=64)
+    scene.radiosity.directional = "SH"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    base = bpy.data.images["Radiosity_lightmap"]
+    l1 = [bpy.data.images.get(f"Radiosity_lightmap_L1{a}") for a in "xyz"]
+    assert all(im is not None and tuple(im.size) == tuple(base.size) for im in l1)
+    px = np.stack([image_pixels(im)[..., :3] for im in l1], -1)  # (H, W, channel, axis)
+    assert np.isfinite(px).all() and np.abs(px).max() > 0
+    folder = tmp_path / "set"
+    assert bpy.ops.radiosity.export_lightmaps(directory=str(folder)) == {"FINISHED"}
+    manifest = json.loads((folder / "lightmaps.json").read_text())
+    assert [e["image"] for e in manifest["lightmaps"]] == ["Radiosity_lightmap"]  # the L1 images go with it
+    d = manifest["lightmaps"][0]["directional"]
+    assert d["encoding"] == "L1" and d["space"] == "world" and set(d["files"]) == {"x", "y", "z"}
+    l0 = image_pixels(base)[..., :3]
+    for k, axis in enumerate("xyz"):
+        back = bpy.data.images.load(str(folder / d["files"][axis]["exr"]))
+        np.testing.assert_allclose(image_pixels(back)[..., :3], px[..., k], rtol=2 ** -10, atol=1e-6)
+        png = images.read_png(str(folder / d["files"][axis]["png"]))[..., :3] / 255.0
+        lit = l0 > 0.05 * l0.max()
+        ratio = np.clip(px[..., k] / np.maximum(l0, 1e-12), -2, 2)
+        np.testing.assert_allclose(((png - 0.5) * 4)[lit], ratio[lit], atol=4 / 255)
+    # baked again without it: the L1 images go; and Clear takes everything
+    scene.radiosity.directional = "NONE"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert not any(bpy.data.images.get(f"Radiosity_lightmap_L1{a}") for a in "xyz")
+    scene.radiosity.directional = "SH"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert bpy.ops.radiosity.clear() == {"FINISHED"}
+    assert not any(im.get("radiosity_lightmap") for im in bpy.data.images)

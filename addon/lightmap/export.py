@@ -17,14 +17,14 @@ import numpy as np
 from ...core.formats import images
 from ..extract import LIGHTMAP_UV
 from . import gltf
-from .write import MARK
+from .write import DIRECTIONAL, L1_AXES, MARK, l1_images
 
 
 def baked_lightmaps():
     """[(image, info dict)] of the lightmaps this extension made."""
     out = []
     for image in bpy.data.images:
-        if image.get(MARK):
+        if image.get(MARK) and not image.get(DIRECTIONAL):  # L1 images go with their lightmap
             out.append((image, json.loads(image.get("radiosity_info", "{}"))))
     return out
 
@@ -41,6 +41,31 @@ def _uv_rect(mesh):
     mesh.uv_layers[LIGHTMAP_UV].uv.foreach_get("vector", uv)
     uv = uv.reshape(-1, 2)
     return uv.min(0).tolist(), uv.max(0).tolist()
+
+
+# an L1 image's 8-bit form: the ratio L1 / L0 per channel, clipped to +-L1_RANGE, as
+# 0.5 + ratio / (2 L1_RANGE), linear
+L1_RANGE = 2.0
+
+
+def _write_l1(tmp, base, l0, l1_images_xyz, exr):
+    """The three L1 images of a directional lightmap (EXR, and an 8-bit PNG of L1 / L0),
+    into tmp; returns their lightmaps.json entry."""
+    files = {}
+    for axis, image in zip(L1_AXES, l1_images_xyz):
+        v = _pixels(image)
+        name = f"{base}_L1{axis}"
+        images.write_exr(os.path.join(tmp, f"{name}.exr"), v, half=exr == "HALF")
+        ratio = np.clip(v / np.maximum(l0, 1e-12), -L1_RANGE, L1_RANGE)
+        images.write_png(os.path.join(tmp, f"{name}.png"),
+                         np.round(255 * (0.5 + ratio / (2 * L1_RANGE))).astype(np.uint8))
+        files[axis] = dict(exr=f"{name}.exr", png=f"{name}.png")
+    return dict(encoding="L1", space="world", files=files,
+                evaluate="per channel, for a shading normal n' (unit, world space) and the surface's normal n: "
+                         "L(n') = L0 * dot(n, n') + dot(L1, n'), L0 this lightmap, L1 = (x, y, z) from the three "
+                         "images; at n' = n it is the lightmap itself",
+                png_decode=f"L1 = L0 * (byte / 255 - 0.5) * {2 * L1_RANGE} (the ratio to L0 clipped to "
+                           f"+-{L1_RANGE})")
 
 
 def check_directory(directory):
@@ -88,11 +113,15 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
             peak = rgb.max(-1)
             scale = float(max(np.percentile(peak[peak > 0], 99.9) if np.any(peak > 0) else 0.0, 1e-6))
             pngs[image.name] = (images.png_bytes(images.srgb8(rgb, 1.0 / scale)), scale)
-            entries.append(dict(image=image.name, files=files, width=image.size[0], height=image.size[1],
-                                content=info.get("content", "LIGHT"), units=info.get("units"),
-                                texels_per_metre=info.get("texels_per_metre"), padding=info.get("padding"),
-                                encoding=encoding,
-                                exr=dict(pixel_type="half" if exr == "HALF" else "float", compression="zip")))
+            entry = dict(image=image.name, files=files, width=image.size[0], height=image.size[1],
+                         content=info.get("content", "LIGHT"), units=info.get("units"),
+                         texels_per_metre=info.get("texels_per_metre"), padding=info.get("padding"),
+                         encoding=encoding,
+                         exr=dict(pixel_type="half" if exr == "HALF" else "float", compression="zip"))
+            l1 = l1_images(image.name)
+            if len(l1) == len(L1_AXES):
+                entry["directional"] = _write_l1(tmp, base, rgb, l1, exr)
+            entries.append(entry)
             for name in info.get("objects", []):
                 ob = bpy.data.objects.get(name)
                 if ob is None or ob.type != "MESH" or ob.data.uv_layers.get(LIGHTMAP_UV) is None:

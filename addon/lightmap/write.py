@@ -14,6 +14,8 @@ import numpy as np
 from ..extract import LIGHTMAP_UV
 
 MARK = "radiosity_lightmap"
+DIRECTIONAL = "radiosity_directional_of"  # on a directional lightmap's L1 image: its lightmap's name
+L1_AXES = "xyz"
 HOOK_NAME = "Radiosity Lightmap"
 OUTPUT_NAME = "Radiosity Lightmap Output"  # the EEVEE output the hook feeds
 
@@ -229,10 +231,10 @@ def clear_lightmaps(objects):
 
 def remove_unused(keep=()):
     """Remove this extension's images no object shows any more (baked over with another atlas
-    name or mode, or cleared) but those named in keep, and its node groups no material uses;
-    returns the number of images removed."""
+    name or mode, or cleared) but those named in keep, with their L1 images, and its node
+    groups no material uses; returns the number of images removed."""
     shown = {ob[MARK] for ob in bpy.data.objects if ob.get(MARK)} | set(keep)
-    unused = [i for i in bpy.data.images if i.get(MARK) and i.name not in shown]
+    unused = [i for i in bpy.data.images if i.get(MARK) and i.name not in shown and i.get(DIRECTIONAL) not in shown]
     for group in [g for g in bpy.data.node_groups if g.get(MARK)]:
         image = group.nodes.get("Lightmap Image")
         if group.users == 0 or (image is not None and image.image in unused):
@@ -240,6 +242,28 @@ def remove_unused(keep=()):
     for image in unused:
         bpy.data.images.remove(image)
     return len(unused)
+
+
+def l1_images(base):
+    """The L1 images (x, y, z) of lightmap image `base` a directional bake wrote, in order."""
+    found = {i.get("radiosity_axis"): i for i in bpy.data.images if i.get(MARK) and i.get(DIRECTIONAL) == base}
+    return [found[a] for a in L1_AXES if a in found]
+
+
+def write_directional(base, l1, info, valid=None):
+    """The L1 images of lightmap `base` from l1 (H, W, 3 channels, 3 axes), one float image
+    per axis holding its RGB; with l1 None, an earlier bake's are removed."""
+    for image in l1_images(base):
+        if l1 is None:
+            bpy.data.images.remove(image)
+    if l1 is None:
+        return []
+    out = []
+    for k, axis in enumerate(L1_AXES):
+        image = write_image(f"{base}_L1{axis}", l1[..., k], dict(info, directional_of=base, axis=axis), valid)
+        image[DIRECTIONAL], image["radiosity_axis"] = base, axis
+        out.append(image)
+    return out
 
 
 def write_atlas(atlas, targets, pixels, info, valid=None, hooked=None, messages=None):

@@ -28,6 +28,7 @@ from ..common.warps import cosine_local, tangents
 from ..radiosity.direct import CHUNK_RAYS, DirectLight, chunks_of
 from ..radiosity.solve import first_bounce, light_scales, spmv
 from ..scene.textures import point_albedo
+from .directional import add_weighted, direct_l1, slopes
 from .texels import Texels, dilate, grow, neighbour_median, smooth, uv_area
 
 if TYPE_CHECKING:
@@ -82,7 +83,9 @@ class Lightmap:
     neighbours); direct, indirect (H, W, 3) the two parts of the irradiance (indirect_raw:
     after the firefly cap, before the sharing with neighbours); texels
     (core.lightmap.texels.Texels) with points, normals (n, 3) where each was sampled; stats;
-    kept, what a relight needs (KeptLightmap), or None when the gather was not kept."""
+    kept, what a relight needs (KeptLightmap), or None when the gather was not kept; l1 and
+    l1_radiance (H, W, 3 channels, 3 axes) float32, a directional lightmap's L1 of the
+    irradiance and of the radiance (directional.py), else None."""
     irradiance: np.ndarray
     radiance: np.ndarray
     valid: np.ndarray
@@ -95,20 +98,21 @@ class Lightmap:
     stats: dict
 
 
-def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int, keep: bool = False) -> int:
+def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int, keep: bool = False,
+                   directional: bool = False) -> int:
     """Upper estimate of bake_lightmap's peak memory, from counts alone. The rays live one
     chunk at a time, so a texel costs about 0.9 KB whatever its ray count (bench.lightmap_memory:
     the Cornell box at 256 to 1024 texels square peaks 82, 188 and 678 MiB over the process's
     size at the start, this estimate 1.3 to 1.7 times that), plus the images and one chunk per
-    thread. With keep, the records kept for a relight (KEPT_BYTES_PER_RAY a gather ray)."""
-    kept = n_texels * gather_rays * KEPT_BYTES_PER_RAY if keep else 0
+    thread. With keep, the records kept for a relight (kept_bytes)."""
+    kept = kept_bytes(n_texels, gather_rays, directional) if keep else 0
     return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400 + kept)
 
 
 def check_memory(n_texels: int, width: int, height: int, gather_rays: int, limit: int | None = None,
-                 keep: bool = False) -> None:
+                 keep: bool = False, directional: bool = False) -> None:
     """Raise MemoryEstimateError when estimate_bytes is above limit (default: what is available)."""
-    need = estimate_bytes(n_texels, width, height, gather_rays, keep)
+    need = estimate_bytes(n_texels, width, height, gather_rays, keep, directional)
     limit = available_memory() if limit is None else limit
     if need > limit:
         raise MemoryEstimateError(
@@ -267,6 +271,7 @@ class GatherRays(NamedTuple):
     side                (h,) the patch side hit, 2 p + b
     lost                (G,) per texel, the rays below its face's plane (with shading normals),
                         which neither hit nor reach the sky, or None
+    missed              the rays that reach the sky
     """
     texel: np.ndarray
     origin: np.ndarray
@@ -279,16 +284,19 @@ class GatherRays(NamedTuple):
     facing: np.ndarray
     side: np.ndarray
     lost: np.ndarray | None = None
+    missed: np.ndarray | None = None
 
 
 class FirstBounce(NamedTuple):
     """First-bounce records of a chunk: the light of source `source` (a light, or L + an
     emitter triangle) reflected off patch `patch` into the chunk's row `row`, per unit of the
-    source's power or emission, times weight."""
+    source's power or emission, times weight; for a directional lightmap, slope (n, 3) the
+    record's ray's (directional.slopes)."""
     row: np.ndarray
     source: np.ndarray
     weight: np.ndarray
     patch: np.ndarray
+    slope: np.ndarray | None = None
 
 
 class EmitterHits(NamedTuple):
@@ -311,6 +319,8 @@ class GatherChunk(NamedTuple):
     inv_dist      (G,) sum over the hits of 1 / distance
     emitter_hits  EmitterHits, or None when no ray hit an emitter
     kept          KeptGather of the chunk, when the gather keeps its records for a relight
+    l1, sky_l1    (G, 3, 3) and (G, 3): for a directional lightmap, the L1 gathered from the
+                  patches and, per unit of sky radiance, from the sky (directional.py)
     """
     indirect: np.ndarray
     sky: np.ndarray
@@ -319,17 +329,21 @@ class GatherChunk(NamedTuple):
     inv_dist: np.ndarray
     emitter_hits: EmitterHits | None
     kept: KeptGather | None = None
+    l1: np.ndarray | None = None
+    sky_l1: np.ndarray | None = None
 
 
 class KeptGather(NamedTuple):
     """A chunk's gather as records that a relight evaluates against a new solution (all
     texel indices the lightmap's own): hits (texel, side, count), the number of the texel's
-    rays that landed on patch side `side`; bounce, the uneven hits' FirstBounce records with
-    the texel as row and their weight over one ray."""
+    rays that landed on patch side `side` (and for a directional lightmap slope, their
+    slopes summed); bounce, the uneven hits' FirstBounce records with the texel as row and
+    their weight over one ray."""
     texel: np.ndarray
     side: np.ndarray
     count: np.ndarray
     bounce: FirstBounce
+    slope: np.ndarray | None = None
 
 
 class TexelGather:
@@ -339,9 +353,10 @@ class TexelGather:
     are kept for the direct light's multiple importance sampling. Each chunk is evaluated as
     soon as it is traced, so no record outlives its chunk."""
 
-    def __init__(self, result, solution, points, caster, emitters, threads, tracker, keep=False):
+    def __init__(self, result, solution, points, caster, emitters, threads, tracker, keep=False,
+                 directional=False):
         scene = solution.scene
-        self.keep = keep
+        self.keep, self.directional = keep, directional
         self.scene, self.patches, self.uneven = scene, solution.patches, solution.transport.uneven
         self.points, self.foot, self.caster, self.emitters = points, points.foot, caster, emitters
         self.sources = Sources(scene, emitters)
@@ -376,19 +391,48 @@ class TexelGather:
         sky = K - np.bincount(rays.local, minlength=G)
         if rays.lost is not None:
             sky -= rays.lost
-        bounce, extra = self.uneven_hits(rays, K, seq)
+        slope = None
+        if self.directional:
+            shade = np.repeat(np.take(self.points.shade32, groups, 0), K, axis=0)
+            slope = slopes(rays.direction, shade)
+        bounce, extra = self.uneven_hits(rays, K, seq, slope)
         hits = self.emitter_hits(rays)
-        kept = self.kept(groups, rays, bounce) if self.keep else None
+        kept = self.kept(groups, rays, bounce, slope) if self.keep else None
+        l1 = sky_l1 = None
+        if self.directional:
+            l1, sky_l1 = self.gathered_l1(rays, bounce, slope, G, K)
         return GatherChunk(self.indirect(rays, bounce, G, K), sky / K, len(rays.texel) + extra + G * ni, inside,
-                           inv_d, hits, kept)
+                           inv_d, hits, kept, l1, sky_l1)
 
-    def kept(self, groups, rays, bounce):
+    def kept(self, groups, rays, bounce, slope=None):
         """KeptGather of a chunk: its hits counted per (texel, side)."""
         S = np.int64(2 * self.patches.count)
-        key, count = np.unique(rays.local.astype(np.int64) * S + rays.side, return_counts=True)
+        key, inverse, count = np.unique(rays.local.astype(np.int64) * S + rays.side, return_inverse=True,
+                                        return_counts=True)
+        pair_slope = None
+        if slope is not None:
+            s = slope[rays.hit]
+            pair_slope = np.stack([np.bincount(inverse, weights=s[:, a], minlength=len(key)) for a in range(3)],
+                                  1).astype(np.float32)
         return KeptGather(groups[key // S].astype(np.int32), (key % S).astype(np.int32), count.astype(np.float32),
                           FirstBounce(groups[bounce.row].astype(np.int32), bounce.source, bounce.weight,
-                                      bounce.patch))
+                                      bounce.patch, bounce.slope), pair_slope)
+
+    def gathered_l1(self, rays, bounce, slope, G, K):
+        """(G, 3, 3) the L1 the chunk's rays gathered from the patches (what each hit side
+        sends, and the uneven hits' first bounce), and (G, 3) per unit of sky radiance."""
+        l1 = np.zeros((G, 3, 3))
+        add_weighted(l1, rays.local, self.sentT.T[rays.side], slope[rays.hit])
+        if len(bounce.weight):
+            amounts = first_bounce(np.arange(len(bounce.weight)), bounce.source, bounce.weight, bounce.patch,
+                                   self.patch_albedo, self.scene, self.emission, self.light_scale, len(bounce.weight))
+            add_weighted(l1, bounce.row, amounts, bounce.slope)
+        sky = np.zeros((G, 3))
+        if rays.missed is not None and len(rays.missed):
+            rows = rays.missed // K
+            for a in range(3):
+                sky[:, a] = np.bincount(rows, weights=slope[rays.missed, a], minlength=G)
+        return l1 / K, sky / K
 
     def trace(self, groups, K, seq):
         """GatherRays of texels groups, K each: cosine-sampled directions from points spread
@@ -415,7 +459,10 @@ class TexelGather:
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
         side = 2 * self.patches.locate(th, hu[hit], hv[hit]) + (facing[hit] > 0)
-        return GatherRays(g, o, d, cz, hit, local[hit], th, dist[hit], facing[hit], side, lost)
+        missed = np.flatnonzero(tri < 0)
+        if lost is not None:
+            missed = missed[~below[missed]]
+        return GatherRays(g, o, d, cz, hit, local[hit], th, dist[hit], facing[hit], side, lost, missed)
 
     def probe_inside(self, groups, d, K, ni):
         """(G,) bool: whether texels groups are inside or under a closed solid (a floor under
@@ -429,7 +476,7 @@ class TexelGather:
         back = (t_in >= 0) & (f_in > 0) & self.interior[np.maximum(t_in, 0)]
         return back.reshape(G, ni).sum(1) >= ni / 2
 
-    def uneven_hits(self, rays, K, seq):
+    def uneven_hits(self, rays, K, seq, slope=None):
         """FirstBounce records of the hits on unevenly lit patch sides, and the rays cast for
         them. Such a hit takes the direct light of the hit point itself: a patch reaching under
         a wall must not carry the lit side's light to the other, and one beside a lamp keeps
@@ -444,6 +491,7 @@ class TexelGather:
         live = val > 0
         rows, patch = rays.local[sel], rays.side[sel] >> 1
         rows_x, src_x, w_x, pat_x = rows[live], src[live], val[live], patch[live]
+        ray_x = hs[live]
         if len(self.emitters) and len(sel):
             k_ok, w_ok, t_ok = self.sources.continuation(self.caster, y, ny, us[:, 4:6])
             extra += len(sel)
@@ -451,7 +499,8 @@ class TexelGather:
             src_x = np.concatenate([src_x, len(self.scene.lights) + t_ok])
             w_x = np.concatenate([w_x, w_ok])
             pat_x = np.concatenate([pat_x, patch[k_ok]])
-        return FirstBounce(rows_x, src_x, w_x, pat_x), extra
+            ray_x = np.concatenate([ray_x, hs[k_ok]])
+        return FirstBounce(rows_x, src_x, w_x, pat_x, None if slope is None else slope[ray_x]), extra
 
     def emitter_hits(self, rays):
         """EmitterHits of the gather rays that hit a sampled emitter (None if none did):
@@ -496,6 +545,11 @@ class Gathered:
         self.rays_of = np.full(m, float(K))
         self.emitter_hits = [r.emitter_hits for r in results if r.emitter_hits is not None]
         self.kept = [r.kept for r in results if r.kept is not None]
+        self.l1 = self.sky_l1 = None
+        if results and results[0].l1 is not None:
+            self.l1, self.sky_l1 = np.zeros((m, 3, 3)), np.zeros((m, 3))
+            for groups, r in zip(chunks, results):
+                self.l1[groups], self.sky_l1[groups] = r.l1, r.sky_l1
 
     def reach(self, size):
         """(m,) harmonic mean distance to what each texel sees, in texels of world size `size`."""
@@ -571,6 +625,9 @@ def refine_gather(gathered, gather, ok, size, K, rng, indirect_share):
             I[groups] = (K * I[groups] + K2 * r.indirect) / (K + K2)
             sky[groups] = (K * sky[groups] + K2 * r.sky) / (K + K2)
             inv_d[groups] += r.inv_dist
+            if gathered.l1 is not None:
+                gathered.l1[groups] = (K * gathered.l1[groups] + K2 * r.l1) / (K + K2)
+                gathered.sky_l1[groups] = (K * gathered.sky_l1[groups] + K2 * r.sky_l1) / (K + K2)
         gathered.rays_of[fine] += K2
         gathered.emitter_hits += [r.emitter_hits for r in res if r.emitter_hits is not None]
         gathered.kept += [r.kept for r in res if r.kept is not None]
@@ -658,17 +715,24 @@ def cap_fireflies(I, tex, ok, floor):
     return hot
 
 
-def share_indirect(I, reach, tex, ok):
+def share_indirect(I, reach, tex, ok, extra=None):
     """(H, W, 3) image of I (m, 3) shared with the neighbours: the gathered indirect light is
     noisy texel to texel but smooth over the distance to what the texel sees (reach (m,), in
-    texels), so it is shared over SHARE x that distance (at least MIN_SHARE), within the chart."""
-    return smooth(tex.image(I), tex.image(ok), tex.touched_chart, tex.image(np.maximum(SHARE * reach, MIN_SHARE)))
+    texels), so it is shared over SHARE x that distance (at least MIN_SHARE), within the chart.
+    With extra (m, c), its (H, W, c) image shared with the same weights too."""
+    sigma = tex.image(np.maximum(SHARE * reach, MIN_SHARE))
+    if extra is None:
+        return smooth(tex.image(I), tex.image(ok), tex.touched_chart, sigma)
+    both = smooth(tex.image(np.concatenate([I, extra], 1)), tex.image(ok), tex.touched_chart, sigma,
+                  guide=tex.image(I.mean(1)))
+    return both[..., :3], both[..., 3:]
 
 
-def assemble(tex, points, idx, D, I, I_img, scene, emission, padding, dark=()):
+def assemble(tex, points, idx, D, I, I_img, scene, emission, padding, dark=(), l1=None):
     """The Lightmap of texels idx (the valid ones) from their direct light D (m, 3), their
     indirect light I (m, 3) and its shared image I_img (H, W, 3), and the texels dark, which
-    receive no light; stats left to the caller."""
+    receive no light; with l1 (m, 3, 3), a directional lightmap's L1 at every texel; stats
+    left to the caller."""
     height, width = tex.H, tex.W
     st = points.tri
     H = D + I_img.reshape(-1, 3)[tex.pixel]
@@ -685,16 +749,22 @@ def assemble(tex, points, idx, D, I, I_img, scene, emission, padding, dark=()):
     in_chart = tex.touched_chart >= 0
 
     def filled(values, dark_values=0.0):
-        img = np.zeros((height * width, 3))
+        img = np.zeros((height * width, values.shape[1]))
         img[tex.pixel[idx]] = values
         img[tex.pixel[dark]] = dark_values
         # texels inside or under solids first, from their own chart, however deep; then
         # the padding around the charts, a few rings out
-        img, ok_ = dilate(img.reshape(height, width, 3), valid, max(width, height), region=in_chart)
+        img, ok_ = dilate(img.reshape(height, width, -1), valid, max(width, height), region=in_chart)
         return dilate(img, ok_, int(padding) + 2)[0].astype(np.float32)
 
     out.irradiance = filled(H)
     out.radiance = filled(outgoing, emission[st[dark]])
+    # L1 (H, W, 3 channels, 3 axes), world space: E/pi(n') = L0 (n . n') + L1 . n'; the
+    # outgoing light's is the albedo times it (the emission does not turn with the normal)
+    out.l1 = out.l1_radiance = None
+    if l1 is not None:
+        out.l1 = filled(l1[idx].reshape(-1, 9)).reshape(height, width, 3, 3)
+        out.l1_radiance = filled((albedo[:, :, None] * l1[idx]).reshape(-1, 9)).reshape(height, width, 3, 3)
     out.valid = valid
     out.direct = tex.image(D.astype(np.float32))  # parts of irradiance, before any filling
     out.indirect = I_img.astype(np.float32)
@@ -711,17 +781,19 @@ def _black_lightmap(tex, width, height, M, K, t0):
     out.radiance, out.direct, out.indirect = (out.irradiance.copy() for _ in range(3))
     out.valid, out.texels = np.zeros((height, width), bool), tex
     out.points = out.normals = np.zeros((0, 3))
-    out.kept = None
+    out.kept = out.l1 = out.l1_radiance = None
     out.stats = dict(texels=0, valid_texels=0, inside_geometry=0, rays=0, light_samples=M, gather_rays=K,
                      seconds=time.perf_counter() - t0)
     return out
 
 
 # a lightmap keeps its gather's records for a relight when they take at most this many bytes
-# (12 bytes per texel and patch side its rays hit, most rays of a texel sharing a side with
-# others: 30 MB for the Cornell box at 256 x 256 at medium, about 6 bytes a gather ray)
+# (12 bytes per texel and patch side its rays hit, 24 for a directional lightmap: the Cornell
+# box at 256 x 256 at medium keeps 9.4 M of them, 130 MiB, 250 MiB directional: with the
+# refinement's extra rays, 42 and 80 bytes per gather ray of the preset)
 KEEP_BYTES = 1 << 30
-KEPT_BYTES_PER_RAY = 10
+KEPT_BYTES_PER_RAY = 45
+KEPT_BYTES_PER_RAY_DIRECTIONAL = 85
 
 
 class KeptLightmap(NamedTuple):
@@ -749,37 +821,55 @@ class KeptLightmap(NamedTuple):
     triangles: np.ndarray
     uv: np.ndarray
     chart: np.ndarray
+    sky_l1: np.ndarray | None = None  # a directional lightmap's sky L1 per unit sky radiance
 
 
-def keeps_records(width, height, gather_rays):
+def kept_bytes(n_texels, gather_rays, directional=False):
+    """About what a lightmap's records kept for a relight take."""
+    return n_texels * gather_rays * (KEPT_BYTES_PER_RAY_DIRECTIONAL if directional else KEPT_BYTES_PER_RAY)
+
+
+def keeps_records(width, height, gather_rays, directional=False):
     """Whether a lightmap of this size keeps its gather for a relight by default."""
-    return 0.8 * width * height * gather_rays * KEPT_BYTES_PER_RAY <= KEEP_BYTES
+    return kept_bytes(0.8 * width * height, gather_rays, directional) <= KEEP_BYTES
 
 
 def _joined(kept):
-    cat = [np.concatenate([getattr(k, f) for k in kept]) for f in ("texel", "side", "count")]
-    bounce = FirstBounce(*(np.concatenate([getattr(k.bounce, f) for k in kept]) for f in FirstBounce._fields))
-    return KeptGather(*cat, bounce)
+    def cat(parts):
+        return None if parts[0] is None else np.concatenate(parts)
+    bounce = FirstBounce(*(cat([getattr(k.bounce, f) for k in kept]) for f in FirstBounce._fields))
+    return KeptGather(*(cat([getattr(k, f) for k in kept]) for f in ("texel", "side", "count")), bounce,
+                      cat([k.slope for k in kept]))
 
 
-def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding):
+def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding, l1=None):
     """The Lightmap from the texels' direct light D and gathered indirect light I (m, 3),
     the sky included: fireflies capped, the indirect light shared over reach (m,) texels,
     albedo applied; stats left to the caller. pI (m,) the patches' indirect light, the
-    cap's floor. Returns it and the texels capped."""
+    cap's floor. l1: (direct, indirect) L1 (m, 3, 3) each of a directional lightmap, the
+    indirect one capped and shared as I is. Returns the Lightmap and the texels capped."""
+    before = I.mean(1)
     hot = cap_fireflies(I, tex, ok, FIREFLY_PATCH * pI)
-    I_img = share_indirect(I, reach, tex, ok)
-    return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed)), hot
+    if l1 is None:
+        I_img = share_indirect(I, reach, tex, ok)
+        return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed)), hot
+    l1_direct, l1_indirect = l1
+    l1_indirect = l1_indirect.copy()
+    l1_indirect[hot] *= (I[hot].mean(1) / np.maximum(before[hot], 1e-300))[:, None, None]
+    I_img, l1_img = share_indirect(I, reach, tex, ok, l1_indirect.reshape(-1, 9))
+    total = l1_direct + l1_img.reshape(-1, 9)[tex.pixel].reshape(-1, 3, 3)
+    return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed), total), hot
 
 
 def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart: ArrayLike, width: int, height: int,
                   padding: int = 2, light_samples: int | None = None, gather_rays: int | None = None, seed: int = 0,
                   progress: Progress | None = None, cancel: Cancel | None = None,
-                  memory_limit: int | None = None, keep: bool | None = None) -> Lightmap:
+                  memory_limit: int | None = None, keep: bool | None = None, directional: bool = False) -> Lightmap:
     """Lightmap of the scene triangles `triangles` (k,) whose lightmap UVs are uv (k, 3, 2) in
     [0, 1] (chart (k,) per triangle, from core.lightmap.atlas), from a core.bake result.
     With keep (default: when the records fit in KEEP_BYTES), the lightmap keeps its gather
-    (Lightmap.kept, a KeptLightmap) so that core.relight_lightmap can relight it."""
+    (Lightmap.kept, a KeptLightmap) so that core.relight_lightmap can relight it. With
+    directional, Lightmap.l1 holds the L1 of a directional lightmap (directional.py)."""
     t0 = time.perf_counter()
     solution = result.gather_inputs()
     scene, settings = solution.scene, solution.settings
@@ -789,8 +879,8 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     M = int(light_samples or settings.texel_light_samples)
     K = int(gather_rays or settings.texel_rays)
     if keep is None:
-        keep = keeps_records(width, height, K)
-    check_memory(int(0.8 * width * height), width, height, K, memory_limit, keep)
+        keep = keeps_records(width, height, K, directional)
+    check_memory(int(0.8 * width * height), width, height, K, memory_limit, keep, directional)
     tex = Texels(uv, chart, width, height)
     tracker.check("texels")
     if len(tex) == 0:
@@ -801,7 +891,7 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     tracker.update("texels", 1.0, force=True)
     m = len(tex)
     emitters = Emitters(scene)
-    gather = TexelGather(result, solution, points, caster, emitters, settings.threads, tracker, keep)
+    gather = TexelGather(result, solution, points, caster, emitters, settings.threads, tracker, keep, directional)
     gathered = Gathered(m, K, *gather.run(np.arange(m), K, PaddedLattice(m, GATHER_BLOCKS, K, rng), gather.has_solids))
     # texels pressed against another surface (a box's bottom on the floor) take no light;
     # those inside a solid (a floor under a wall) are filled from their chart instead
@@ -822,12 +912,17 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     I = gathered.indirect
     I += gathered.sky[:, None] * scene.sky[None, :]
     reach = gathered.reach(points.size)
-    out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding)
+    l1 = None
+    if directional:
+        l1 = (direct_l1(found, idx, m, scene, points, result.light_scale, result.emission, hits),
+              gathered.l1 + gathered.sky_l1[:, None, :] * scene.sky[None, :, None])
+    out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding, l1)
     out.kept = None
     if keep:
         out.kept = KeptLightmap(tex, points, ok, idx, pressed, _joined(gathered.kept), gathered.rays_of, gathered.sky,
                                 reach, found, hits, int(padding), result.fingerprint, solution.patches.count,
-                                triangles, np.asarray(uv, np.float64), np.asarray(chart, np.int64))
+                                triangles, np.asarray(uv, np.float64), np.asarray(chart, np.int64),
+                                gathered.sky_l1)
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(gathered.inside.sum()),
                      rays=int(gathered.rays + found.rays), fireflies=int(hot.sum()),
                      light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0, kept=bool(keep))

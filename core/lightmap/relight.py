@@ -16,6 +16,7 @@ import numpy as np
 
 from ..radiosity.relight import SceneChanged
 from ..radiosity.solve import first_bounce, spmv
+from .directional import add_weighted, direct_l1
 from .gather import Lightmap, direct_irradiance, finish, patch_light, patch_sends
 
 if TYPE_CHECKING:
@@ -45,8 +46,21 @@ def relight_lightmap(lightmap: Lightmap, result: BakeResult) -> Lightmap:
                           result.light_scale, m)
     I /= k.rays_of[:, None]
     I += k.sky[:, None] * scene.sky[None, :]
+    l1 = None
+    if g.slope is not None:  # a directional lightmap: its L1 from the same records
+        indirect = np.zeros((m, 3, 3))
+        add_weighted(indirect, g.texel, sent[g.side], g.slope)
+        if len(b.weight):
+            amounts = first_bounce(np.arange(len(b.weight)), b.source, b.weight, b.patch, solution.patch_albedo,
+                                   scene, result.emission, result.light_scale, len(b.weight))
+            add_weighted(indirect, b.row, amounts, b.slope)
+        indirect /= k.rays_of[:, None, None]
+        indirect += k.sky_l1[:, None, :] * scene.sky[None, :, None]
+        l1 = (direct_l1(k.direct, k.idx, m, scene, k.points, result.light_scale, result.emission, k.emitter_hits),
+              indirect)
     _, pI = patch_light(result, solution, k.points, k.tex)
-    out, hot = finish(k.tex, k.points, k.ok, k.idx, k.pressed, D, I, k.reach, pI, scene, result.emission, k.padding)
+    out, hot = finish(k.tex, k.points, k.ok, k.idx, k.pressed, D, I, k.reach, pI, scene, result.emission, k.padding,
+                      l1)
     out.kept = k
     out.stats = dict(lightmap.stats, rays=0, relit=True, fireflies=int(hot.sum()), seconds=time.perf_counter() - t0)
     return out

@@ -196,15 +196,17 @@ def grow(mask, valid, chart):
     return out
 
 
-def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5):
+def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5, guide=None):
     """Gaussian mean of each valid texel's neighbours in its own chart, with a width per
     texel (sigma, in texels; a pair uses the smaller of its two), out to max_radius.
     Neighbours whose value differs by more than about `tolerance` (relative) weigh little,
-    so a step, like the two sides of a thin wall, is not smeared across."""
+    so a step, like the two sides of a thin wall, is not smeared across; the value compared
+    is the channels' mean, or guide (H, W) when given (so that other channels are averaged
+    with the same weights)."""
     H, W = valid.shape
     sig = np.where(valid, np.clip(sigma, 0.0, max_radius / 2.0), 0.0).astype(np.float32)
     image = image.astype(np.float32)
-    lum = image.mean(-1)
+    lum = image.mean(-1) if guide is None else np.asarray(guide, np.float32)
     acc = image * valid[..., None]
     tot = valid.astype(np.float32)
     for dy in range(-max_radius, max_radius + 1):

@@ -159,9 +159,11 @@ def _lightmap_arrays(arrays, i, lm):
     k, p = lm.kept, f"lm/{i}/"
     for name in LIGHTMAP_ARRAYS:
         arrays[p + name] = getattr(k, name)
+    optional = {p + "gather/slope": k.gather.slope, p + "bounce/slope": k.gather.bounce.slope, p + "sky_l1": k.sky_l1}
+    arrays.update({key: a for key, a in optional.items() if a is not None})  # a directional lightmap's
     for name in ("texel", "side", "count"):
         arrays[p + "gather/" + name] = getattr(k.gather, name)
-    for name in k.gather.bounce._fields:
+    for name in k.gather.bounce._fields[:4]:
         arrays[p + "bounce/" + name] = getattr(k.gather.bounce, name)
     arrays[p + "direct/light"] = k.direct.light
     for j, a in enumerate(k.direct.records):
@@ -188,8 +190,12 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
             W, H = info["width"], info["height"]
             tex = Texels(a["uv"], a["chart"], W, H)
             points = TexelPoints(scene, a["triangles"], tex, a["uv"], W, H, lift(scene))
-            bounce = FirstBounce(*(data[p + "bounce/" + f] for f in FirstBounce._fields))
-            gather = KeptGather(*(data[p + "gather/" + f] for f in ("texel", "side", "count")), bounce)
+            def optional(key):
+                return data[key] if key in data.files else None
+            bounce = FirstBounce(*(data[p + "bounce/" + f] for f in FirstBounce._fields[:4]),
+                                 optional(p + "bounce/slope"))
+            gather = KeptGather(*(data[p + "gather/" + f] for f in ("texel", "side", "count")), bounce,
+                                optional(p + "gather/slope"))
             n = len(a["idx"])
             direct = DirectSamples(data[p + "direct/light"], tuple(data[p + f"direct/records/{j}"] for j in range(3)),
                                    0, np.zeros(n, bool), np.zeros(n, bool))
@@ -197,7 +203,7 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
             lm = Lightmap()
             lm.kept = KeptLightmap(tex, points, a["ok"], a["idx"], a["pressed"], gather, a["rays_of"], a["sky"],
                                    a["reach"], direct, hits, info["padding"], header["fingerprint"], info["patches"],
-                                   a["triangles"], a["uv"], a["chart"])
+                                   a["triangles"], a["uv"], a["chart"], optional(p + "sky_l1"))
             lm.stats = info["stats"]
             out.append(lm)
     return out
