@@ -562,3 +562,78 @@ def test_a_directional_bake_writes_exports_and_clears_its_l1_images(tmp_path):
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     assert bpy.ops.radiosity.clear() == {"FINISHED"}
     assert not any(im.get("radiosity_lightmap") for im in bpy.data.images)
+
+
+@pytest.mark.slow
+@pytest.mark.cycles
+@pytest.mark.skipif(LTS, reason="one Cycles run is enough")
+@pytest.mark.parametrize("tilt", [25.0, -35.0])
+def test_directional_lightmap_against_cycles_with_a_tilted_normal(tilt):
+    """The Cornell floor's directional lightmap (light only, medium) evaluated at a normal
+    tilted towards one side wall, against Cycles' DIFFUSE bake of the floor with that normal
+    (a constant world-space normal into the BSDF of a copy of its material, so the other
+    walls are left as they are): within 5 % RMS over 4 x 4-texel blocks (which average out
+    Cycles' own noise; measured 1.6 % at 25 degrees, 2.7 % at -35), each channel's mean
+    within 5 % (measured at most 3.4 %: light from near the horizon, which the tilt cuts off
+    in part, is what L1 cannot tell)."""
+    from tests.support.cycles_reference import converged_cycles
+    size, samples = 128, 512
+    scene = open_blend(CORNELL, resolution=size, quality="medium")
+    scene.radiosity.lightmap_content, scene.radiosity.directional = "LIGHT", "SH"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    floor = scene.objects["floor"]
+    l0 = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]
+    l1 = np.stack([image_pixels(bpy.data.images[f"Radiosity_lightmap_L1{a}"])[..., :3] for a in "xyz"], -1)
+    t = np.radians(tilt)
+    n2 = np.array([np.sin(t), 0.0, np.cos(t)])  # the floor's normal is +z
+    ours = l0 * n2[2] + l1 @ n2
+    # the floor's texels in the atlas: those its own Lightmap UVs cover
+    floor.data.calc_loop_triangles()
+    uv = uv_of(floor.data, "Lightmap")
+    tris = uv[np.array([lt.loops[:] for lt in floor.data.loop_triangles])] * size
+    from core.lightmap.texels import Texels
+    tex = Texels(tris / size, np.zeros(len(tris), np.int64), size, size)
+    mine = np.zeros((size, size), bool)
+    mine.reshape(-1)[tex.pixel] = True
+    # Cycles: the floor alone, with its normal tilted
+    converged_cycles(scene, samples)
+    mat = floor.material_slots[0].material.copy()
+    floor.material_slots[0].material = mat
+    nt = mat.node_tree
+    bsdf = next(n for n in nt.nodes if n.type == "BSDF_PRINCIPLED")
+    normal = nt.nodes.new("ShaderNodeCombineXYZ")  # a world-space shading normal, the same everywhere
+    for i in range(3):
+        normal.inputs[i].default_value = float(n2[i])
+    nt.links.new(normal.outputs[0], bsdf.inputs["Normal"])
+    image = bpy.data.images.new("CyclesTilted", size, size, alpha=True, float_buffer=True)
+    image.generated_color = (0, 0, 0, 0)
+    node = nt.nodes.new("ShaderNodeTexImage")
+    node.image = image
+    nt.nodes.active = node
+    for ob in scene.objects:
+        ob.select_set(ob == floor)
+    bpy.context.view_layer.objects.active = floor
+    floor.data.uv_layers.active = floor.data.uv_layers["Lightmap"]
+    bake = scene.render.bake
+    bake.use_pass_direct = bake.use_pass_indirect = True
+    bake.use_pass_color = False
+    bpy.ops.object.bake(type="DIFFUSE", target="IMAGE_TEXTURES", uv_layer="Lightmap", margin=0)
+    ref = image_pixels(image)
+    ok = mine & (ref[..., 3] > 0) & bpy_valid(bpy.data.images["Radiosity_lightmap"])
+    b = 4
+    blocks = (np.arange(size) // b)[:, None] * (size // b) + (np.arange(size) // b)[None, :]
+    k = blocks[ok]
+    full = np.bincount(k, minlength=(size // b) ** 2) == b * b  # whole blocks only
+    def block_mean(img):
+        return np.stack([np.bincount(k, weights=img[ok][:, c], minlength=(size // b) ** 2) for c in range(3)], 1) \
+            / np.maximum(np.bincount(k, minlength=(size // b) ** 2), 1)[:, None]
+    o, r = block_mean(ours)[full], block_mean(ref[..., :3])[full]
+    assert len(o) > 50
+    rms = np.sqrt(np.mean(((o - r) / r.mean(0)) ** 2))
+    assert rms <= 0.05, rms
+    np.testing.assert_allclose(ours[ok].mean(0), ref[ok][:, :3].mean(0), rtol=0.05)
+
+
+def bpy_valid(image):
+    """(H, W) bool: the texels a baked lightmap sampled on the surface (alpha 1)."""
+    return image_pixels(image)[..., 3] > 0.5
