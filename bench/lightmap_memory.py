@@ -35,7 +35,7 @@ lm = core.bake_lightmap(res, np.arange(len(t)), u.uv[0], u.chart[0], u.width, u.
 done.set()
 watcher.join()
 s = lm.stats
-est = estimate_bytes(s["texels"], u.width, u.height, s["gather_rays"])
+est = estimate_bytes(s["texels"], u.width, u.height, s["gather_rays"], keep=s["kept"])
 used = max(peak - base, 1)
 print(f"| {size} | {s['texels']:,} | {used / 2**20:.0f} | {est / 2**20:.0f} | {est / used:.2f} |")
 """

@@ -101,10 +101,11 @@ class Lightmap:
 def estimate_bytes(n_texels: int, width: int, height: int, gather_rays: int, keep: bool = False,
                    directional: bool = False) -> int:
     """Upper estimate of bake_lightmap's peak memory, from counts alone. The rays live one
-    chunk at a time, so a texel costs about 0.9 KB whatever its ray count (bench.lightmap_memory:
-    the Cornell box at 256 to 1024 texels square peaks 82, 188 and 678 MiB over the process's
-    size at the start, this estimate 1.3 to 1.7 times that), plus the images and one chunk per
-    thread. With keep, the records kept for a relight (kept_bytes)."""
+    chunk at a time, so a texel costs about 0.9 KB whatever its ray count, plus the images and
+    one chunk per thread; with keep, the records kept for a relight (kept_bytes). Measured
+    (bench.lightmap_memory, medium): the Cornell box at 256, 512 and 1024 texels square peaks
+    217, 714 and 690 MiB over the process's size at the start (the first two keeping their
+    records), this estimate 1.24 to 1.31 times that."""
     kept = kept_bytes(n_texels, gather_rays, directional) if keep else 0
     return int(n_texels * (gather_rays * 2 + 800) + width * height * 100 + CHUNK_RAYS * 400 + kept)
 
@@ -414,9 +415,11 @@ class TexelGather:
             s = slope[rays.hit]
             pair_slope = np.stack([np.bincount(inverse, weights=s[:, a], minlength=len(key)) for a in range(3)],
                                   1).astype(np.float32)
+        # 4-byte numbers: the records are as many as a lightmap's gather rays, near enough
         return KeptGather(groups[key // S].astype(np.int32), (key % S).astype(np.int32), count.astype(np.float32),
-                          FirstBounce(groups[bounce.row].astype(np.int32), bounce.source, bounce.weight,
-                                      bounce.patch, bounce.slope), pair_slope)
+                          FirstBounce(groups[bounce.row].astype(np.int32), bounce.source.astype(np.int32),
+                                      bounce.weight.astype(np.float32), bounce.patch.astype(np.int32),
+                                      bounce.slope), pair_slope)
 
     def gathered_l1(self, rays, bounce, slope, G, K):
         """(G, 3, 3) the L1 the chunk's rays gathered from the patches (what each hit side
@@ -799,7 +802,7 @@ KEPT_BYTES_PER_RAY_DIRECTIONAL = 85
 class KeptLightmap(NamedTuple):
     """What a relight of a lightmap needs (core.lightmap.relight): its texels and where they
     sample, which of them take light (ok, the valid ones idx) and which are pressed dark,
-    the gather's records (KeptGather, concatenated), the rays and sky fraction of each
+    the gather's records (a tuple of the chunks' KeptGathers), the rays and sky fraction of each
     texel, how far its indirect light is shared (reach, texels), its direct light samples
     (DirectSamples) and the emitters its gather rays hit (records), the padding; the
     fingerprint and patch count of the solution it was gathered from; and the lightmap's
@@ -834,12 +837,14 @@ def keeps_records(width, height, gather_rays, directional=False):
     return kept_bytes(0.8 * width * height, gather_rays, directional) <= KEEP_BYTES
 
 
-def _joined(kept):
+def joined_gather(pieces):
+    """Chunks' KeptGathers as one (for a file: in memory a lightmap keeps its chunks' as they
+    came, since joining them would hold every record twice for a while)."""
     def cat(parts):
         return None if parts[0] is None else np.concatenate(parts)
-    bounce = FirstBounce(*(cat([getattr(k.bounce, f) for k in kept]) for f in FirstBounce._fields))
-    return KeptGather(*(cat([getattr(k, f) for k in kept]) for f in ("texel", "side", "count")), bounce,
-                      cat([k.slope for k in kept]))
+    bounce = FirstBounce(*(cat([getattr(k.bounce, f) for k in pieces]) for f in FirstBounce._fields))
+    return KeptGather(*(cat([getattr(k, f) for k in pieces]) for f in ("texel", "side", "count")), bounce,
+                      cat([k.slope for k in pieces]))
 
 
 def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding, l1=None):
@@ -919,7 +924,7 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding, l1)
     out.kept = None
     if keep:
-        out.kept = KeptLightmap(tex, points, ok, idx, pressed, _joined(gathered.kept), gathered.rays_of, gathered.sky,
+        out.kept = KeptLightmap(tex, points, ok, idx, pressed, tuple(gathered.kept), gathered.rays_of, gathered.sky,
                                 reach, found, hits, int(padding), result.fingerprint, solution.patches.count,
                                 triangles, np.asarray(uv, np.float64), np.asarray(chart, np.int64),
                                 gathered.sky_l1)

@@ -38,22 +38,25 @@ def relight_lightmap(lightmap: Lightmap, result: BakeResult) -> Lightmap:
     D = direct_irradiance(k.direct, k.idx, m, scene, result.light_scale, result.emission)
     D += spmv(*k.emitter_hits, result.emission, m)
     sent = patch_sends(result, solution)
-    g = k.gather
-    I = np.stack([np.bincount(g.texel, weights=g.count * sent[g.side, c], minlength=m) for c in range(3)], 1)
-    b = g.bounce
-    if len(b.weight):
-        I += first_bounce(b.row, b.source, b.weight, b.patch, solution.patch_albedo, scene, result.emission,
-                          result.light_scale, m)
+    directional = bool(k.gather) and k.gather[0].slope is not None
+    I = np.zeros((m, 3))
+    indirect = np.zeros((m, 3, 3)) if directional else None  # a directional lightmap's L1
+    for g in k.gather:
+        I += np.stack([np.bincount(g.texel, weights=g.count * sent[g.side, c], minlength=m) for c in range(3)], 1)
+        b = g.bounce
+        if len(b.weight):
+            I += first_bounce(b.row, b.source, b.weight, b.patch, solution.patch_albedo, scene, result.emission,
+                              result.light_scale, m)
+        if directional:
+            add_weighted(indirect, g.texel, sent[g.side], g.slope)
+            if len(b.weight):
+                amounts = first_bounce(np.arange(len(b.weight)), b.source, b.weight, b.patch, solution.patch_albedo,
+                                       scene, result.emission, result.light_scale, len(b.weight))
+                add_weighted(indirect, b.row, amounts, b.slope)
     I /= k.rays_of[:, None]
     I += k.sky[:, None] * scene.sky[None, :]
     l1 = None
-    if g.slope is not None:  # a directional lightmap: its L1 from the same records
-        indirect = np.zeros((m, 3, 3))
-        add_weighted(indirect, g.texel, sent[g.side], g.slope)
-        if len(b.weight):
-            amounts = first_bounce(np.arange(len(b.weight)), b.source, b.weight, b.patch, solution.patch_albedo,
-                                   scene, result.emission, result.light_scale, len(b.weight))
-            add_weighted(indirect, b.row, amounts, b.slope)
+    if directional:
         indirect /= k.rays_of[:, None, None]
         indirect += k.sky_l1[:, None, :] * scene.sky[None, :, None]
         l1 = (direct_l1(k.direct, k.idx, m, scene, k.points, result.light_scale, result.emission, k.emitter_hits),

@@ -156,15 +156,17 @@ LIGHTMAP_ARRAYS = ("triangles", "uv", "chart", "ok", "idx", "pressed", "rays_of"
 
 def _lightmap_arrays(arrays, i, lm):
     """lm's kept records into arrays under lm/i/; returns its plain values."""
+    from ..lightmap.gather import joined_gather
     k, p = lm.kept, f"lm/{i}/"
+    g = joined_gather(k.gather)
     for name in LIGHTMAP_ARRAYS:
         arrays[p + name] = getattr(k, name)
-    optional = {p + "gather/slope": k.gather.slope, p + "bounce/slope": k.gather.bounce.slope, p + "sky_l1": k.sky_l1}
+    optional = {p + "gather/slope": g.slope, p + "bounce/slope": g.bounce.slope, p + "sky_l1": k.sky_l1}
     arrays.update({key: a for key, a in optional.items() if a is not None})  # a directional lightmap's
     for name in ("texel", "side", "count"):
-        arrays[p + "gather/" + name] = getattr(k.gather, name)
-    for name in k.gather.bounce._fields[:4]:
-        arrays[p + "bounce/" + name] = getattr(k.gather.bounce, name)
+        arrays[p + "gather/" + name] = getattr(g, name)
+    for name in g.bounce._fields[:4]:
+        arrays[p + "bounce/" + name] = getattr(g.bounce, name)
     arrays[p + "direct/light"] = k.direct.light
     for j, a in enumerate(k.direct.records):
         arrays[p + f"direct/records/{j}"] = a
@@ -201,7 +203,7 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
                                    0, np.zeros(n, bool), np.zeros(n, bool))
             hits = tuple(data[p + f"emitter_hits/{j}"] for j in range(3))
             lm = Lightmap()
-            lm.kept = KeptLightmap(tex, points, a["ok"], a["idx"], a["pressed"], gather, a["rays_of"], a["sky"],
+            lm.kept = KeptLightmap(tex, points, a["ok"], a["idx"], a["pressed"], (gather,), a["rays_of"], a["sky"],
                                    a["reach"], direct, hits, info["padding"], header["fingerprint"], info["patches"],
                                    a["triangles"], a["uv"], a["chart"], optional(p + "sky_l1"))
             lm.stats = info["stats"]
