@@ -554,6 +554,23 @@ def test_a_directional_bake_writes_exports_and_clears_its_l1_images(tmp_path):
         lit = l0 > 0.05 * l0.max()
         ratio = np.clip(px[..., k] / np.maximum(l0, 1e-12), -2, 2)
         np.testing.assert_allclose(((png - 0.5) * 4)[lit], ratio[lit], atol=4 / 255)
+    # the .glb names them in each lightmapped material, in glTF's Y-up frame: (x, z, -y) of ours
+    gltf, binary = glb.read_glb(str(folder / "scene.glb"))
+    assert glb.L1_EXTENSION in gltf["extensionsUsed"]
+    floor_mat = next(m for m in gltf["materials"] if glb.L1_EXTENSION in m.get("extensions", {}))
+    ext = floor_mat["extensions"][glb.L1_EXTENSION]
+    assert ext["range"] == 2.0 and ext["x"]["texCoord"] == floor_mat["extensions"]["MOZ_lightmap"]["texCoord"]
+
+    def texture_pixels(index):
+        view = gltf["bufferViews"][gltf["images"][gltf["textures"][index]["source"]]["bufferView"]]
+        data = binary[view.get("byteOffset", 0):view.get("byteOffset", 0) + view["byteLength"]]
+        return images.png_decode(bytes(data))[..., :3].astype(int)
+
+    def file_pixels(axis):
+        return images.read_png(str(folder / d["files"][axis]["png"]))[..., :3].astype(int)
+    assert np.array_equal(texture_pixels(ext["x"]["index"]), file_pixels("x"))
+    assert np.array_equal(texture_pixels(ext["y"]["index"]), file_pixels("z"))
+    assert np.abs(texture_pixels(ext["z"]["index"]) + file_pixels("y") - 255).max() <= 1  # minus: mirrored
     # baked again without it: the L1 images go; and Clear takes everything
     scene.radiosity.directional = "NONE"
     assert bpy.ops.radiosity.bake() == {"FINISHED"}

@@ -48,6 +48,19 @@ def _uv_rect(mesh):
 L1_RANGE = 2.0
 
 
+def _ratio8(v, l0):
+    """An L1 image's 8-bit form (H, W, 3): L1 / L0 clipped to +-L1_RANGE."""
+    ratio = np.clip(v / np.maximum(l0, 1e-12), -L1_RANGE, L1_RANGE)
+    return np.round(255 * (0.5 + ratio / (2 * L1_RANGE))).astype(np.uint8)
+
+
+def gltf_l1_pngs(l0, l1_images_xyz):
+    """The L1 PNGs in the .glb's frame: Blender's exporter turns Z-up into glTF's Y-up, so
+    glTF's (x, y, z) is Blender's (x, z, -y)."""
+    x, y, z = (_pixels(image) for image in l1_images_xyz)
+    return tuple(images.png_bytes(_ratio8(v, l0)) for v in (x, z, -y)) + (L1_RANGE,)
+
+
 def _write_l1(tmp, base, l0, l1_images_xyz, exr):
     """The three L1 images of a directional lightmap (EXR, and an 8-bit PNG of L1 / L0),
     into tmp; returns their lightmaps.json entry."""
@@ -56,9 +69,7 @@ def _write_l1(tmp, base, l0, l1_images_xyz, exr):
         v = _pixels(image)
         name = f"{base}_L1{axis}"
         images.write_exr(os.path.join(tmp, f"{name}.exr"), v, half=exr == "HALF")
-        ratio = np.clip(v / np.maximum(l0, 1e-12), -L1_RANGE, L1_RANGE)
-        images.write_png(os.path.join(tmp, f"{name}.png"),
-                         np.round(255 * (0.5 + ratio / (2 * L1_RANGE))).astype(np.uint8))
+        images.write_png(os.path.join(tmp, f"{name}.png"), _ratio8(v, l0))
         files[axis] = dict(exr=f"{name}.exr", png=f"{name}.png")
     return dict(encoding="L1", space="world", files=files,
                 evaluate="per channel, for a shading normal n' (unit, world space) and the surface's normal n: "
@@ -93,7 +104,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
     directory = check_directory(directory)
     tmp = tempfile.mkdtemp(prefix=".radiosity-export-", dir=directory)
     try:
-        entries, objects, pngs = [], {}, {}
+        entries, objects, pngs, l1_pngs = [], {}, {}, {}
         for image, info in maps:
             rgb = _pixels(image)
             base = bpy.path.clean_name(image.name)
@@ -121,6 +132,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
             l1 = l1_images(image.name)
             if len(l1) == len(L1_AXES):
                 entry["directional"] = _write_l1(tmp, base, rgb, l1, exr)
+                l1_pngs[image.name] = gltf_l1_pngs(rgb, l1)
             entries.append(entry)
             for name in info.get("objects", []):
                 ob = bpy.data.objects.get(name)
@@ -141,7 +153,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
                         units="linear, W m^-2 sr^-1 (LIGHT: incident E/pi, COMBINED: outgoing)")
         with open(os.path.join(tmp, "lightmaps.json"), "w") as f:
             json.dump(manifest, f, indent=1)
-        gltf.write_glb(context, os.path.join(tmp, "scene.glb"), maps, pngs)
+        gltf.write_glb(context, os.path.join(tmp, "scene.glb"), maps, pngs, l1_pngs)
         written = sorted(os.listdir(tmp))
         for name in written:
             os.replace(os.path.join(tmp, name), os.path.join(directory, name))

@@ -99,6 +99,55 @@ def _png_bytes(src):
     return data
 
 
+L1_EXTENSION = "RADIOSITY_lightmap_l1"
+
+
+def add_l1_lightmap(glb_in, glb_out, material_to_l1, tex_coord=1):
+    """Embed a directional lightmap's L1 PNGs into a .glb and name them in each material's
+    ``RADIOSITY_lightmap_l1`` extension (docs/DIRECTIONAL.md): {"x", "y", "z": {"index":
+    texture, "texCoord": n}, "range": r}, each texture the ratio L1 / L0 of one axis of the
+    glTF's own frame as 0.5 + ratio / (2 r), linear. material_to_l1: {material name: (x, y, z
+    PNG bytes, range)}; tex_coord: an int or a dict by material name. Returns {glTF material
+    index: (x, y, z texture indices)}."""
+    gltf, bin_chunk = read_glb(glb_in)
+    materials = gltf.get("materials", [])
+    buffers = gltf.setdefault("buffers", [{"byteLength": 0}])
+    if "uri" in buffers[0]:
+        raise ValueError("buffer 0 has a uri: not a self-contained .glb")
+    blob = bytearray(bin_chunk[: buffers[0].get("byteLength", len(bin_chunk))])
+    views, images = gltf.setdefault("bufferViews", []), gltf.setdefault("images", [])
+    textures, samplers = gltf.setdefault("textures", []), gltf.setdefault("samplers", [])
+    samplers.append({"magFilter": LINEAR, "minFilter": LINEAR, "wrapS": CLAMP_TO_EDGE, "wrapT": CLAMP_TO_EDGE})
+    sampler = len(samplers) - 1
+    result = {}
+    for name, (px, py, pz, rng) in material_to_l1.items():
+        hits = [i for i, m in enumerate(materials) if m.get("name") == name]
+        if not hits:
+            raise KeyError(f"no glTF material named {name!r}")
+        tc = int(tex_coord[name] if isinstance(tex_coord, dict) else tex_coord)
+        index = []
+        for axis, png in zip("xyz", (px, py, pz)):
+            blob += b"\0" * _pad4(len(blob))
+            views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+            blob += png
+            images.append({"mimeType": "image/png", "bufferView": len(views) - 1, "name": f"lightmap_l1{axis}_{name}"})
+            textures.append({"sampler": sampler, "source": len(images) - 1})
+            index.append(len(textures) - 1)
+        ext = {axis: {"index": i, "texCoord": tc} for axis, i in zip("xyz", index)}
+        ext["range"] = float(rng)
+        for i in hits:
+            materials[i].setdefault("extensions", {})[L1_EXTENSION] = ext
+            result[i] = tuple(index)
+    if result:
+        used = gltf.setdefault("extensionsUsed", [])
+        if L1_EXTENSION not in used:
+            used.append(L1_EXTENSION)
+    blob += b"\0" * _pad4(len(blob))
+    buffers[0]["byteLength"] = len(blob)
+    write_glb(glb_out, gltf, bytes(blob))
+    return result
+
+
 def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
                      mipmaps=False, require_texcoord=True):
     """Embed lightmap PNGs into a .glb and attach them with ``MOZ_lightmap``.
