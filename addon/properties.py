@@ -1,4 +1,5 @@
-"""Settings saved in the .blend: scene.radiosity and Object.radiosity_include.
+"""Settings saved in the .blend: scene.radiosity, Object.radiosity_include and
+Object.radiosity_texel_scale.
 
 Units: Blender stores lengths in Blender units (BU), like the geometry, and shows them as
 BU x the scene's unit scale (scene.unit_settings.scale_length) in metres, so patch_size (a
