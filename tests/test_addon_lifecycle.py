@@ -12,19 +12,11 @@ bpy = pytest.importorskip("bpy")
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
 
+from tests.support.blends import cornell_blend  # noqa: E402
+
 standalone.load_extension()
 operators = sys.modules[standalone.MODULE + ".addon.operators"]
 job_mod = sys.modules[standalone.MODULE + ".addon.job"]
-
-
-def _cornell(tmp_path):
-    """The Cornell box, made with this Blender (4.x cannot read 5.0's files)."""
-    sys.path.insert(0, ROOT)
-    from sample_blends import make_samples
-    path = str(tmp_path / "cornell_box.blend")
-    make_samples.cornell(path)
-    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
-    return path
 
 
 def _start(quality="high"):
@@ -38,7 +30,7 @@ def _start(quality="high"):
 
 @pytest.mark.parametrize("load_ui", [False, True])
 def test_opening_a_file_cancels_the_running_bake_and_resets_its_state(tmp_path, load_ui):
-    path = _cornell(tmp_path)
+    path = cornell_blend(tmp_path)
     job = _start()
     assert not job.done
     bpy.ops.wm.open_mainfile(filepath=path, load_ui=load_ui)
@@ -53,7 +45,7 @@ def test_opening_a_file_cancels_the_running_bake_and_resets_its_state(tmp_path, 
 
 
 def test_a_new_file_cancels_the_running_bake(tmp_path):
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     job = _start()
     bpy.ops.wm.read_homefile(use_empty=True)
     assert job.done and job.cancelled
@@ -61,7 +53,7 @@ def test_a_new_file_cancels_the_running_bake(tmp_path):
 
 
 def test_a_bake_and_a_clear_in_edit_mode_write_the_mesh_and_return_to_it(tmp_path):
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     scene = bpy.context.scene
     scene.radiosity.quality = "draft"
     ob = next(o for o in scene.objects if o.type == "MESH")
@@ -101,7 +93,7 @@ def _finish_threaded(job):
 
 
 def test_a_mesh_edited_while_the_bake_runs_is_not_written_and_the_rest_is_warned(tmp_path):
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH"]
     job = _start("draft")
     moved = meshes[0]
@@ -116,7 +108,7 @@ def test_a_mesh_edited_while_the_bake_runs_is_not_written_and_the_rest_is_warned
 
 
 def test_a_light_changed_while_the_bake_runs_is_said(tmp_path):
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     job = _start("draft")
     for mat in bpy.data.materials:  # the Cornell lamp is an emissive material
         for node in mat.node_tree.nodes if mat.node_tree else ():
@@ -129,7 +121,7 @@ def test_a_light_changed_while_the_bake_runs_is_said(tmp_path):
 
 
 def test_an_untouched_scene_is_written_without_a_word(tmp_path):
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     job = _start("draft")
     written = _finish_threaded(job)
     assert len(written) == sum(ob.type == "MESH" for ob in bpy.context.scene.objects)
@@ -138,7 +130,7 @@ def test_an_untouched_scene_is_written_without_a_word(tmp_path):
 
 def test_a_lightmap_bake_writes_nothing_when_a_mesh_changed_meanwhile(tmp_path):
     """Its meshes share the atlas: one stale chart would leave the image half wrong."""
-    _cornell(tmp_path)
+    cornell_blend(tmp_path)
     s = bpy.context.scene.radiosity
     s.target, s.lightmap_size, s.lightmap_resolution = "LIGHTMAP", "RESOLUTION", 64
     meshes = [ob for ob in bpy.context.scene.objects if ob.type == "MESH"]

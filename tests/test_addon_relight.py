@@ -14,20 +14,22 @@ sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
 
 from tests.support.agreement import loop_colours  # noqa: E402
+from tests.support.blends import cornell_blend  # noqa: E402
 
 standalone.load_extension()
 cli = sys.modules[standalone.MODULE + ".addon.cli"]
 relight = sys.modules[standalone.MODULE + ".addon.relight"]
 
 
-def _cornell(tmp_path):
-    """The Cornell box, made with this Blender (4.x cannot read 5.0's files)."""
-    sys.path.insert(0, ROOT)
-    from sample_blends import make_samples
-    path = str(tmp_path / "cornell_box.blend")
-    make_samples.cornell(path)
-    bpy.ops.wm.open_mainfile(filepath=path, load_ui=False)
-    return path
+def _baked_cornell(tmp_path, lightmap=False):
+    """The Cornell box opened and baked at draft (a 64 x 64 lightmap with lightmap); its scene."""
+    cornell_blend(tmp_path)
+    s = bpy.context.scene.radiosity
+    s.quality = "draft"
+    if lightmap:
+        s.target, s.lightmap_size, s.lightmap_resolution = "LIGHTMAP", "RESOLUTION", 64
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    return bpy.context.scene
 
 
 def _colours(scene, name="Radiosity"):
@@ -49,11 +51,9 @@ def _assert_same(got, want, rtol=1e-4):
 
 
 def test_relight_equals_a_bake_of_the_changed_scene_and_casts_no_ray(tmp_path):
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    scene.radiosity.quality = "draft"
+    cornell_blend(tmp_path)
     assert bpy.ops.radiosity.relight.poll() is False  # nothing baked yet
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    scene = _baked_cornell(tmp_path)
     before = _colours(scene)
     _change_light_and_colours()
     assert bpy.ops.radiosity.relight() == {"FINISHED"}
@@ -68,10 +68,7 @@ def test_relight_equals_a_bake_of_the_changed_scene_and_casts_no_ray(tmp_path):
 
 
 def test_relight_refuses_moved_geometry_and_leaves_the_scene_as_it_was(tmp_path):
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    scene.radiosity.quality = "draft"
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    scene = _baked_cornell(tmp_path)
     baked = _colours(scene)
     scene.objects["tall_block"].location.x += 0.05
     _change_light_and_colours()
@@ -83,11 +80,7 @@ def test_relight_refuses_moved_geometry_and_leaves_the_scene_as_it_was(tmp_path)
 
 
 def test_relit_lightmap_equals_a_bake_of_the_changed_scene(tmp_path):
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    s = scene.radiosity
-    s.quality, s.target, s.lightmap_size, s.lightmap_resolution = "draft", "LIGHTMAP", "RESOLUTION", 64
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    _baked_cornell(tmp_path, lightmap=True)
     image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
     first = np.array(image.pixels[:]).copy()
     _change_light_and_colours()
@@ -101,7 +94,7 @@ def test_relit_lightmap_equals_a_bake_of_the_changed_scene(tmp_path):
 
 
 def test_cli_relights_from_its_cache_and_refuses_a_scene_that_moved(tmp_path, capsys):
-    src = _cornell(tmp_path)
+    src = cornell_blend(tmp_path)
     cache = tmp_path / "cache"
     baked = str(tmp_path / "baked.blend")
     assert cli.command(["bake", src, "-o", baked, "--quality", "draft", "--cache", str(cache)]) == 0
@@ -137,10 +130,7 @@ def test_cli_relights_from_its_cache_and_refuses_a_scene_that_moved(tmp_path, ca
 
 
 def test_bake_selected_reuses_a_fitting_transport_and_writes_only_the_selection(tmp_path):
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    scene.radiosity.quality = "draft"
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    scene = _baked_cornell(tmp_path)
     first = _colours(scene)
     _change_light_and_colours()
     for ob in scene.objects:
@@ -166,7 +156,7 @@ def test_bake_selected_reuses_a_fitting_transport_and_writes_only_the_selection(
 
 
 def test_cli_relights_a_lightmap_bake_from_its_cache(tmp_path, capsys):
-    src = _cornell(tmp_path)
+    src = cornell_blend(tmp_path)
     cache = tmp_path / "cache"
     baked = str(tmp_path / "baked.blend")
     args = ["--quality", "draft", "--target", "lightmap", "--resolution", "64"]
@@ -202,10 +192,7 @@ def test_cli_relights_a_lightmap_bake_from_its_cache(tmp_path, capsys):
 
 def test_live_relight_follows_a_light_change_and_ignores_its_own_writes(tmp_path):
     live = sys.modules[standalone.MODULE + ".addon.live"]
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    scene.radiosity.quality = "draft"
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    scene = _baked_cornell(tmp_path)
     before = _colours(scene)
     scene.radiosity.live_relight = True
     if bpy.app.timers.is_registered(live.tick):
@@ -233,7 +220,7 @@ def test_live_relight_follows_a_light_change_and_ignores_its_own_writes(tmp_path
 
 
 def test_cli_bake_of_some_objects_reuses_a_fitting_cache(tmp_path, capsys):
-    src = _cornell(tmp_path)
+    src = cornell_blend(tmp_path)
     cache = tmp_path / "cache"
     baked = str(tmp_path / "baked.blend")
     assert cli.command(["bake", src, "-o", baked, "--quality", "draft", "--cache", str(cache)]) == 0
@@ -269,7 +256,6 @@ def test_the_estimate_is_within_a_factor_of_two_of_the_bake(tmp_path, name):
     # the estimate's own ray-rate measurement and the bake run back to back in this process:
     # a busy machine slows both alike
     job_mod = sys.modules[standalone.MODULE + ".addon.job"]
-    sys.path.insert(0, ROOT)
     from sample_blends import make_samples
     path = str(tmp_path / f"{name}.blend")
     {"cornell_box": make_samples.cornell, "lamp_room": make_samples.lamp_room,
@@ -284,11 +270,7 @@ def test_the_estimate_is_within_a_factor_of_two_of_the_bake(tmp_path, name):
 
 def test_live_relight_of_a_lightmap_settles_after_its_own_writes(tmp_path):
     live = sys.modules[standalone.MODULE + ".addon.live"]
-    _cornell(tmp_path)
-    scene = bpy.context.scene
-    s = scene.radiosity
-    s.quality, s.target, s.lightmap_size, s.lightmap_resolution = "draft", "LIGHTMAP", "RESOLUTION", 64
-    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    s = _baked_cornell(tmp_path, lightmap=True).radiosity
     image = next(im for im in bpy.data.images if im.get("radiosity_lightmap"))
     first = np.array(image.pixels[:])
     s.live_relight = True

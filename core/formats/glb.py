@@ -111,41 +111,67 @@ def add_l1_lightmap(glb_in, glb_out, material_to_l1, tex_coord=1):
     index: (x, y, z texture indices)}."""
     gltf, bin_chunk = read_glb(glb_in)
     materials = gltf.get("materials", [])
-    buffers = gltf.setdefault("buffers", [{"byteLength": 0}])
-    if "uri" in buffers[0]:
-        raise ValueError("buffer 0 has a uri: not a self-contained .glb")
-    blob = bytearray(bin_chunk[: buffers[0].get("byteLength", len(bin_chunk))])
-    views, images = gltf.setdefault("bufferViews", []), gltf.setdefault("images", [])
-    textures, samplers = gltf.setdefault("textures", []), gltf.setdefault("samplers", [])
-    samplers.append({"magFilter": LINEAR, "minFilter": LINEAR, "wrapS": CLAMP_TO_EDGE, "wrapT": CLAMP_TO_EDGE})
-    sampler = len(samplers) - 1
+    blob = _open_blob(gltf, bin_chunk)
+    sampler = _add_sampler(gltf, LINEAR)
     result = {}
     for name, (px, py, pz, rng) in material_to_l1.items():
         hits = [i for i, m in enumerate(materials) if m.get("name") == name]
         if not hits:
             raise KeyError(f"no glTF material named {name!r}")
         tc = int(tex_coord[name] if isinstance(tex_coord, dict) else tex_coord)
-        index = []
-        for axis, png in zip("xyz", (px, py, pz)):
-            blob += b"\0" * _pad4(len(blob))
-            views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
-            blob += png
-            images.append({"mimeType": "image/png", "bufferView": len(views) - 1, "name": f"lightmap_l1{axis}_{name}"})
-            textures.append({"sampler": sampler, "source": len(images) - 1})
-            index.append(len(textures) - 1)
+        index = [_embed_png(gltf, blob, png, f"lightmap_l1{axis}_{name}", sampler)
+                 for axis, png in zip("xyz", (px, py, pz))]
         ext = {axis: {"index": i, "texCoord": tc} for axis, i in zip("xyz", index)}
         ext["range"] = float(rng)
         for i in hits:
             materials[i].setdefault("extensions", {})[L1_EXTENSION] = ext
             result[i] = tuple(index)
-    if result:
-        used = gltf.setdefault("extensionsUsed", [])
-        if L1_EXTENSION not in used:
-            used.append(L1_EXTENSION)
-    blob += b"\0" * _pad4(len(blob))
-    buffers[0]["byteLength"] = len(blob)
-    write_glb(glb_out, gltf, bytes(blob))
+    _close_blob(gltf, blob, glb_out, L1_EXTENSION if result else None)
     return result
+
+
+def _open_blob(gltf, bin_chunk):
+    """The binary chunk as a bytearray to append to (buffer 0, which must be the .glb's own)."""
+    buffers = gltf.setdefault("buffers", [])
+    if not buffers:
+        buffers.append({"byteLength": 0})
+    if "uri" in buffers[0]:
+        raise ValueError("buffer 0 has a uri: not a self-contained .glb")
+    return bytearray(bin_chunk[: buffers[0].get("byteLength", len(bin_chunk))])
+
+
+def _add_sampler(gltf, min_filter):
+    samplers = gltf.setdefault("samplers", [])
+    samplers.append({"magFilter": LINEAR, "minFilter": min_filter, "wrapS": CLAMP_TO_EDGE, "wrapT": CLAMP_TO_EDGE})
+    return len(samplers) - 1
+
+
+def _embed_png(gltf, blob, png, name, sampler):
+    """png appended to blob as a bufferView, image and texture; returns the texture index."""
+    views, images = gltf.setdefault("bufferViews", []), gltf.setdefault("images", [])
+    textures = gltf.setdefault("textures", [])
+    blob += b"\0" * _pad4(len(blob))  # bufferView offsets 4-byte aligned
+    views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
+    blob += png
+    images.append({"mimeType": "image/png", "bufferView": len(views) - 1, "name": name})
+    textures.append({"sampler": sampler, "source": len(images) - 1})
+    return len(textures) - 1
+
+
+def _close_blob(gltf, blob, glb_out, extension=None):
+    """Drop the lists left empty, list extension as used, and write the .glb with blob."""
+    for name in ("images", "textures", "samplers", "bufferViews"):
+        if name in gltf and not gltf[name]:
+            del gltf[name]
+    if extension is not None:
+        used = gltf.setdefault("extensionsUsed", [])
+        if extension not in used:
+            used.append(extension)
+    blob += b"\0" * _pad4(len(blob))
+    gltf["buffers"][0]["byteLength"] = len(blob)
+    if not blob:
+        del gltf["buffers"]
+    write_glb(glb_out, gltf, bytes(blob))
 
 
 def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
@@ -196,55 +222,20 @@ def add_moz_lightmap(glb_in, glb_out, material_to_png, intensity, tex_coord=1,
                         f"mesh {mesh.get('name')!r} uses material "
                         f"{materials[prim['material']].get('name')!r} but has no {attr}")
 
-    buffers = gltf.setdefault("buffers", [])
-    if not buffers:
-        buffers.append({"byteLength": 0})
-    if "uri" in buffers[0]:
-        raise ValueError("buffer 0 has a uri: not a self-contained .glb")
-    blob = bytearray(bin_chunk[: buffers[0].get("byteLength", len(bin_chunk))])
-
-    views = gltf.setdefault("bufferViews", [])
-    images = gltf.setdefault("images", [])
-    textures = gltf.setdefault("textures", [])
-    samplers = gltf.setdefault("samplers", [])
-    samplers.append({
-        "magFilter": LINEAR,
-        "minFilter": LINEAR_MIPMAP_LINEAR if mipmaps else LINEAR,
-        "wrapS": CLAMP_TO_EDGE,
-        "wrapT": CLAMP_TO_EDGE,
-    })
-    sampler_index = len(samplers) - 1
-
+    blob = _open_blob(gltf, bin_chunk)
+    sampler_index = _add_sampler(gltf, LINEAR_MIPMAP_LINEAR if mipmaps else LINEAR)
     texture_of_png = {}
     result = {}
     for mat_index in sorted(targets):
         png, scale, tc = targets[mat_index]
         tex_index = texture_of_png.get(png)
         if tex_index is None:
-            blob += b"\0" * _pad4(len(blob))  # bufferView offsets 4-byte aligned
-            views.append({"buffer": 0, "byteOffset": len(blob), "byteLength": len(png)})
-            blob += png
-            images.append({"mimeType": "image/png", "bufferView": len(views) - 1,
-                           "name": f"lightmap_{materials[mat_index].get('name', mat_index)}"})
-            textures.append({"sampler": sampler_index, "source": len(images) - 1})
-            tex_index = texture_of_png[png] = len(textures) - 1
+            tex_index = texture_of_png[png] = _embed_png(
+                gltf, blob, png, f"lightmap_{materials[mat_index].get('name', mat_index)}", sampler_index)
         ext = materials[mat_index].setdefault("extensions", {})
         ext[EXTENSION] = {"index": tex_index, "texCoord": tc, "intensity": scale}
         result[mat_index] = tex_index
-
     if not targets:  # nothing added: drop the unused sampler
-        samplers.pop()
-    for name in ("images", "textures", "samplers", "bufferViews"):
-        if not gltf[name]:
-            del gltf[name]
-    if targets:
-        used = gltf.setdefault("extensionsUsed", [])
-        if EXTENSION not in used:
-            used.append(EXTENSION)
-
-    blob += b"\0" * _pad4(len(blob))
-    buffers[0]["byteLength"] = len(blob)
-    if not blob:
-        del gltf["buffers"]
-    write_glb(glb_out, gltf, bytes(blob))
+        gltf["samplers"].pop()
+    _close_blob(gltf, blob, glb_out, EXTENSION if targets else None)
     return result

@@ -792,8 +792,8 @@ def _black_lightmap(tex, width, height, M, K, t0):
 
 # a lightmap keeps its gather's records for a relight when they take at most this many bytes
 # (12 bytes per texel and patch side its rays hit, 24 for a directional lightmap: the Cornell
-# box at 256 x 256 at medium keeps 9.4 M of them, 130 MiB, 250 MiB directional: with the
-# refinement's extra rays, 42 and 80 bytes per gather ray of the preset)
+# box at 256 x 256 at medium keeps 115 MiB, 225 MiB directional, bench.lightmap_memory: with
+# the refinement's extra rays, about 37 and 72 bytes per gather ray of the preset)
 KEEP_BYTES = 1 << 30
 KEPT_BYTES_PER_RAY = 45
 KEPT_BYTES_PER_RAY_DIRECTIONAL = 85

@@ -54,7 +54,16 @@ def light_placement(light):
 
 
 def fingerprint(scene) -> dict:
-    """{part: digest} of what a relight must find as the bake left it (PART_NAMES)."""
+    """{part: digest} of what a relight must find as the bake left it (PART_NAMES); made
+    once per scene (a relight's checks, its solve and Live Relight's all ask for it), the
+    scene's arrays being read-only to the core."""
+    cached = getattr(scene, "_fingerprint", None)
+    if cached is None:
+        cached = scene._fingerprint = _fingerprint(scene)
+    return cached
+
+
+def _fingerprint(scene):
     return dict(
         geometry=_digest(scene.vertices, scene.triangles),
         glass=_digest(scene.valid),
