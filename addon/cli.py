@@ -5,7 +5,7 @@
               [--light-samples N] [--tolerance T] [--seed S] [--json]
               [--target attribute|lightmap] [--texel-density T | --resolution N]
               [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv | --no-reuse-uv]
-              [--directional none|sh]
+              [--directional none|sh|dominant]
               [--objects NAME,...] [--threads N] [--dry-run] [--cache DIR]
     radiosity relight scene.blend -o relit.blend --cache DIR [--json]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--exr half|float] [--json]
@@ -50,8 +50,9 @@ def _parser():
                                                            "0: from the surface area")
     size.add_argument("--resolution", type=int, help="lightmap size in texels (square)")
     b.add_argument("--padding", type=int, help="lightmap texels between charts")
-    b.add_argument("--directional", choices=["none", "sh"],
-                   help="sh: directional lightmaps, the L1 term per texel in three more images (x, y, z)")
+    b.add_argument("--directional", choices=["none", "sh", "dominant"],
+                   help="directional lightmaps: sh, the L1 term per texel in three more images (x, y, z); "
+                        "dominant, a dominant direction and rebalancing factor in one more (Unity's encoding)")
     b.add_argument("--atlas", choices=["shared", "object"], help="one lightmap for all, or one per object")
     b.add_argument("--atlas-name")
     b.add_argument("--reuse-uv", action=argparse.BooleanOptionalAction,
@@ -184,7 +185,7 @@ def bake_command(args):
     if args.padding is not None:
         s.padding = args.padding
     if args.directional:
-        s.directional = "SH" if args.directional == "sh" else "NONE"
+        s.directional = args.directional.upper()
     if args.atlas:
         s.atlas = "OBJECT" if args.atlas == "object" else "SHARED"
     if args.atlas_name:

@@ -283,7 +283,8 @@ class BakeJob:
                         valid_texels=lm.stats["valid_texels"])
             written += write_atlas(atlas, self.data.targets, pixels, info, lm.valid, hooked, self.messages)
             l1 = lm.l1_radiance if self.content == "COMBINED" else lm.l1
-            write_directional(atlas.image_name, l1, info, lm.valid)
+            write_directional(atlas.image_name, l1, info, lm.valid, self.lightmap_opts.get("encoding", "SH"), pixels,
+                              lm.l1_normal)
         # this bake's images replace the last one's: an atlas no object shows any more goes
         removed = remove_unused()
         if removed:

@@ -78,7 +78,10 @@ class RadiositySettings(bpy.types.PropertyGroup):
     directional: EnumProperty(
         name="Directional", items=[("NONE", "Off", "Plain lightmaps"),
                                    ("SH", "L1", "Also the light's L1 term per texel (three more images, x y z), so "
-                                                "that normal maps change the baked light in an engine")],
+                                                "that normal maps change the baked light in an engine"),
+                                   ("DOMINANT", "Dominant Direction",
+                                    "Also a dominant direction and a rebalancing factor per texel (one more "
+                                    "image, the encoding Unity's directional lightmaps read)")],
         default="NONE", description="Directional lightmaps: how the light changes as a normal map tilts the normal")
     lightmap_content: EnumProperty(name="Content", items=CONTENT_ITEMS, default="LIGHT",
                                    description="Light only is what engines multiply by their albedo textures")
@@ -156,7 +159,7 @@ class RadiositySettings(bpy.types.PropertyGroup):
                     resolution=self.lightmap_resolution if self.lightmap_size == "RESOLUTION" else None,
                     padding=self.padding, per_object=self.atlas == "OBJECT",
                     atlas_name=self.atlas_name or "Radiosity", content=self.lightmap_content,
-                    directional=self.directional == "SH",
+                    directional=self.directional != "NONE", encoding=self.directional,
                     reuse_uv=self.reuse_uv, reunwrap_invalid=self.reunwrap_invalid)
 
 

@@ -45,6 +45,40 @@ def test_a_sun_gives_the_exact_light_for_every_tilt(alpha):
         same(got, SUN * max(np.cos(a - tau), 0) / np.pi * colour, rtol=1e-5)
 
 
+@pytest.mark.parametrize("alpha", [20.0, 55.0])
+def test_the_dominant_direction_encoding_under_a_sun(alpha):
+    """Unity's encoding, from our L1: the lightmap itself at the surface's normal, the slope
+    of the exact light there (its derivative in the tilt), and a unit-half direction in the
+    plane of the sun; the half Lambert's constant makes a tilt by tau brighter than the
+    exact light by L0 (1 - cos tau) (1 + s) / 2, s = |L1 / L0|^2: the encoding's own error."""
+    from core.lightmap.directional import dominant, dominant_light
+    a = np.radians(alpha)
+    v, t, scene = floor_scene(lights=[core.SunLight((np.sin(a), 0.0, -np.cos(a)), SUN, color=(1.0, 0.8, 0.6))])
+    _, _, lm = lightmap_of(v, t, scene)
+    ok = lm.valid
+    np.testing.assert_allclose(lm.l1_normal[ok], np.broadcast_to([0.0, 0.0, 1.0], lm.l1_normal[ok].shape), atol=1e-6)
+    enc = dominant(lm.irradiance, lm.l1, lm.l1_normal)[ok]
+    u = enc[:, :3] - 0.5
+    np.testing.assert_allclose(np.linalg.norm(u, axis=1), 0.5, rtol=1e-5)
+    np.testing.assert_allclose(u[:, 1], 0.0, atol=1e-6)
+    assert np.all(u[:, 0] < 0)  # towards the sun
+    l0 = lm.irradiance[ok]
+
+    def light(tau):
+        n2 = np.broadcast_to([-np.sin(tau), 0.0, np.cos(tau)], (len(enc), 3))
+        return dominant_light(l0, enc, n2)
+    exact = lambda tau: SUN * max(np.cos(a - tau), 0) / np.pi * np.array([1.0, 0.8, 0.6])  # noqa: E731
+    np.testing.assert_allclose(light(0.0), np.broadcast_to(exact(0.0), l0.shape), rtol=1e-5)
+    h = 1e-3
+    slope = (light(h) - light(-h)) / (2 * h)
+    want = (exact(h) - exact(-h)) / (2 * h)
+    np.testing.assert_allclose(slope, np.broadcast_to(want, slope.shape), rtol=1e-4)
+    s = np.tan(a) ** 2
+    for tau in np.radians([-15.0, 15.0, 30.0]):
+        excess = light(tau) - exact(tau)
+        np.testing.assert_allclose(excess, l0 * (1 - np.cos(tau)) * (1 + s) / 2, rtol=1e-4)
+
+
 def test_a_uniform_sky_has_no_direction():
     v, t, scene = floor_scene(sky=(0.4, 0.5, 0.6))
     _, _, lm = lightmap_of(v, t, scene)

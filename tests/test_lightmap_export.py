@@ -581,6 +581,55 @@ def test_a_directional_bake_writes_exports_and_clears_its_l1_images(tmp_path):
     assert not any(im.get("radiosity_lightmap") for im in bpy.data.images)
 
 
+def test_a_dominant_direction_bake_writes_its_image_and_exports_it(tmp_path):
+    from core.lightmap.directional import dominant_light
+    scene = open_blend(CORNELL, resolution=64)
+    scene.radiosity.directional = "SH"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    l0 = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]
+    l1 = np.stack([image_pixels(bpy.data.images[f"Radiosity_lightmap_L1{a}"])[..., :3] for a in "xyz"], -1)
+    scene.radiosity.directional = "DOMINANT"
+    assert bpy.ops.radiosity.bake() == {"FINISHED"}
+    assert not any(bpy.data.images.get(f"Radiosity_lightmap_L1{a}") for a in "xyz")  # one encoding at a time
+    image = bpy.data.images["Radiosity_lightmap_dir"]
+    enc = image_pixels(image)
+    u = enc[..., :3] - 0.5
+    ok = bpy_valid(bpy.data.images["Radiosity_lightmap"])
+    ok &= l0.max(-1) > 0.2 * np.median(l0.max(-1)[ok])
+    np.testing.assert_allclose(np.linalg.norm(u[ok], axis=-1), 0.5, rtol=1e-4)
+    # the floor (normal +z): at its own normal the lightmap; tilted, the L1 bake's light to first order
+    floor = ok & (np.abs(u[..., 2] - (enc[..., 3] - 0.5)) < 1e-4)  # n . u = w - 1/2 where n = +z
+    assert floor.sum() > 100
+    same = dominant_light(l0[floor], enc[floor], np.broadcast_to([0.0, 0.0, 1.0], (floor.sum(), 3)))
+    np.testing.assert_allclose(same, l0[floor], rtol=1e-4)
+    t = np.radians(8.0)
+    n2 = np.array([np.sin(t), 0.0, np.cos(t)])
+    tilted = dominant_light(l0[floor], enc[floor], np.broadcast_to(n2, (floor.sum(), 3)))
+    first_order = l0[floor] * n2[2] + l1[floor] @ n2
+    assert np.median(np.abs(tilted / first_order - 1)) < 0.02
+    folder = tmp_path / "set"
+    assert bpy.ops.radiosity.export_lightmaps(directory=str(folder)) == {"FINISHED"}
+    manifest = json.loads((folder / "lightmaps.json").read_text())
+    assert [e["image"] for e in manifest["lightmaps"]] == ["Radiosity_lightmap"]
+    d = manifest["lightmaps"][0]["directional"]
+    assert d["encoding"] == "dominant" and d["space"] == "world"
+    back = bpy.data.images.load(str(folder / d["files"]["dominant"]["exr"]))
+    np.testing.assert_allclose(image_pixels(back), enc, rtol=2 ** -10, atol=1e-6)
+    png = images.read_png(str(folder / d["files"]["dominant"]["png"])).astype(int)
+    assert png.shape[-1] == 4 and np.abs(png - np.round(255 * np.clip(enc, 0, 1))).max() <= 1
+    gltf, binary = glb.read_glb(str(folder / "scene.glb"))
+    assert glb.DOMINANT_EXTENSION in gltf["extensionsUsed"] and glb.L1_EXTENSION not in gltf["extensionsUsed"]
+    mat = next(m for m in gltf["materials"] if glb.DOMINANT_EXTENSION in m.get("extensions", {}))
+    view = gltf["bufferViews"][gltf["images"][gltf["textures"][mat["extensions"][glb.DOMINANT_EXTENSION]["index"]]
+                                              ["source"]]["bufferView"]]
+    px = images.png_decode(bytes(binary[view["byteOffset"]:view["byteOffset"] + view["byteLength"]])).astype(int)
+    # glTF's (x, y, z) = our (x, z, -y); the alpha as it is
+    assert np.abs(px[..., 0] - png[..., 0]).max() <= 1 and np.abs(px[..., 1] - png[..., 2]).max() <= 1
+    assert np.abs(px[..., 2] + png[..., 1] - 255).max() <= 1 and np.abs(px[..., 3] - png[..., 3]).max() <= 1
+    assert bpy.ops.radiosity.clear() == {"FINISHED"}
+    assert bpy.data.images.get("Radiosity_lightmap_dir") is None
+
+
 @pytest.mark.slow
 @pytest.mark.cycles
 @pytest.mark.skipif(LTS, reason="one Cycles run is enough")

@@ -17,7 +17,7 @@ import numpy as np
 from ...core.formats import images
 from ..extract import LIGHTMAP_UV
 from . import gltf
-from .write import DIRECTIONAL, L1_AXES, MARK, l1_images
+from .write import DIRECTIONAL, L1_AXES, MARK, dominant_image, l1_images
 
 
 def baked_lightmaps():
@@ -29,11 +29,11 @@ def baked_lightmaps():
     return out
 
 
-def _pixels(image):
+def _pixels(image, channels=3):
     w, h = image.size
     px = np.empty(w * h * 4, np.float32)
     image.pixels.foreach_get(px)
-    return px.reshape(h, w, 4)[..., :3]
+    return px.reshape(h, w, 4)[..., :channels]
 
 
 def _uv_rect(mesh):
@@ -79,6 +79,31 @@ def _write_l1(tmp, base, l0, l1_images_xyz, exr):
                            f"+-{L1_RANGE})")
 
 
+def _dominant8(encoded):
+    return np.round(255 * np.clip(encoded, 0, 1)).astype(np.uint8)
+
+
+def gltf_dominant_png(image):
+    """The dominant-direction PNG in the .glb's frame: direction (x, z, -y) of Blender's."""
+    e = _pixels(image, 4).copy()
+    e[..., 1], e[..., 2] = e[..., 2].copy(), 1.0 - e[..., 1]  # u + 1/2 per axis: -u + 1/2 = 1 - (u + 1/2)
+    return images.png_bytes(_dominant8(e))
+
+
+def _write_dominant(tmp, base, image, exr):
+    """A dominant-direction image (EXR, and an 8-bit RGBA PNG) into tmp; returns its
+    lightmaps.json entry."""
+    e = _pixels(image, 4)
+    name = f"{base}_dir"
+    images.write_exr(os.path.join(tmp, f"{name}.exr"), e, half=exr == "HALF")
+    images.write_png(os.path.join(tmp, f"{name}.png"), _dominant8(e))
+    return dict(encoding="dominant", space="world", files=dict(dominant=dict(exr=f"{name}.exr", png=f"{name}.png")),
+                evaluate="for a shading normal n' (unit, world space), with d = (r, g, b) - 0.5 and w = a of "
+                         "this image (PNG: linear bytes / 255): L(n') = L0 * (dot(n', d) + 0.5) / max(w, 1e-4), "
+                         "L0 this lightmap (Unity's directional lightmap decoding); at the surface's own "
+                         "normal it is the lightmap itself")
+
+
 def check_directory(directory):
     directory = os.path.abspath(bpy.path.abspath(directory))
     if not os.path.isdir(directory):
@@ -104,7 +129,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
     directory = check_directory(directory)
     tmp = tempfile.mkdtemp(prefix=".radiosity-export-", dir=directory)
     try:
-        entries, objects, pngs, l1_pngs = [], {}, {}, {}
+        entries, objects, pngs, l1_pngs, dominant_pngs = [], {}, {}, {}, {}
         for image, info in maps:
             rgb = _pixels(image)
             base = bpy.path.clean_name(image.name)
@@ -133,6 +158,10 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
             if len(l1) == len(L1_AXES):
                 entry["directional"] = _write_l1(tmp, base, rgb, l1, exr)
                 l1_pngs[image.name] = gltf_l1_pngs(rgb, l1)
+            dominant = dominant_image(image.name)
+            if dominant is not None:
+                entry["directional"] = _write_dominant(tmp, base, dominant, exr)
+                dominant_pngs[image.name] = gltf_dominant_png(dominant)
             entries.append(entry)
             for name in info.get("objects", []):
                 ob = bpy.data.objects.get(name)
@@ -153,7 +182,7 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
                         units="linear, W m^-2 sr^-1 (LIGHT: incident E/pi, COMBINED: outgoing)")
         with open(os.path.join(tmp, "lightmaps.json"), "w") as f:
             json.dump(manifest, f, indent=1)
-        gltf.write_glb(context, os.path.join(tmp, "scene.glb"), maps, pngs, l1_pngs)
+        gltf.write_glb(context, os.path.join(tmp, "scene.glb"), maps, pngs, l1_pngs, dominant_pngs)
         written = sorted(os.listdir(tmp))
         for name in written:
             os.replace(os.path.join(tmp, name), os.path.join(directory, name))

@@ -23,9 +23,10 @@ def uv_channel(ob):
     return 1 if index <= 1 else index
 
 
-def write_glb(context, path, maps, pngs, l1_pngs=None):
+def write_glb(context, path, maps, pngs, l1_pngs=None, dominant_pngs=None):
     """maps: [(image, info)]; pngs: {image name: (png bytes, scale)}; l1_pngs: {image name:
-    (x, y, z png bytes, range)} of directional lightmaps, in the glTF's frame. Writes path."""
+    (x, y, z png bytes, range)} of L1 lightmaps and dominant_pngs: {image name: png bytes}
+    of dominant-direction ones, in the glTF's frame. Writes path."""
     images = {image.name: (image, info) for image, info in maps}
     lit = [ob for ob in context.scene.objects if ob.type == "MESH" and ob.get(MARK) in images]
     hooked = {}
@@ -65,13 +66,14 @@ def write_glb(context, path, maps, pngs, l1_pngs=None):
                 # Lambertian surface): our texels hold E / pi, so the factor carries pi
                 intensity[m.name] = scale * math.pi
     glb.add_moz_lightmap(glb.glb_bytes(gltf, binary), path, material_png, intensity, tex_coord=channel)
-    l1 = {}
-    for ob in lit:
-        if ob[MARK] in (l1_pngs or {}):
-            for slot in ob.material_slots:
-                m = slot.material
-                if m is not None and m.name in material_png and m.name not in l1:
-                    l1[m.name] = l1_pngs[ob[MARK]]
-    if l1:
-        glb.add_l1_lightmap(path, path, l1, tex_coord=channel)
+    for extra, add in ((l1_pngs, glb.add_l1_lightmap), (dominant_pngs, glb.add_dominant_lightmap)):
+        per_material = {}
+        for ob in lit:
+            if ob[MARK] in (extra or {}):
+                for slot in ob.material_slots:
+                    m = slot.material
+                    if m is not None and m.name in material_png and m.name not in per_material:
+                        per_material[m.name] = extra[ob[MARK]]
+        if per_material:
+            add(path, path, per_material, tex_coord=channel)
     return sorted(material_png)

@@ -14,8 +14,9 @@ import numpy as np
 from ..extract import LIGHTMAP_UV
 
 MARK = "radiosity_lightmap"
-DIRECTIONAL = "radiosity_directional_of"  # on a directional lightmap's L1 image: its lightmap's name
+DIRECTIONAL = "radiosity_directional_of"  # on a directional lightmap's extra images: its lightmap's name
 L1_AXES = "xyz"
+DOMINANT = "dominant"  # the radiosity_axis of a dominant-direction image
 HOOK_NAME = "Radiosity Lightmap"
 OUTPUT_NAME = "Radiosity Lightmap Output"  # the EEVEE output the hook feeds
 
@@ -41,7 +42,8 @@ def write_uv(mesh, loop_uv):
 def write_image(name, rgb, info, valid=None):
     """A linear float image holding rgb (H, W, 3), packed into the .blend; alpha is 1 on the
     texels sampled on the surface and 0 on those filled from their neighbours (padding,
-    texels inside solids), so a viewer can tell them apart."""
+    texels inside solids), so a viewer can tell them apart. Given four channels, the fourth
+    is the alpha."""
     h, w = rgb.shape[:2]
     image = bpy.data.images.get(name)
     if image is not None and image.get(MARK) and tuple(image.size) == (w, h) and image.is_float:
@@ -53,8 +55,10 @@ def write_image(name, rgb, info, valid=None):
         image[MARK] = True
     image.colorspace_settings.name = "Linear Rec.709"
     rgba = np.ones((h, w, 4), np.float32)
-    rgba[..., :3] = rgb
-    if valid is not None:
+    rgba[..., :3] = rgb[..., :3]
+    if rgb.shape[-1] == 4:
+        rgba[..., 3] = rgb[..., 3]
+    elif valid is not None:
         rgba[..., 3] = valid
     image.pixels.foreach_set(rgba.reshape(-1))
     image.file_format = "OPEN_EXR"
@@ -244,20 +248,38 @@ def remove_unused(keep=()):
     return len(unused)
 
 
+def _directional_images(base):
+    return {i.get("radiosity_axis"): i for i in bpy.data.images if i.get(MARK) and i.get(DIRECTIONAL) == base}
+
+
 def l1_images(base):
-    """The L1 images (x, y, z) of lightmap image `base` a directional bake wrote, in order."""
-    found = {i.get("radiosity_axis"): i for i in bpy.data.images if i.get(MARK) and i.get(DIRECTIONAL) == base}
+    """The L1 images (x, y, z) of lightmap image `base` an L1 bake wrote, in order."""
+    found = _directional_images(base)
     return [found[a] for a in L1_AXES if a in found]
 
 
-def write_directional(base, l1, info, valid=None):
-    """The L1 images of lightmap `base` from l1 (H, W, 3 channels, 3 axes), one float image
-    per axis holding its RGB; with l1 None, an earlier bake's are removed."""
-    for image in l1_images(base):
-        if l1 is None:
+def dominant_image(base):
+    """The dominant-direction image of lightmap image `base`, or None."""
+    return _directional_images(base).get(DOMINANT)
+
+
+def write_directional(base, l1, info, valid=None, encoding="SH", l0=None, normals=None):
+    """The directional images of lightmap `base` from l1 (H, W, 3 channels, 3 axes): for
+    encoding SH one float image per axis holding its RGB; for DOMINANT one RGBA image, the
+    dominant direction and rebalancing factor (core.lightmap.directional.dominant) of l1
+    with the lightmap l0 (H, W, 3) and the normals (H, W, 3) it belongs to. An earlier
+    bake's that this one does not make again are removed (all of them, with l1 None)."""
+    keep = set() if l1 is None else set(L1_AXES) if encoding == "SH" else {DOMINANT}
+    for axis, image in _directional_images(base).items():
+        if axis not in keep:
             bpy.data.images.remove(image)
     if l1 is None:
         return []
+    if encoding == "DOMINANT":
+        from ...core.lightmap.directional import dominant
+        image = write_image(f"{base}_dir", dominant(l0, l1, normals), dict(info, directional_of=base, axis=DOMINANT))
+        image[DIRECTIONAL], image["radiosity_axis"] = base, DOMINANT
+        return [image]
     out = []
     for k, axis in enumerate(L1_AXES):
         image = write_image(f"{base}_L1{axis}", l1[..., k], dict(info, directional_of=base, axis=axis), valid)

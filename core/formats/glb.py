@@ -109,24 +109,47 @@ def add_l1_lightmap(glb_in, glb_out, material_to_l1, tex_coord=1):
     glTF's own frame as 0.5 + ratio / (2 r), linear. material_to_l1: {material name: (x, y, z
     PNG bytes, range)}; tex_coord: an int or a dict by material name. Returns {glTF material
     index: (x, y, z texture indices)}."""
+    def ext(index, tc, rng):
+        out = {axis: {"index": i, "texCoord": tc} for axis, i in zip("xyz", index)}
+        out["range"] = float(rng)
+        return out
+    pngs = {name: (dict(zip("xyz", v[:3])), v[3]) for name, v in material_to_l1.items()}
+    return _add_textures(glb_in, glb_out, L1_EXTENSION, "lightmap_l1", pngs, tex_coord, ext)
+
+
+DOMINANT_EXTENSION = "RADIOSITY_lightmap_dominant"
+
+
+def add_dominant_lightmap(glb_in, glb_out, material_to_png, tex_coord=1):
+    """Embed a dominant-direction lightmap's PNG into a .glb and name it in each material's
+    ``RADIOSITY_lightmap_dominant`` extension (docs/DIRECTIONAL.md): {"index": texture,
+    "texCoord": n}, RGB the direction in the glTF's own frame plus 1/2, A the rebalancing
+    factor, linear. material_to_png: {material name: PNG bytes}; tex_coord: an int or a dict
+    by material name. Returns {glTF material index: (texture index,)}."""
+    pngs = {name: ({"": png}, None) for name, png in material_to_png.items()}
+    return _add_textures(glb_in, glb_out, DOMINANT_EXTENSION, "lightmap_dir", pngs, tex_coord,
+                         lambda index, tc, _: {"index": index[0], "texCoord": tc})
+
+
+def _add_textures(glb_in, glb_out, extension, label, material_pngs, tex_coord, describe):
+    """Embed PNGs into a .glb and add `extension` to the materials they belong to.
+    material_pngs: {material name: ({suffix: PNG bytes}, extra)}; describe(texture indices,
+    texCoord, extra) gives the extension's value."""
     gltf, bin_chunk = read_glb(glb_in)
     materials = gltf.get("materials", [])
     blob = _open_blob(gltf, bin_chunk)
     sampler = _add_sampler(gltf, LINEAR)
     result = {}
-    for name, (px, py, pz, rng) in material_to_l1.items():
+    for name, (pngs, extra) in material_pngs.items():
         hits = [i for i, m in enumerate(materials) if m.get("name") == name]
         if not hits:
             raise KeyError(f"no glTF material named {name!r}")
         tc = int(tex_coord[name] if isinstance(tex_coord, dict) else tex_coord)
-        index = [_embed_png(gltf, blob, png, f"lightmap_l1{axis}_{name}", sampler)
-                 for axis, png in zip("xyz", (px, py, pz))]
-        ext = {axis: {"index": i, "texCoord": tc} for axis, i in zip("xyz", index)}
-        ext["range"] = float(rng)
+        index = tuple(_embed_png(gltf, blob, png, f"{label}{suffix}_{name}", sampler) for suffix, png in pngs.items())
         for i in hits:
-            materials[i].setdefault("extensions", {})[L1_EXTENSION] = ext
-            result[i] = tuple(index)
-    _close_blob(gltf, blob, glb_out, L1_EXTENSION if result else None)
+            materials[i].setdefault("extensions", {})[extension] = describe(index, tc, extra)
+            result[i] = index
+    _close_blob(gltf, blob, glb_out, extension if result else None)
     return result
 
 

@@ -113,22 +113,25 @@ ZIP_LINES = 16  # scanlines per block in OpenEXR's ZIP compression
 
 
 def exr_bytes(rgb, half=True, zip_compression=True):
-    """OpenEXR of R, G, B, scanlines top to bottom: half floats (values above 65504 clipped
-    to it) or float32; ZIP compressed (zlib over blocks of 16 lines, bytes split in two
-    halves and delta coded first, as the format defines; a block that would grow is stored
-    as it is) or not."""
-    img = np.asarray(rgb, np.float32)[::-1, :, :3]
+    """OpenEXR of R, G, B (and A, given four channels), scanlines top to bottom: half floats
+    (values above 65504 clipped to it) or float32; ZIP compressed (zlib over blocks of 16
+    lines, bytes split in two halves and delta coded first, as the format defines; a block
+    that would grow is stored as it is) or not."""
+    img = np.asarray(rgb, np.float32)
+    img = img[::-1, :, :4] if img.shape[2] == 4 else img[::-1, :, :3]
     if half:
         img = np.minimum(img, EXR_HALF_MAX).astype(np.float16)
     img = np.ascontiguousarray(img)
-    h, w, _ = img.shape
+    h, w, c = img.shape
+    names = "RGBA"[:c]
+    order = sorted(range(c), key=lambda k: names[k])  # channels in alphabetical order
 
     def attr(name, kind, value):
         return name.encode() + b"\0" + kind.encode() + b"\0" + struct.pack("<i", len(value)) + value
 
     pixel_type = 1 if half else 2
     chans = b"".join(c.encode() + b"\0" + struct.pack("<iBBBBii", pixel_type, 0, 0, 0, 0, 1, 1)
-                     for c in "BGR") + b"\0"
+                     for c in sorted(names)) + b"\0"
     box = struct.pack("<iiii", 0, 0, w - 1, h - 1)
     header = (struct.pack("<ii", 20000630, 2) + attr("channels", "chlist", chans)
               + attr("compression", "compression", bytes([3 if zip_compression else 0]))
@@ -137,8 +140,8 @@ def exr_bytes(rgb, half=True, zip_compression=True):
               + attr("pixelAspectRatio", "float", struct.pack("<f", 1.0))
               + attr("screenWindowCenter", "v2f", struct.pack("<ff", 0, 0))
               + attr("screenWindowWidth", "float", struct.pack("<f", 1.0)) + b"\0")
-    # per line the channels in alphabetical order, B, G, R, each a row of values
-    planes = img[..., ::-1].transpose(0, 2, 1).reshape(h, -1)
+    # per line the channels in alphabetical order (A,) B, G, R, each a row of values
+    planes = img[..., order].transpose(0, 2, 1).reshape(h, -1)
     step = ZIP_LINES if zip_compression else 1
     blocks = []
     for y in range(0, h, step):

@@ -90,3 +90,42 @@ def direct_l1(found, idx, m, scene, points, light_scale, emission, hits):
         add_weighted(out, rows, hw[:, None] * emission[ht],
                      slopes(towards_triangles(scene, points.x[rows], ht), points.shade[rows]))
     return out
+
+
+# Dominant direction (Unity's directional lightmap encoding): per texel one direction u
+# (|u| = 1/2) and a rebalancing factor w, read back as
+#
+#     E(n') / pi = L0 (n' . u + 1/2) / w                                   (**)
+#
+# With r = L1 / L0 (luminance-weighted, one vector for all three channels) and s = |r|^2,
+# u = (1 - s) / (2 (1 + s)) n + r / (1 + s) and w = 1 / (1 + s) make (**) equal the
+# lightmap at n' = n and turn with the tilt as (*) does, to first order (where the colours'
+# L1 / L0 differ, as their luminance-weighted mean). The half Lambert's constant 1/2 makes
+# it differ from (*) at second order: it is brighter than (*) for normals turned far away.
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+DOMINANT_RATIO_MAX = 2.0  # |r| capped as the L1 PNGs' ratio is
+
+
+def dominant(l0, l1, normals):
+    """(..., 4) float32: u + 1/2 (xyz) and w of the dominant-direction encoding (**) from L0
+    (..., 3), L1 (..., 3 channels, 3 axes) and the unit normals n (..., 3) they belong to."""
+    l0 = np.asarray(l0, np.float64)
+    y0 = l0 @ LUMINANCE
+    y1 = np.einsum("c,...ca->...a", LUMINANCE, np.asarray(l1, np.float64))
+    r = y1 / np.maximum(y0, 1e-12)[..., None]
+    n = np.asarray(normals, np.float64)
+    r -= np.einsum("...a,...a->...", r, n)[..., None] * n  # along the surface (sharing between texels bends it)
+    length = np.linalg.norm(r, axis=-1, keepdims=True)
+    r *= np.minimum(1.0, DOMINANT_RATIO_MAX / np.maximum(length, 1e-30))
+    r[y0 <= 0] = 0.0
+    s = np.einsum("...a,...a->...", r, r)[..., None]
+    u = (1 - s) / (2 * (1 + s)) * n + r / (1 + s)
+    return np.concatenate([u + 0.5, 1 / (1 + s)], -1).astype(np.float32)
+
+
+def dominant_light(l0, encoded, shading_normals):
+    """(..., 3) E/pi at shading normals n' (..., 3) from L0 (..., 3) and dominant()'s
+    encoding (..., 4): (**)."""
+    e = np.asarray(encoded, np.float64)
+    half_lambert = np.einsum("...a,...a->...", np.asarray(shading_normals, np.float64), e[..., :3] - 0.5) + 0.5
+    return np.asarray(l0) * (half_lambert / np.maximum(e[..., 3], 1e-4))[..., None]

@@ -85,7 +85,8 @@ class Lightmap:
     (core.lightmap.texels.Texels) with points, normals (n, 3) where each was sampled; stats;
     kept, what a relight needs (KeptLightmap), or None when the gather was not kept; l1 and
     l1_radiance (H, W, 3 channels, 3 axes) float32, a directional lightmap's L1 of the
-    irradiance and of the radiance (directional.py), else None."""
+    irradiance and of the radiance (directional.py), and l1_normal (H, W, 3) the normal n
+    they are relative to, else None."""
     irradiance: np.ndarray
     radiance: np.ndarray
     valid: np.ndarray
@@ -764,9 +765,11 @@ def assemble(tex, points, idx, D, I, I_img, scene, emission, padding, dark=(), l
     out.radiance = filled(outgoing, emission[st[dark]])
     # L1 (H, W, 3 channels, 3 axes), world space: E/pi(n') = L0 (n . n') + L1 . n'; the
     # outgoing light's is the albedo times it (the emission does not turn with the normal)
-    out.l1 = out.l1_radiance = None
+    out.l1 = out.l1_radiance = out.l1_normal = None
     if l1 is not None:
         out.l1 = filled(l1[idx].reshape(-1, 9)).reshape(height, width, 3, 3)
+        n = filled(points.shade[idx])
+        out.l1_normal = n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-12)
         out.l1_radiance = filled((albedo[:, :, None] * l1[idx]).reshape(-1, 9)).reshape(height, width, 3, 3)
     out.valid = valid
     out.direct = tex.image(D.astype(np.float32))  # parts of irradiance, before any filling
@@ -784,7 +787,7 @@ def _black_lightmap(tex, width, height, M, K, t0):
     out.radiance, out.direct, out.indirect = (out.irradiance.copy() for _ in range(3))
     out.valid, out.texels = np.zeros((height, width), bool), tex
     out.points = out.normals = np.zeros((0, 3))
-    out.kept = out.l1 = out.l1_radiance = None
+    out.kept = out.l1 = out.l1_radiance = out.l1_normal = None
     out.stats = dict(texels=0, valid_texels=0, inside_geometry=0, rays=0, light_samples=M, gather_rays=K,
                      seconds=time.perf_counter() - t0)
     return out
