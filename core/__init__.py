@@ -4,6 +4,7 @@ from .lightmap.atlas import unwrap, unwrap_isolated
 from .lightmap.gather import bake_lightmap
 from .lightmap.relight import relight_lightmap
 from .preview.camera import Camera
+from .probes.gather import Probes, bake_probes
 from .preview.surfaces import BakedLight, Surfaces
 from .preview.tracer import PreviewSettings
 from .preview.tracer import render as render_preview
@@ -23,5 +24,5 @@ __all__ = [
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate", "estimate_bytes",
     "unwrap", "unwrap_isolated", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport",
     "load_transport", "load_lightmaps", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
-    "render_preview",
+    "render_preview", "Probes", "bake_probes",
 ]
