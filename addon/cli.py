@@ -5,7 +5,8 @@
               [--light-samples N] [--tolerance T] [--seed S] [--json]
               [--target attribute|lightmap] [--texel-density T | --resolution N]
               [--padding N] [--atlas shared|object] [--atlas-name NAME] [--reuse-uv | --no-reuse-uv]
-              [--directional none|sh|dominant]
+              [--directional none|sh|dominant] [--probes none|volumes|grid]
+              [--probe-grid MINX,MINY,MINZ,MAXX,MAXY,MAXZ,NX,NY,NZ]
               [--objects NAME,...] [--threads N] [--dry-run] [--cache DIR]
     radiosity relight scene.blend -o relit.blend --cache DIR [--json]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--exr half|float] [--json]
@@ -53,6 +54,11 @@ def _parser():
     b.add_argument("--directional", choices=["none", "sh", "dominant"],
                    help="directional lightmaps: sh, the L1 term per texel in three more images (x, y, z); "
                         "dominant, a dominant direction and rebalancing factor in one more (Unity's encoding)")
+    b.add_argument("--probes", choices=["none", "volumes", "grid"],
+                   help="light probes (L2 spherical harmonics) at every Light Probe Volume's grid points, or over "
+                        "a grid (the file's, or --probe-grid)")
+    b.add_argument("--probe-grid", help="MINX,MINY,MINZ,MAXX,MAXY,MAXZ,NX,NY,NZ: the probe grid's corners "
+                                        "(metres: the unit scale applies) and probes per axis; implies --probes grid")
     b.add_argument("--atlas", choices=["shared", "object"], help="one lightmap for all, or one per object")
     b.add_argument("--atlas-name")
     b.add_argument("--reuse-uv", action=argparse.BooleanOptionalAction,
@@ -186,6 +192,19 @@ def bake_command(args):
         s.padding = args.padding
     if args.directional:
         s.directional = args.directional.upper()
+    if args.probes:
+        s.probes = args.probes.upper()
+    if args.probe_grid:
+        try:
+            v = [float(x) for x in args.probe_grid.split(",")]
+            if len(v) != 9 or any(n != int(n) or n < 1 for n in v[6:]):
+                raise ValueError
+        except ValueError:
+            return _fail(f"--probe-grid needs MINX,MINY,MINZ,MAXX,MAXY,MAXZ,NX,NY,NZ (whole counts of 1 or more), "
+                         f"got {args.probe_grid!r}", args.json)
+        k = metres_per_unit(scene)
+        s.probes, s.probe_min, s.probe_max = "GRID", [x / k for x in v[:3]], [x / k for x in v[3:6]]
+        s.probe_resolution = [int(n) for n in v[6:]]
     if args.atlas:
         s.atlas = "OBJECT" if args.atlas == "object" else "SHARED"
     if args.atlas_name:
@@ -241,6 +260,7 @@ def bake_command(args):
     if args.json:
         print(json.dumps({"done": True, "output": args.output, "meshes": written, **{
             k: job.result.stats[k] for k in ("patches", "rays", "iterations", "residual", "seconds")},
+            "probes": 0 if job.probes is None else len(job.probes.positions),
             "read_seconds": job.read_seconds, "write_seconds": job.write_seconds}), flush=True)
     else:
         print(f"{summary}; wrote {len(written)} mesh(es) to {args.output}", file=sys.stderr)

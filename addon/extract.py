@@ -49,6 +49,7 @@ class Extracted:
     surface: np.ndarray = None
     corner_normals: np.ndarray = None  # (T, 3, 3) shading normal at each corner
     transparent: np.ndarray = None  # (T,) glass: the diffuse light passes through it
+    dynamic: np.ndarray = None  # (T,) a dynamic object's (read only when asked for)
 
 
 def _mesh_arrays(mesh):
@@ -163,8 +164,12 @@ def as_rendered(context):
             view_layer.update()
 
 
-def extract(depsgraph):
+def extract(depsgraph, dynamic=False):
     """The visible scene of an evaluated depsgraph as arrays, in an Extracted.
+
+    Objects marked Dynamic (Object.radiosity_dynamic: props that move) are left out, unless
+    dynamic: then they are read too, never as targets, and Extracted.dynamic (T,) says which
+    triangles are theirs (the preview lights them from the probes).
 
     With T triangles over V vertices, all in world space: vertices (V, 3) float64, triangles
     (T, 3) int64 indices into them, albedo and emission (T, 3) float64 per triangle (emission
@@ -174,7 +179,7 @@ def extract(depsgraph):
     for the user, corner_normals (T, 3, 3) the shading normal at each triangle corner (smooth
     shading, custom normals). Raises ValueError when no visible mesh has a face.
     """
-    reader = _SceneReader()
+    reader = _SceneReader(dynamic)
     for inst in depsgraph.object_instances:
         reader.read_instance(inst)
     reader.add_material_warnings()
@@ -189,12 +194,21 @@ def _hidden(inst):
     return inst.object.original.hide_render or (inst.parent is not None and inst.parent.original.hide_render)
 
 
+def _dynamic(inst):
+    """Marked Dynamic, itself or through the object instancing it."""
+    return bool(getattr(inst.object.original, "radiosity_dynamic", False)
+                or (inst.parent is not None and getattr(inst.parent.original, "radiosity_dynamic", False)))
+
+
 class _SceneReader:
     """Gathers the depsgraph's instances one at a time: each mesh's triangles appended to
     per-mesh lists (offset into the shared vertex and triangle numbering), each lamp to the
     lights; the materials and images are read once each, whichever meshes share them."""
 
-    def __init__(self):
+    def __init__(self, dynamic=False):
+        self.with_dynamic = dynamic
+        self.dynamic = []   # (first triangle, count) of the dynamic objects read
+        self.left_out = {}  # dynamic objects left out, by name
         self.messages = []
         self.lights, self.targets = [], []
         self.verts, self.tris, self.albedo, self.emission, self.surface, self.normals = [], [], [], [], [], []
@@ -217,6 +231,10 @@ class _SceneReader:
             return
         if ob.type not in GEOMETRY_TYPES:
             return
+        dynamic = _dynamic(inst)
+        if dynamic and not self.with_dynamic:
+            self.left_out[ob.original.name] = True
+            return
         try:
             mesh = ob.to_mesh()
         except RuntimeError:
@@ -226,11 +244,14 @@ class _SceneReader:
                 if ob.type == "MESH":
                     self.messages.append(("INFO", f"'{ob.original.name}' has no faces: skipped"))
                 return
-            self._read_mesh(inst, ob, mesh, M)
+            first = self.tri_count
+            self._read_mesh(inst, ob, mesh, M, writable=not dynamic)
+            if dynamic:
+                self.dynamic.append((first, self.tri_count - first))
         finally:
             ob.to_mesh_clear()
 
-    def _read_mesh(self, inst, ob, mesh, M):
+    def _read_mesh(self, inst, ob, mesh, M, writable=True):
         pos, vt, loops, mats = _mesh_arrays(mesh)
         if len(vt) == 0:
             return
@@ -244,7 +265,7 @@ class _SceneReader:
         a = np.array([t[0] for t in table], np.float64)
         e = np.array([t[1] for t in table], np.float64)
         mi = np.clip(mats, 0, len(table) - 1)
-        target = _writable(inst, ob, mesh, self.messages, self.instanced)
+        target = _writable(inst, ob, mesh, self.messages, self.instanced) if writable else None
         if target is not None:
             self.targets.append(Target(target.name, target.data.name, self.tri_count, len(vt), loops.copy(),
                                        len(mesh.loops), _uv_layer(mesh, LIGHTMAP_UV),
@@ -288,6 +309,10 @@ class _SceneReader:
     def add_material_warnings(self):
         for w in dict.fromkeys(self._mat_warnings):
             self.messages.append(("WARNING", w))
+        if self.left_out:
+            names = ", ".join(repr(n) for n in list(self.left_out)[:5]) + (" ..." if len(self.left_out) > 5 else "")
+            self.messages.append(("INFO", f"{len(self.left_out)} dynamic object(s) left out of the bake, to be lit by "
+                                          f"light probes: {names}"))
         for name, count in self.instanced.items():
             # one mesh shared by every copy cannot hold a colour per copy
             self.messages.append(("INFO", f"{count} instance(s) of '{name}' (collection instances, particles or "
@@ -311,6 +336,9 @@ class _SceneReader:
         out.surface = np.concatenate(self.surface)
         out.transparent = out.surface[:, 5] >= TRANSPARENT
         out.corner_normals = np.concatenate(self.normals)
+        out.dynamic = np.zeros(len(out.triangles), bool)
+        for first, count in self.dynamic:
+            out.dynamic[first:first + count] = True
         return out
 
 

@@ -10,12 +10,15 @@ import time
 import numpy as np
 
 from .. import core
+from . import probes as scene_probes
 from .extract import as_rendered, extract
 from .lightmap import uv as lightmap_uv
 from .writeback import write_results
 
 # share of the progress bar the radiosity solve takes when lightmaps follow it
 SOLVE_SHARE = 0.35
+# and the light probes' share, at the end, when there are probes
+PROBE_SHARE = 0.05
 
 
 class BakeJob:
@@ -45,6 +48,9 @@ class BakeJob:
         self.content = settings.content if self.target == "ATTRIBUTE" else settings.lightmap_content
         self.core_kw = settings.core_settings()
         self.atlases, self.lightmaps = [], []
+        self.probe_grids = scene_probes.plan(context.scene, settings)
+        self.probes = None
+        self.scene_name = context.scene.name
         self.result = None
         self.error = None
         self.cancelled = False
@@ -171,22 +177,31 @@ class BakeJob:
 
     def run(self):
         try:
-            share = SOLVE_SHARE if self.target == "LIGHTMAP" else 1.0
+            end = 1.0 - PROBE_SHARE if self.probe_grids else 1.0
+            share = SOLVE_SHARE * end if self.target == "LIGHTMAP" else end
             kw = core.radiosity.settings.lightmap_solve(self.core_kw) if self.target == "LIGHTMAP" else self.core_kw
             self.result = core.bake(self.scene, progress=self._span(0.0, share), cancel=self._cancel.is_set, **kw)
             if self.target == "LIGHTMAP":
-                self._bake_lightmaps(share)
+                self._bake_lightmaps(share, end)
+            self.bake_probes(end)
         except (core.Cancelled, InterruptedError):
             self.cancelled = True
         except Exception as exc:  # reported to the user by whoever started the job
             self.error = exc
 
-    def _bake_lightmaps(self, start):
+    def bake_probes(self, start=0.0):
+        """The light probes of the solved result (self.probes), when the settings ask for them."""
+        if self.probe_grids:
+            points = np.concatenate([p for _, p in self.probe_grids])
+            self.probes = core.bake_probes(self.result, points, seed=self.core_kw.get("seed", 0),
+                                           progress=self._span(start, 1.0), cancel=self._cancel.is_set)
+
+    def _bake_lightmaps(self, start, end=1.0):
         opts, targets = self.lightmap_opts, self.data.targets
         n = len(self.atlases)
         for i, atlas in enumerate(self.atlases):
-            a = start + (1 - start) * i / n
-            b = start + (1 - start) * (i + 1) / n
+            a = start + (end - start) * i / n
+            b = start + (end - start) * (i + 1) / n
             self._progress(a, "unwrap")
             lightmap_uv.make_uvs(self.scene, targets, atlas, opts, self.messages, cancel=self._cancel.is_set)
             tris = np.concatenate([np.arange(targets[k].first, targets[k].first + targets[k].count)
@@ -234,8 +249,21 @@ class BakeJob:
             values = self.result.corner_radiance if self.content == "COMBINED" else self.result.corner_irradiance
             keep = [t for t in self.data.targets if t.object_name not in stale]
             written = write_results(keep, values, self.attribute_name, self.content)
+        self.write_probes()
         self.write_seconds = time.perf_counter() - t0
         return written
+
+    def write_probes(self):
+        """The probes into the scene, replacing an earlier bake's (which go when this bake has none)."""
+        import bpy
+        scene = bpy.data.scenes.get(self.scene_name)
+        if scene is None:
+            return
+        if self.probes is None:
+            if scene_probes.clear(scene):
+                self.messages.append(("INFO", "removed the light probes of an earlier bake (Light Probes is off)"))
+            return
+        scene_probes.write(scene, self.probes, self.probe_grids)
 
     def _changed_since_read(self):
         """The scene read again (the user kept working while the worker ran): the names of the
@@ -294,8 +322,9 @@ class BakeJob:
 
     def summary(self):
         s = self.result.stats
-        seconds = s["seconds"] + sum(lm.stats["seconds"] for lm in self.lightmaps)
-        rays = s["rays"] + sum(lm.stats["rays"] for lm in self.lightmaps)
+        extra = self.lightmaps + ([self.probes] if self.probes is not None else [])
+        seconds = s["seconds"] + sum(part.stats["seconds"] for part in extra)
+        rays = s["rays"] + sum(part.stats["rays"] for part in extra)
         text = (f"Radiosity baked in {seconds + self.read_seconds + self.write_seconds:.1f} s: "
                 f"{s['patches']} patches, {rays:,} rays, {s['iterations']} iterations, "
                 f"residual {s['residual']:.1e}")
@@ -304,6 +333,9 @@ class BakeJob:
             density = ", ".join(dict.fromkeys(f"{a.texels_per_metre:.3g}" for a in self.atlases))
             auto = " (automatic)" if self.lightmap_opts["automatic"] else ""
             text += f"; lightmaps {sizes} at {density} texels per metre{auto}"
+        if self.probes is not None:
+            inside = int(self.probes.inside.sum())
+            text += f"; {len(self.probes.positions)} light probes" + (f" ({inside} inside geometry)" if inside else "")
         return text
 
 

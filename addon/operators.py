@@ -10,6 +10,7 @@ import time
 import bpy
 from bpy.app.handlers import persistent
 
+from . import probes as scene_probes
 from . import relight
 from .job import BakeJob, eta_text
 from .lightmap.write import MARK, clear_lightmaps
@@ -381,8 +382,8 @@ class RADIOSITY_OT_cancel(bpy.types.Operator):
 
 
 class RADIOSITY_OT_clear(bpy.types.Operator):
-    """Remove what Radiosity Baker wrote: the colour attribute, and the lightmap images, UV
-    maps and material hooks it made"""
+    """Remove what Radiosity Baker wrote: the colour attribute, the lightmap images, UV maps
+    and material hooks it made, and the light probes"""
     bl_idname = "radiosity.clear"
     bl_label = "Clear Radiosity"
     bl_options = {"REGISTER", "UNDO"}
@@ -398,6 +399,8 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
             counts = clear_lightmaps(context.scene.objects)
         relight.forget(context.scene)  # nothing baked is left to relight
         text = f"Removed '{name}' from {len(cleared)} mesh(es)"
+        if scene_probes.clear(context.scene):
+            text += "; the light probes"
         if any(counts.values()):
             text += (f"; {counts['images']} lightmap image(s), {counts['uv_maps']} Lightmap UV map(s) and "
                      f"{counts['hooks']} material hook(s)")
@@ -406,8 +409,9 @@ class RADIOSITY_OT_clear(bpy.types.Operator):
 
 
 class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
-    """Write the baked lightmaps (EXR, HDR, PNG), lightmaps.json and a glTF binary of the
-    scene with the lightmaps attached (MOZ_lightmap, UV set 1) into a folder"""
+    """Write the baked lightmaps (EXR, HDR, PNG), lightmaps.json, the light probes
+    (probes.json, probes.bin) and a glTF binary of the scene with the lightmaps attached
+    (MOZ_lightmap, UV set 1) into a folder"""
     bl_idname = "radiosity.export_lightmaps"
     bl_label = "Export Lightmaps"
 
@@ -423,8 +427,8 @@ class RADIOSITY_OT_export_lightmaps(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         # runs at every redraw: a look at the images' marks, nothing parsed
-        if not any(image.get(MARK) for image in bpy.data.images):
-            cls.poll_message_set("Bake with Target = Lightmap first")
+        if not any(image.get(MARK) for image in bpy.data.images) and scene_probes.STORE not in context.scene:
+            cls.poll_message_set("Bake with Target = Lightmap, or with Light Probes, first")
             return False
         return not context.window_manager.radiosity_runtime.running
 

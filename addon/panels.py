@@ -39,6 +39,16 @@ class RENDER_PT_radiosity(bpy.types.Panel):
             sub.prop(settings, "reunwrap_invalid", text="Re-unwrap Invalid")
         else:
             layout.prop(settings, "content")
+        layout.prop(settings, "probes")
+        if settings.probes == "GRID":
+            col = layout.column(align=True)
+            col.prop(settings, "probe_min")
+            col.prop(settings, "probe_max")
+            col.prop(settings, "probe_resolution")
+        elif settings.probes == "VOLUMES":
+            n = sum(1 for ob in context.scene.objects if ob.type == "LIGHT_PROBE" and ob.data.type == "VOLUME")
+            layout.label(text=f"{n} Light Probe Volume(s) in the scene" if n else
+                         "No Light Probe Volume: Add > Light Probe > Volume", icon="INFO" if n else "ERROR")
         if rt.running:
             row = layout.row(align=True)
             row.progress(factor=rt.progress, text=f"{rt.stage} {100 * rt.progress:.0f} %")
@@ -133,8 +143,11 @@ class OBJECT_PT_radiosity(bpy.types.Panel):
         ob = context.object
         if ob.type == "MESH":
             self.layout.use_property_split = True
-            self.layout.prop(ob, "radiosity_include")
-            self.layout.prop(ob, "radiosity_texel_scale")
+            self.layout.prop(ob, "radiosity_dynamic")
+            col = self.layout.column()
+            col.active = not ob.radiosity_dynamic
+            col.prop(ob, "radiosity_include")
+            col.prop(ob, "radiosity_texel_scale")
         else:
             # the bake writes colour attributes and lightmaps to meshes only
             col = self.layout.column(align=True)

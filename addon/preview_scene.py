@@ -7,6 +7,7 @@ import bpy
 import numpy as np
 
 from .. import core
+from . import probes as scene_probes
 from .extract import extract
 from .lightmap.write import MARK
 from .materials import image_pixels
@@ -105,8 +106,14 @@ def read(depsgraph, cam_ob, sharp_shadows=False, progress=None, cancel=None):
     out = PreviewInput()
     out.camera = camera_of(scene, cam_ob.evaluated_get(depsgraph) if cam_ob is not None else None, width, height)
     out.region = border_region(scene, width, height)
-    data = extract(depsgraph)
+    data = extract(depsgraph, dynamic=True)
     out.notes = [m for m in data.messages if m[0] == "WARNING"]
+    probes = scene_probes.stored(depsgraph.scene)
+    probes = None if probes is None else probes[:3]
+    probe_lit = data.dynamic if probes is not None else None
+    if probes is None and data.dynamic.any():
+        out.notes.append(("WARNING", "dynamic objects are lit by a bake made on the fly: bake with Light Probes "
+                                     "on to light them as an engine would"))
     cs = core.Scene(data.vertices, data.triangles, data.albedo, data.emission, data.lights, data.sky,
                     data.textures)
     out.scene = cs
@@ -120,11 +127,13 @@ def read(depsgraph, cam_ob, sharp_shadows=False, progress=None, cancel=None):
         # the direct light is sampled per pixel; the indirect part has to come from a bake
         result = _bake(data, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart",
                        progress, cancel)
-        out.light = core.BakedLight.from_result(result)
+        r = result
+        out.light = core.BakedLight(r.corner_radiance, r.triangle_radiance_back, False, indirect=r.corner_indirect,
+                                    light_scale=r.light_scale, probes=probes, probe_lit=probe_lit)
         return out
     corners = np.zeros((T, 3, 3))
     irradiance = np.zeros(T, bool)
-    have = np.zeros(T, bool)
+    have = np.zeros(T, bool) if probe_lit is None else probe_lit.copy()
     lightmaps, images = [], {}
     prefer_lightmap = settings.target == "LIGHTMAP"
     name = settings.attribute_name or "Radiosity"
@@ -154,5 +163,5 @@ def read(depsgraph, cam_ob, sharp_shadows=False, progress=None, cancel=None):
         back = result.triangle_radiance_back
     # baked attributes hold the front side only; a back face seen shows its front's light
     back[have] = corners[have].mean(1)
-    out.light = core.BakedLight(corners, back, irradiance, lightmaps)
+    out.light = core.BakedLight(corners, back, irradiance, lightmaps, probes=probes, probe_lit=probe_lit)
     return out

@@ -1,5 +1,5 @@
-"""Settings saved in the .blend: scene.radiosity, Object.radiosity_include and
-Object.radiosity_texel_scale.
+"""Settings saved in the .blend: scene.radiosity, Object.radiosity_include,
+Object.radiosity_dynamic and Object.radiosity_texel_scale.
 
 Units: Blender stores lengths in Blender units (BU), like the geometry, and shows them as
 BU x the scene's unit scale (scene.unit_settings.scale_length) in metres, so patch_size (a
@@ -9,7 +9,16 @@ applies it to the geometry in metres (BU x metres_per_unit). Padding is in texel
 radii are the lights' own BU values: neither needs converting.
 """
 import bpy
-from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty, StringProperty
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    IntVectorProperty,
+    PointerProperty,
+    StringProperty,
+)
 
 QUALITY_ITEMS = [
     ("draft", "Draft", "Fast preview: about 1500 patches"),
@@ -42,6 +51,13 @@ EXR_ITEMS = [
 PNG_ITEMS = [
     ("RGBM", "RGBM", "8-bit RGBM: colour x alpha x range, gamma 2.2 (the range goes into lightmaps.json)"),
     ("SRGB", "sRGB", "8-bit sRGB, tone-mapped by the exposure and clipped at 1"),
+]
+
+PROBE_ITEMS = [
+    ("NONE", "Off", "No light probes"),
+    ("VOLUMES", "Light Probe Volumes", "A probe at each grid point of every Light Probe Volume in the scene "
+                                       "(its location, rotation, scale and resolution)"),
+    ("GRID", "Grid", "A probe at each point of the grid set below"),
 ]
 
 
@@ -117,6 +133,14 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                description="How Export Lightmaps encodes the 8-bit PNG beside the EXR and HDR")
     png_exposure: FloatProperty(name="Exposure", default=1.0, min=1e-4, soft_max=100.0,
                                 description="Scale before the sRGB tone map of the exported PNG")
+    probes: EnumProperty(name="Light Probes", items=PROBE_ITEMS, default="NONE",
+                         description="Also bake light probes (L2 spherical harmonics) for moving objects")
+    probe_min: FloatVectorProperty(name="Grid Min", subtype="XYZ", unit="LENGTH", size=3, default=(-1.0, -1.0, 0.0),
+                                   description="The probe grid's lowest corner")
+    probe_max: FloatVectorProperty(name="Grid Max", subtype="XYZ", unit="LENGTH", size=3, default=(1.0, 1.0, 2.0),
+                                   description="The probe grid's highest corner")
+    probe_resolution: IntVectorProperty(name="Resolution", size=3, default=(4, 4, 4), min=1, max=128,
+                                        description="Probes along x, y and z (each at the centre of its cell)")
     preview_samples: IntProperty(name="Samples", default=4, min=1, max=1024,
                                  description="Anti-aliasing samples per pixel of the Radiosity Preview (stratified)")
     preview_max_depth: IntProperty(name="Max Depth", default=8, min=0, max=64,
@@ -195,9 +219,14 @@ def register():
     bpy.types.Object.radiosity_include = BoolProperty(
         name="Include in Radiosity", default=True,
         description="Bake light into this object; when off it still blocks and reflects light")
+    bpy.types.Object.radiosity_dynamic = BoolProperty(
+        name="Dynamic", default=False,
+        description="A moving object: left out of the bake (it casts no baked shadow and reflects no baked "
+                    "light) and lit by the light probes instead, in the preview as in an engine")
 
 
 def unregister():
+    del bpy.types.Object.radiosity_dynamic
     del bpy.types.Object.radiosity_include
     del bpy.types.Object.radiosity_texel_scale
     del bpy.types.WindowManager.radiosity_runtime

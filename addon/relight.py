@@ -153,13 +153,16 @@ class Relight:
             self.reasons.append("the lightmaps were too large to keep their gather records")
         self.data = data
         self.read_seconds = time.perf_counter() - t0
-        self.result, self.lightmaps = None, []
+        self.result, self.lightmaps, self.probes = None, [], None
 
     def run(self):
         if self.reasons:
             raise core.SceneChanged(self.reasons)
         self.result = self.job.result.relit(self.scene)
         self.lightmaps = [core.relight_lightmap(lm, self.result) for lm in self.job.lightmaps]
+        if self.job.probe_grids:  # gathered again (their rays follow the geometry: as a new bake's)
+            points = np.concatenate([p for _, p in self.job.probe_grids])
+            self.probes = core.bake_probes(self.result, points, seed=self.job.core_kw.get("seed", 0))
 
     def finish(self, only=None):
         """Write through the kept job, which then holds the relit state (a second relight
@@ -167,6 +170,7 @@ class Relight:
         (colour attributes)."""
         job = self.job
         job.data, job.scene, job.result, job.lightmaps = self.data, self.scene, self.result, self.lightmaps
+        job.probes = self.probes
         job.messages, job._thread = [], None
         if only is None:
             return job.finish()

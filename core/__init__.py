@@ -4,10 +4,10 @@ from .lightmap.atlas import unwrap, unwrap_isolated
 from .lightmap.gather import bake_lightmap
 from .lightmap.relight import relight_lightmap
 from .preview.camera import Camera
-from .probes.gather import Probes, bake_probes
 from .preview.surfaces import BakedLight, Surfaces
 from .preview.tracer import PreviewSettings
 from .preview.tracer import render as render_preview
+from .probes.gather import Probes, bake_probes
 from .radiosity.bake import BakeResult, bake, estimate_bytes
 from .radiosity.estimate import estimate
 from .radiosity.relight import SceneChanged

@@ -1,7 +1,8 @@
 """Export the baked lightmaps for game engines: per atlas an OpenEXR (float, linear), a
 Radiance HDR and an 8-bit PNG (RGBM or tone-mapped sRGB), lightmaps.json saying which
 object reads which image through which UV channel, and a glTF binary of the scene written
-by Blender's own exporter, whose materials reference the lightmap through MOZ_lightmap.
+by Blender's own exporter, whose materials reference the lightmap through MOZ_lightmap;
+and the scene's light probes, if a bake left any (probes.json, probes.bin).
 
 Every file is first written into a temporary folder beside the target; only when all of
 them are complete are they moved in, so a failure leaves no half-written set.
@@ -15,6 +16,7 @@ import bpy
 import numpy as np
 
 from ...core.formats import images
+from .. import probes as scene_probes
 from ..extract import LIGHTMAP_UV
 from . import gltf
 from .write import DIRECTIONAL, L1_AXES, MARK, dominant_image, l1_images
@@ -120,8 +122,9 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
     """Write the set into directory; returns a report dict (files, objects, lightmaps). exr:
     HALF (half floats, ZIP: what engines load) or FLOAT (float32, ZIP)."""
     maps = baked_lightmaps()
-    if not maps:
-        raise ValueError("there are no baked lightmaps: bake with Target = Lightmap first")
+    if not maps and scene_probes.STORE not in context.scene:
+        raise ValueError("there is nothing baked to export: bake with Target = Lightmap, or with Light Probes on, "
+                         "first")
     import addon_utils
     if not addon_utils.check("io_scene_gltf2")[1]:
         raise ValueError("the glTF 2.0 exporter is off: enable the 'glTF 2.0 format' add-on (Edit > Preferences > "
@@ -176,7 +179,9 @@ def export_lightmaps(context, directory, png="RGBM", exposure=1.0, exr="HALF"):
                                      blender_uv_index=names.index(LIGHTMAP_UV),
                                      # the Lightmap UVs are already atlas coordinates
                                      scale=[1.0, 1.0], offset=[0.0, 0.0], atlas_rect=[lo, hi])
+        probe_files = scene_probes.export(context.scene, tmp)
         manifest = dict(generator="Radiosity Baker", version=1, lightmaps=entries, objects=objects,
+                        probes="probes.json" if probe_files else None,
                         gltf=dict(file="scene.glb", extension="MOZ_lightmap", uv_set=1,
                                   texture="8-bit PNG, sRGB-encoded: linear = decoded x intensity / pi is E/pi"),
                         units="linear, W m^-2 sr^-1 (LIGHT: incident E/pi, COMBINED: outgoing)")

@@ -65,7 +65,8 @@ def write_glb(context, path, maps, pngs, l1_pngs=None, dominant_pngs=None):
                 # three.js and Hubs read a lightmap as irradiance E (and divide by pi for a
                 # Lambertian surface): our texels hold E / pi, so the factor carries pi
                 intensity[m.name] = scale * math.pi
-    glb.add_moz_lightmap(glb.glb_bytes(gltf, binary), path, material_png, intensity, tex_coord=channel)
+    if material_png:
+        glb.add_moz_lightmap(glb.glb_bytes(gltf, binary), path, material_png, intensity, tex_coord=channel)
     for extra, add in ((l1_pngs, glb.add_l1_lightmap), (dominant_pngs, glb.add_dominant_lightmap)):
         per_material = {}
         for ob in lit:

@@ -7,6 +7,7 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..probes.lookup import probe_irradiance
 from ..radiosity.bake import BakeResult
 from ..scene.scene import Scene
 from ..scene.textures import point_albedo
@@ -73,7 +74,10 @@ class BakedLight:
     is_irradiance) that replace the corner values on the front of those triangles.
     indirect (T, 3, 3): the indirect part of the front irradiance at each corner, which the
     preview's sharp shadows add to the direct light they sample per pixel; light_scale the
-    bake's factor per light (L,), or None for 1 each."""
+    bake's factor per light (L,), or None for 1 each. probes: (positions (N, 3), radiance
+    coefficients (N, 9, 3), inside (N,)) of baked light probes and probe_lit (T,) the
+    triangles they light instead (moving objects, left out of the bake), their light the
+    nearest probes' irradiance at the hit's shading normal (core.probes.lookup)."""
     corners: np.ndarray
     back: np.ndarray
     irradiance: np.ndarray
@@ -84,7 +88,8 @@ class BakedLight:
 
     def __init__(self, corners: ArrayLike, back: ArrayLike | None = None, irradiance: ArrayLike = False,
                  lightmaps: Iterable[tuple[ArrayLike, ArrayLike, ArrayLike, bool]] = (),
-                 indirect: ArrayLike | None = None, light_scale: ArrayLike | None = None) -> None:
+                 indirect: ArrayLike | None = None, light_scale: ArrayLike | None = None,
+                 probes: tuple | None = None, probe_lit: ArrayLike | None = None) -> None:
         corners = np.asarray(corners, np.float64)
         if corners.ndim != 3 or corners.shape[1:] != (3, 3):
             raise ValueError(f"corner values must have shape (T, 3, 3), got {corners.shape}")
@@ -94,6 +99,8 @@ class BakedLight:
         self.irradiance = np.broadcast_to(np.asarray(irradiance, bool), (T,)).copy()
         self.indirect = None if indirect is None else np.asarray(indirect, np.float64)
         self.light_scale = light_scale
+        self.probes = probes
+        self.probe_lit = np.zeros(T, bool) if probe_lit is None or probes is None else np.asarray(probe_lit, bool)
         self.lightmap_of = np.full(T, -1, np.int64)
         self.lightmaps = []
         for k, (image, tris, uv, is_irr) in enumerate(lightmaps):
@@ -128,6 +135,14 @@ class BakedLight:
         irr = self.irradiance[tri].copy()
         for k, (_, _, is_irr) in enumerate(self.lightmaps):
             irr[front & (self.lightmap_of[tri] == k)] = is_irr
+        lit = np.flatnonzero(self.probe_lit[tri])
+        if len(lit):
+            t = tri[lit]
+            corners = scene.vertices[scene.triangles[t]]
+            x = np.einsum("nk,nkc->nc", w[lit], corners)
+            n = scene.shading_at(t, u[lit], v[lit]) * np.where(front[lit], 1.0, -1.0)[:, None]
+            val[lit] = probe_irradiance(*self.probes, x, n) / np.pi
+            irr[lit] = True
         out = val
         if irr.any():
             i = np.flatnonzero(irr)

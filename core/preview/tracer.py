@@ -289,7 +289,8 @@ class _Tracer:
         L_diffuse = emission + w_diffuse * (L - emission)
         rays = 0
         if self.settings.sharp_shadows:
-            need = np.flatnonzero(hits.front & (w_diffuse.max(1) > 0) & (scene.albedo[t].max(1) > 0))
+            need = np.flatnonzero(hits.front & (w_diffuse.max(1) > 0) & (scene.albedo[t].max(1) > 0)
+                                  & ~light.probe_lit[t])
             if len(need):
                 n_g = hits.n_g[need]
                 D, rays = self.direct(hits.p[need] + self.eps * n_g, n_g, aa[need])

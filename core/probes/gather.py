@@ -13,6 +13,7 @@ Three parts, each sampled on its own, per probe:
 A probe whose rays meet back faces for more than INSIDE_SHARE of them stands inside a
 solid (or outside a closed room): it is flagged, for engines to skip or push out.
 """
+import time
 from typing import NamedTuple
 
 import numpy as np
@@ -69,6 +70,7 @@ def bake_probes(result, positions, rays=None, light_samples=None, seed=0, progre
     """Probes at positions (N, 3) from a core.bake result (its relit copies too). rays:
     sphere rays per probe, light_samples: samples per light object and of the emitters per
     probe (defaults from the bake's preset)."""
+    t0 = time.perf_counter()
     x = np.asarray(positions, np.float64).reshape(-1, 3)
     if not np.all(np.isfinite(x)):
         raise ValueError("probe positions must be finite")
@@ -82,7 +84,7 @@ def bake_probes(result, positions, rays=None, light_samples=None, seed=0, progre
     tracker.update("probes", 0.0, force=True)
     P = len(x)
     if P == 0:
-        return Probes(x, np.zeros((0, 9, 3)), np.zeros(0, bool), np.zeros(0), dict(probes=0, rays=0))
+        return Probes(x, np.zeros((0, 9, 3)), np.zeros(0, bool), np.zeros(0), dict(probes=0, rays=0, seconds=0.0))
     caster = RayCaster(scene)
     gather = _ProbeGather(result, scene, caster, N, M, int(seed) + 0x9B0E)
     per = max(1, CHUNK_RAYS // (N + M * (len(scene.lights) + 1)))
@@ -93,7 +95,7 @@ def bake_probes(result, positions, rays=None, light_samples=None, seed=0, progre
     rays_cast = int(sum(o[2] for o in out))
     tracker.update("probes", 1.0, force=True)
     return Probes(x, coeffs, back > INSIDE_SHARE, back, dict(probes=P, rays=rays_cast, rays_per_probe=N,
-                                                             light_samples=M))
+                                                             light_samples=M, seconds=time.perf_counter() - t0))
 
 
 class _ProbeGather:
