@@ -4,7 +4,7 @@ VPY := $(VENV)/bin/python
 LTS := .venv42
 LTS45 := .venv45
 # the extension's own tests, run on each LTS Blender as well
-LTS_TESTS := tests/test_addon.py tests/test_addon_lifecycle.py tests/test_addon_relight.py tests/test_lightmap_export.py tests/test_package.py
+LTS_TESTS := tests/test_addon.py tests/test_addon_lifecycle.py tests/test_addon_probes.py tests/test_addon_relight.py tests/test_lightmap_export.py tests/test_package.py
 
 .PHONY: demo test test-fast lint bench bench-quick bench-issues build venv samples clean web
 

@@ -9,7 +9,8 @@ Needs `npm ci --prefix tests/web` (three.js in tests/web/node_modules) and a Chr
 (`chromium` on PATH, or $CHROMIUM). WebGL runs on SwiftShader (CPU), no GPU needed.
 
 How: a local http.server on 127.0.0.1 (ES modules and fetch need http, not file://) serves
-tests/web/ at /web/ and the directory of the .glb at /glb/. Chromium is driven over the
+tests/web/ at /web/, the repository's examples/ at /examples/ and the directory of the .glb
+at /glb/. Chromium is driven over the
 DevTools protocol on a pipe (--remote-debugging-pipe: commands on fd 3, replies on fd 4,
 each JSON message ended by a NUL byte): set the viewport to width x height at device scale
 1, open the viewer, wait until it sets document.title to 'done' (or 'error: ...'), then
@@ -31,6 +32,7 @@ import time
 import urllib.parse
 
 WEB_DIR = os.path.dirname(os.path.abspath(__file__))
+EXAMPLES_DIR = os.path.join(os.path.dirname(os.path.dirname(WEB_DIR)), "examples")
 
 CHROMIUM_FLAGS = [
     "--headless=new",
@@ -191,10 +193,13 @@ def _stderr_tail(path, lines=40):
     return "\n".join(l for l in text if not any(n in l for n in noise))[-6000:] if text else ""
 
 
-def render(glb_path, png_path, width=640, height=480, timeout=120, query=None, keep_profile=False):
+def render(glb_path, png_path, width=640, height=480, timeout=120, query=None, keep_profile=False,
+           page="/web/viewer.html"):
     """Render glb_path with tests/web/viewer.html to png_path (width x height pixels).
 
-    query: extra viewer parameters, e.g. {"mode": "original", "pi": "0"}.
+    query: extra viewer parameters, e.g. {"mode": "original", "pi": "0"}. page: another page
+    to open instead (e.g. "/examples/three/index.html"; /glb/ serves the .glb's folder), which
+    must signal through document.title as the viewer does.
     Returns the viewer's info dict (three revision, GL renderer, camera, lightmaps applied,
     centre pixel). Raises RenderError, with the page's messages and Chromium's stderr, when
     the page reports an error, when `timeout` seconds pass, or when Chromium dies.
@@ -208,7 +213,9 @@ def render(glb_path, png_path, width=640, height=480, timeout=120, query=None, k
     if os.path.exists(png_path):
         os.remove(png_path)
 
-    roots = {"/web": WEB_DIR, "/glb": os.path.dirname(glb_path)}
+    # the example page's node_modules are the tests' own copy of three
+    roots = {"/web": WEB_DIR, "/glb": os.path.dirname(glb_path),
+             "/examples/three/node_modules": os.path.join(WEB_DIR, "node_modules"), "/examples": EXAMPLES_DIR}
     profile = tempfile.mkdtemp(prefix="rb-chromium-")
     stderr_path = os.path.join(profile, "stderr.txt")
     start = time.monotonic()
@@ -227,7 +234,7 @@ def render(glb_path, png_path, width=640, height=480, timeout=120, query=None, k
         with _Server(roots) as server, open(stderr_path, "wb") as err:
             q = {"glb": "/glb/" + urllib.parse.quote(os.path.basename(glb_path)),
                  "w": str(width), "h": str(height), **(query or {})}
-            url = f"http://127.0.0.1:{server.port}/web/viewer.html?" + urllib.parse.urlencode(q)
+            url = f"http://127.0.0.1:{server.port}{page}?" + urllib.parse.urlencode(q)
             cmd = [_chromium(), *CHROMIUM_FLAGS, f"--window-size={width},{height}",
                    f"--user-data-dir={profile}", "about:blank"]
             remap = f'exec "$0" "$@" 3<&{child_in} 4>&{child_out} {child_in}<&- {child_out}>&-'

@@ -11,6 +11,12 @@
 //         'uv1': a raw shader writes (u, v, mesh number / 255) of the TEXCOORD_1 set, unconverted:
 //         which mesh each pixel shows (1 + its index in data-info's `meshes`, 0 = background) and
 //         where in the lightmap it reads (v as glTF stores it: 1 - Blender's v).
+//         'probe': no glTF scene drawn; a sphere of albedo `albedo` (default 0.8) at `at` (x,y,z in
+//         the glTF frame) lit only by a LightProbe from the probes.json beside the .glb (the
+//         example's lightProbeAt), times `exposure` (default 1), seen by an orthographic camera
+//         looking down -z that the sphere just fills (radius `r`, default 0.05).
+//   l1    '0': the example plugin leaves directional lightmaps plain (default: it applies them)
+//   normals 'flat': drop every material's normal map
 //   pi    '1' (default): in basic mode multiply lightMapIntensity by PI (see below); '0': don't.
 //   bg    clear colour as sRGB hex, default 000000
 //   exr   a file name beside the .glb: before the render, three's EXRLoader reads it, and
@@ -38,7 +44,7 @@
 import * as THREE from 'three';
 import { GLTFLoader } from 'three/addons/loaders/GLTFLoader.js';
 import { EXRLoader } from 'three/addons/loaders/EXRLoader.js';
-import { MozLightmapExtension } from './moz_lightmap.js';
+import { RadiosityLightmaps, lightProbeAt, loadProbes } from '/examples/three/radiosity_baker.js';
 
 const params = new URLSearchParams( location.search );
 
@@ -154,17 +160,34 @@ async function main() {
 	renderer.setClearColor( new THREE.Color( '#' + ( params.get( 'bg' ) || '000000' ) ), 1 );
 	document.body.appendChild( renderer.domElement );
 
+	if ( mode === 'probe' ) return probeScene( renderer, url, width, height, exr );
+
 	const plugins = [];
 	const loader = new GLTFLoader();
 	loader.register( ( parser ) => {
 
-		const plugin = new MozLightmapExtension( parser );
+		const plugin = new RadiosityLightmaps( parser, { directional: params.get( 'l1' ) !== '0' } );
 		plugins.push( plugin );
 		return plugin;
 
 	} );
 	const gltf = await loader.loadAsync( url );
 	const scene = gltf.scene;
+	if ( params.get( 'normals' ) === 'flat' ) {
+
+		scene.traverse( ( obj ) => {
+
+			if ( ! obj.isMesh ) return;
+			for ( const m of Array.isArray( obj.material ) ? obj.material : [ obj.material ] ) {
+
+				m.normalMap = null;
+				m.needsUpdate = true;
+
+			}
+
+		} );
+
+	}
 
 	const meshes = [];
 	scene.traverse( ( obj ) => {
@@ -201,6 +224,36 @@ async function main() {
 
 	}
 
+	finish( renderer, scene, camera, width, height, { mode, camera: cameraSource, meshes,
+		lightmaps: plugins.flatMap( ( p ) => p.applied ), exr } );
+
+}
+
+async function probeScene( renderer, url, width, height, exr ) {
+
+	const probes = await loadProbes( url.replace( /[^/]*$/, '' ) + 'probes.json' );
+	const at = new THREE.Vector3( ...( params.get( 'at' ) || '0,0,0' ).split( ',' ).map( Number ) );
+	const r = parseFloat( params.get( 'r' ) || '0.05' );
+	const scene = new THREE.Scene();
+	const albedo = parseFloat( params.get( 'albedo' ) || '0.8' );
+	const sphere = new THREE.Mesh( new THREE.SphereGeometry( r, 128, 64 ),
+		new THREE.MeshLambertMaterial( { color: new THREE.Color( albedo, albedo, albedo ) } ) );
+	sphere.position.copy( at );
+	scene.add( sphere );
+	const probe = lightProbeAt( probes, at );
+	probe.intensity = parseFloat( params.get( 'exposure' ) || '1' );
+	scene.add( probe );
+	const aspect = width / height;
+	const camera = new THREE.OrthographicCamera( - r * aspect, r * aspect, r, - r, r, 3 * r );
+	camera.position.set( at.x, at.y, at.z + 2 * r );
+	camera.lookAt( at );
+	finish( renderer, scene, camera, width, height, { mode: 'probe', count: probes.count,
+		sh: probe.sh.coefficients.map( ( c ) => c.toArray() ), exr } );
+
+}
+
+function finish( renderer, scene, camera, width, height, extra ) {
+
 	renderer.render( scene, camera );
 
 	const gl = renderer.getContext();
@@ -210,14 +263,10 @@ async function main() {
 	const info = {
 		three: THREE.REVISION,
 		gl: dbg ? gl.getParameter( dbg.UNMASKED_RENDERER_WEBGL ) : gl.getParameter( gl.RENDERER ),
-		mode,
-		camera: cameraSource,
 		width,
 		height,
-		meshes,
-		lightmaps: plugins.flatMap( ( p ) => p.applied ),
 		centerPixel: Array.from( px ),
-		exr,
+		...extra,
 	};
 	document.body.dataset.info = JSON.stringify( info );
 
