@@ -66,7 +66,7 @@ class RENDER_PT_radiosity(bpy.types.Panel):
                 layout.label(text=rt.live_status)
             if rt.estimate and rt.estimate_scene == context.scene.name:
                 layout.label(text=rt.estimate, icon="INFO")
-            if settings.target == "LIGHTMAP":
+            if settings.target == "LIGHTMAP" or settings.probes != "NONE":
                 col = layout.column(align=True)
                 col.prop(settings, "exr_encoding")
                 col.prop(settings, "png_encoding")

@@ -420,3 +420,18 @@ def test_every_setting_and_operator_argument_says_what_it_does():
     assert "colour attribute" in describe(bpy.context, None)
     scene.radiosity.target = "LIGHTMAP"
     assert "lightmaps" in describe(bpy.context, None)
+
+
+def test_every_property_the_panels_draw_exists():
+    """The panels cannot be drawn headless: what they would draw is checked by name instead,
+    every `prop(owner, "name")` against the RNA of the settings and of objects."""
+    import re
+    source = open(os.path.join(ROOT, "addon", "panels.py")).read()
+    owners = {"settings": bpy.types.Scene.bl_rna.properties["radiosity"].fixed_type,
+              "s": bpy.types.Scene.bl_rna.properties["radiosity"].fixed_type,
+              "context.scene.radiosity": bpy.types.Scene.bl_rna.properties["radiosity"].fixed_type,
+              "ob": bpy.types.Object.bl_rna}
+    found = re.findall(r"\.prop\(([\w.]+), \"(\w+)\"", source)
+    assert len(found) > 30
+    for owner, name in found:
+        assert name in owners[owner].properties, (owner, name)
