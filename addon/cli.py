@@ -8,6 +8,7 @@
               [--directional none|sh|dominant] [--probes none|volumes|grid]
               [--probe-grid MINX,MINY,MINZ,MAXX,MAXY,MAXZ,NX,NY,NZ]
               [--objects NAME,...] [--threads N] [--dry-run] [--cache DIR]
+              [--cluster local:N|tcp://HOST:PORT]
     radiosity relight scene.blend -o relit.blend --cache DIR [--json]
     radiosity export scene.blend --dir DIR [--png rgbm|srgb] [--exposure E] [--exr half|float] [--json]
     radiosity render scene.blend -o out.png|out.exr [--samples N] [--resolution WxH]
@@ -19,6 +20,7 @@ per metre, as the panel's property is. --texel-density 0 picks the density from 
 area. --padding is in texels.
 """
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -71,6 +73,9 @@ def _parser():
                    help="print patches, rays, texels, the memory estimate and an expected time; bake nothing")
     b.add_argument("--cache", help="folder to keep the bake's transport (and a lightmap's gather) in, for "
                                    "`radiosity relight`")
+    b.add_argument("--cluster", help="local:N: trace on a Dask cluster of N worker processes started here; "
+                                     "tcp://HOST:PORT: on a running Dask scheduler's workers (needs dask and "
+                                     "distributed)")
     rl = sub.add_parser("relight", help="re-solve a baked .blend with its new light values from a kept "
                                         "transport (no rays) and save the result")
     rl.add_argument("input", help="the .blend file, baked with --cache DIR and changed since")
@@ -227,21 +232,35 @@ def bake_command(args):
         done = _selected_from_cache(args, scene, only)
         if done is not None:
             return done
+    if args.cluster and args.cache:
+        return _fail("--cache keeps the form factors, which a --cluster bake leaves on the workers: bake without "
+                     "--cluster to keep them", args.json)
     try:
         job = BakeJob(bpy.context, s, only=only)
     except (ValueError, MemoryError) as exc:  # MemoryEstimateError: the estimate says it would not fit
         return _fail(str(exc), args.json)
     if args.dry_run:
         return _dry_run(job, args.json)
+    from ..core.cluster import ClusterError, connect
+    cluster = contextlib.nullcontext()
+    if args.cluster:
+        try:
+            cluster = connect(args.cluster)
+            cluster.__enter__()
+        except ClusterError as exc:
+            return _fail(str(exc), args.json)
     for level, text in job.messages:
         print(f"{level.lower()}: {text}", file=sys.stderr)
     reported = len(job.messages)
     job._progress = _Progress(args.json)  # the job's progress hook, on this thread
-    job.run()
+    try:
+        job.run()
+    finally:
+        cluster.__exit__(None, None, None)  # the result is the caller's now: the workers' part is done
     if not args.json:
         print(file=sys.stderr)
     if job.error is not None:
-        if isinstance(job.error, (ValueError, MemoryError)):
+        if isinstance(job.error, (ValueError, MemoryError, ClusterError)):
             return _fail(str(job.error), args.json)
         return _fail(f"bake failed: {job.error!r}", args.json)
     written = job.finish()

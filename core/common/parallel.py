@@ -7,6 +7,20 @@ import threading
 
 from .errors import Cancelled
 
+_cluster = None  # the core.cluster.Cluster run_chunks hands its runs to, or None: threads here
+
+
+def set_cluster(cluster):
+    """Hand run_chunks' runs to cluster (None: back to threads); returns the one before."""
+    global _cluster
+    previous, _cluster = _cluster, cluster
+    return previous
+
+
+def cluster_active():
+    """Whether run_chunks' runs go to a cluster."""
+    return _cluster is not None
+
 
 def machine_threads():
     """The logical cores this process may run on (its CPU affinity where the OS tells it)."""
@@ -16,8 +30,10 @@ def machine_threads():
         return max(1, os.cpu_count() or 1)
 
 
-def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None):
+def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None, keep=None):
     """Run work(task) for each task on `threads` worker threads; results in task order.
+    While a cluster is set (set_cluster), the tasks run on its workers instead (core.cluster),
+    and keep names a field of the results the workers hold on to (replaced by a reference).
     With grow (a threading.Event), one thread fewer until grow is set (another thread
     has a core busy until then).
 
@@ -31,6 +47,8 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 
     if n == 0:
         return results
     weights = [1.0] * n if weight_of is None else [weight_of(t) for t in tasks]
+    if _cluster is not None:
+        return _cluster.run(tasks, work, tracker, stage, weights, span, keep)
     total = float(sum(weights)) or 1.0
     stop = threading.Event()
     done = queue.SimpleQueue()

@@ -20,6 +20,10 @@ class Tracker:
         self._last = -1.0
         self._shown = 0.0
 
+    def __reduce__(self):
+        # progress and cancel are the caller's: in another process a tracker is quiet
+        return Tracker, ()
+
     def update(self, stage, fraction=0.0, force=False):
         if self._progress is None:
             return
@@ -47,6 +51,9 @@ class StopFlag:
     def __init__(self, stop):
         self._stop = stop
         self.stage, self.fraction = None, 0.0
+
+    def __reduce__(self):
+        return Tracker, ()
 
     def update(self, stage, fraction=0.0, force=False):
         self.stage, self.fraction = stage, fraction

@@ -1,4 +1,8 @@
 """Embree through embreex: one BVH over the input triangles and batched float32 queries."""
+import collections
+import threading
+import uuid
+
 import numpy as np
 from embreex import mesh_construction, rtcore_scene
 
@@ -25,6 +29,8 @@ class RayCaster:
     run_chunks' worker threads run in parallel."""
 
     def __init__(self, scene):
+        self._scene = scene
+        self._token = uuid.uuid4().hex  # names this BVH in other processes' caches (__reduce__)
         self._embree = rtcore_scene.EmbreeScene()
         keep = np.flatnonzero(scene.valid)
         # None when every triangle is in the BVH: primitive ids are then triangle ids
@@ -37,6 +43,10 @@ class RayCaster:
         # against two threads doing that at once: make the first query here, on one thread
         one = np.zeros((1, 3), np.float32)
         self._embree.run(one, one + np.float32(1), output=1)
+
+    def __reduce__(self):
+        # another process (a cluster's worker) builds its own BVH of the scene, once
+        return _caster_for, (self._token, self._scene)
 
     def intersect(self, origins, dirs, facing=False, far=None):
         """Nearest hits of rays origins, dirs (n, 3): triangle (n,) int64 or -1, u, v (n,)
@@ -66,3 +76,20 @@ class RayCaster:
         occ = self._embree.run(np.ascontiguousarray(origins, np.float32),
                                np.ascontiguousarray(dirs, np.float32), dists=d, query="OCCLUDED")
         return occ == -1
+
+
+_casters = collections.OrderedDict()  # token -> RayCaster built in this process from a pickled one
+_casters_lock = threading.Lock()
+
+
+def _caster_for(token, scene):
+    """The RayCaster a pickled one stands for, built once per process (the last few kept)."""
+    with _casters_lock:
+        caster = _casters.get(token)
+        if caster is None:
+            caster = RayCaster(scene)
+            caster._token = token
+            _casters[token] = caster
+            while len(_casters) > 4:
+                _casters.popitem(last=False)
+        return caster

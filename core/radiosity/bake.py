@@ -12,6 +12,7 @@ from numpy.typing import ArrayLike
 from ..common.contact import Contact
 from ..common.errors import MemoryEstimateError
 from ..common.memory import PeakMemory, available_memory
+from ..common.parallel import cluster_active
 from ..common.progress import Beside, Tracker
 from ..common.rays import RayCaster
 from ..common.topology import interior_backs
@@ -33,10 +34,13 @@ Progress = Callable[[float, str], object]
 Cancel = Callable[[], bool]
 
 
-def estimate_bytes(n_patches: int, n_triangles: int, n_lights: int, settings: BakeSettings) -> int:
-    """Upper estimate of the bake's peak memory, from counts alone."""
+def estimate_bytes(n_patches: int, n_triangles: int, n_lights: int, settings: BakeSettings,
+                   distributed: bool = False) -> int:
+    """Upper estimate of the bake's peak memory, from counts alone; distributed: the
+    caller's, on a cluster, whose workers keep the form factors (what comes back of the
+    gather is its first-bounce and emitter records)."""
     S = 2 * n_patches
-    gather = S * settings.rays_per_patch * 20       # form-factor triples, before merging
+    gather = S * settings.rays_per_patch * (2 if distributed else 20)  # form-factor triples, before merging
     per_side = S * (n_lights + 12) * 8 * 3          # side arrays, direct light, solve vectors
     chunk = CHUNK_RAYS * 400 * max(1, settings.threads)
     corners = 3 * n_triangles * (n_lights + 40) * 8
@@ -246,7 +250,8 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
         n = split_counts(scene, size)
         n_patches = int(np.sum(n * n))
-        need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg)
+        distributed = cluster_active()
+        need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg, distributed)
         limit = cfg.memory_limit if cfg.memory_limit is not None else available_memory()
         if need > limit:
             raise MemoryEstimateError(
@@ -267,7 +272,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
             refined = int(np.sum(sub > 1))
             if refined:
                 n_refined = int(np.sum(sub * sub))
-                need = estimate_bytes(n_refined, len(scene.triangles), len(scene.lights), cfg)
+                need = estimate_bytes(n_refined, len(scene.triangles), len(scene.lights), cfg, distributed)
                 if need > limit:
                     raise MemoryEstimateError(
                         f"this bake needs about {need / 2**30:.2f} GiB ({n_refined} patches, {n_refined - n_patches} "

@@ -57,10 +57,10 @@ class CSR:
         bounds = np.unique(np.concatenate([[0], cuts, [k]]))
         self.parts = [(a, b) for a, b in zip(bounds[:-1], bounds[1:]) if a < b]
 
-    def add_block(self, x, a, b, y):
-        """y += rows a..b-1 of self @ x, for x channels first, (3, n) float32: every loop
-        then runs along the entries (on (n, 3) the product with w[:, None] alone costs as
-        much as all three steps on (3, n))."""
+    def block_sums(self, x, a, b):
+        """(b - a, channels): rows rows_present[a:b] of self @ x, for x channels first, (3, n)
+        float32: every loop then runs along the entries (on (n, 3) the product with
+        w[:, None] alone costs as much as all three steps on (3, n))."""
         lo = self.starts[a]
         hi = self.starts[b] if b < len(self.starts) else len(self.w)
         # take + in-place product + a float32 reduceat, a quarter of the time of fancy
@@ -68,7 +68,18 @@ class CSR:
         # relative error
         prod = np.take(x, self.cols[lo:hi], axis=1)
         prod *= self.w[lo:hi]
-        y[self.rows_present[a:b]] += np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
+        return np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
+
+    def add_block(self, x, a, b, y):
+        """y += rows a..b-1 of self @ x (block_sums)."""
+        y[self.rows_present[a:b]] += self.block_sums(x, a, b)
+
+    def row_sums(self, x):
+        """(rows_present, (len(rows_present), channels)): self @ x on the rows it has."""
+        y = np.zeros((len(self.rows_present), x.shape[0]))
+        for a, b in self.parts:
+            y[a:b] = self.block_sums(x, a, b)
+        return self.rows_present, y
 
     def __matmul__(self, x):
         return PiecesCSR([self], self.n) @ x

@@ -13,6 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..cluster.remote_csr import pieces_matrix
 from ..common.arrays import distinct_per_row, repeat_rows, row_dot
 from ..common.emitters import Emitters, Sources, emit_records, near_patches, power_heuristic
 from ..common.memory import release_free
@@ -23,7 +24,7 @@ from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
 from .pressed import capped_scale, pressed_patches, side_scale
-from .solve import CSR, PiecesCSR
+from .solve import CSR
 
 
 class Transport:
@@ -160,7 +161,7 @@ def form_factors(ctx, sides, threads, tracker):
 
     tasks = [(c, 0, probe) for c in chunks_of(sides, probe)]
     res_probe = run_chunks(tasks, gather, threads, tracker, "form factors", weight_of=weight,
-                           span=(0.0, probe / N))
+                           span=(0.0, probe / N), keep="piece")
     hits_probe = np.zeros(S, np.int64)
     sky_count = np.zeros(S)
     for (chunk, _, _), r in zip(tasks, res_probe):
@@ -172,7 +173,7 @@ def form_factors(ctx, sides, threads, tracker):
     rays_used[rest] = N
     tasks2 = [(c, probe, N) for c in chunks_of(rest, N - probe)]
     res_rest = run_chunks(tasks2, gather, threads, tracker, "form factors", weight_of=weight,
-                          span=(probe / N, 1.0)) if tasks2 else []
+                          span=(probe / N, 1.0), keep="piece") if tasks2 else []
     for (chunk, _, _), r in zip(tasks2, res_rest):
         sky_count[chunk] += r.sky
     results = res_probe + res_rest
@@ -195,7 +196,7 @@ def merge_gather(tr, results, direct_records, threads, flag):
     pieces = [r.piece for r in results]
     for r in results:
         r.piece = None
-    tr.F_csr = PiecesCSR(pieces, S, threads)
+    tr.F_csr = pieces_matrix(pieces, S, threads)  # on a cluster, the pieces stay with the workers
     tr.nnz = tr.F_csr.nnz
     # a side's scale is capped by what its rays reach (pressed.capped_scale)
     tr.scale = capped_scale(tr.scale, (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky)
