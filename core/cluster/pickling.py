@@ -68,6 +68,24 @@ def shared_array_by_name():
     return importlib.import_module("core.cluster.pickling").shared_array
 
 
+def restore_array(data, dtype, shape):
+    """A scattered array on a worker: a fresh, aligned copy (Dask's frames put an array's
+    data at any byte offset, and NumPy's loops over unaligned data run at half speed)."""
+    out = np.empty(shape, dtype)
+    out.reshape(-1).view(np.uint8)[:] = np.frombuffer(data, np.uint8)
+    return out
+
+
+class AlignedArray:
+    """An array to scatter: it arrives as restore_array's aligned copy."""
+
+    def __init__(self, array):
+        self.array = np.ascontiguousarray(array)
+
+    def __reduce__(self):
+        return restore_array, (self.array.reshape(-1).view(np.uint8).data, self.array.dtype.str, self.array.shape)
+
+
 def dumps_work(work, share):
     """(bytes, tokens of the arrays it refers to)."""
     buf = io.BytesIO()

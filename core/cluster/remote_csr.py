@@ -1,6 +1,8 @@
 """Form factors that stay on the workers: each gather chunk's piece (a solve.CSR) is kept by
 the worker that made it, and a product F @ x sends x to the workers (once per product) and
 brings back each piece's rows. The caller holds no entry of F."""
+import time
+
 import numpy as np
 
 
@@ -21,18 +23,33 @@ class RemoteCSR:
         self.pieces, self.n = pieces, n
         self.cluster = pieces[0].cluster
         self.nnz = sum(p.nnz for p in pieces)
+        # the pieces each worker holds bundled there, so that a product is one task per
+        # worker (a piece's own tasks cost the scheduler more than their sums)
+        client = self.cluster.client
+        where = client.who_has([p.future for p in pieces])
+        groups = {}
+        for p in pieces:
+            holders = where.get(p.future.key) or ("",)
+            groups.setdefault(sorted(holders)[0], []).append(p.future)
+        self.bundles = [client.submit(self.cluster.worker.bundle, *futures, workers=[addr] if addr else None,
+                                      allow_other_workers=True, pure=False) for addr, futures in groups.items()]
 
     def __matmul__(self, x):
         from .session import ClusterError
         client = self.cluster.client
         if client.status != "running":
             raise ClusterError("the bake's form factors were held by a cluster that is closed or lost")
+        t0 = time.perf_counter()
         xf = np.ascontiguousarray(np.asarray(x).T, dtype=np.float32)
-        x_future = client.scatter(xf, broadcast=True, hash=False)
-        parts = [client.submit(self.cluster.worker.product, p.future, x_future, pure=False) for p in self.pieces]
+        x_future = self.cluster.scatter(xf)
+        parts = [client.submit(self.cluster.worker.product, b, x_future, pure=False) for b in self.bundles]
         y = np.zeros((self.n, xf.shape[0]))
+        back = 0
         for rows, values in client.gather(parts):
             y[rows] += values
+            back += rows.nbytes + values.nbytes
+        self.cluster.products.append(dict(seconds=time.perf_counter() - t0, sent_bytes=xf.nbytes, back_bytes=back,
+                                          tasks=len(parts)))
         return y
 
     def __reduce__(self):

@@ -40,6 +40,18 @@ def _import_distributed():
     return distributed
 
 
+def _keep_malloc_dynamic():
+    """Spawn local workers without MALLOC_TRIM_THRESHOLD_, which Dask sets by default: any of
+    glibc's malloc variables set turns off its dynamic mmap threshold, every NumPy temporary
+    over 128 KiB is then a fresh mapping to fault in, and the bake's array work runs at half
+    speed (measured: 2x the compute seconds of the same chunks in this process)."""
+    import dask
+    import distributed  # noqa: F401  (its defaults into dask.config)
+    env = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}) or {})
+    if env.pop("MALLOC_TRIM_THRESHOLD_", None) is not None:
+        dask.config.set({"distributed.nanny.pre-spawn-environ": env})
+
+
 def _worker_module():
     """core.cluster.worker under the name workers import it by: the installed package's, or,
     where this core is another copy (the extension's), the same files under `core.` (with
@@ -62,10 +74,16 @@ class Cluster:
         distributed = _import_distributed()
         self.address, self._local = address, None
         self.worker = _worker_module()
+        import importlib
+        self.names = importlib.import_module(self.worker.__name__.replace(".worker", ".pickling"))
         self._shared = {}  # id(array) -> (array, token, future): what the workers hold
         self._ids = itertools.count()
+        # per run: stage, tasks, the work's and the newly shared arrays' bytes, the results'
+        # bytes, seconds; per product of the kept form factors: seconds and bytes each way
+        self.runs, self.products = [], []
         try:
             if address.startswith("local:"):
+                _keep_malloc_dynamic()
                 try:
                     n = int(address[len("local:"):])
                 except ValueError:
@@ -74,7 +92,7 @@ class Cluster:
                     raise ClusterError(f"--cluster local:N needs a number of worker processes of 1 or more, got "
                                        f"{address!r}")
                 self._local = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                                       dashboard_address=None, silence_logs=40)
+                                                       dashboard_address=":0", silence_logs=40)
                 self.client = distributed.Client(self._local, timeout=timeout)
             elif address.startswith("tcp://"):
                 self.client = distributed.Client(address, timeout=timeout)
@@ -120,9 +138,13 @@ class Cluster:
         if got is not None and got[0] is array:
             return got[1]
         token = f"radiosity-array-{next(self._ids)}-{uuid.uuid4().hex[:8]}"
-        future = self.client.scatter(np.ascontiguousarray(array), broadcast=True, hash=False)
+        future = self.scatter(array)
         self._shared[id(array)] = (array, token, future)
         return token
+
+    def scatter(self, array):
+        """array on every worker, as an aligned copy (pickling.AlignedArray)."""
+        return self.client.scatter(self.names.AlignedArray(array), broadcast=True, hash=False)
 
     def _futures_of(self, tokens):
         by_token = {t: f for _, t, f in self._shared.values()}
@@ -133,7 +155,10 @@ class Cluster:
         """work(task) for every task on the workers; results in task order. keep: a field of
         the results left on the workers, replaced by a RemotePiece in the results returned."""
         from . import pickling
+        t0 = time.perf_counter()
+        before = self.shared_bytes()
         blob, tokens = pickling.dumps_work(work, self.share)
+        log = dict(stage=stage, tasks=len(tasks), work_bytes=len(blob), shared_bytes=self.shared_bytes() - before)
         stage_id = f"{stage}-{uuid.uuid4().hex}"
         shared = self._futures_of(tokens)
         submit = self.client.submit
@@ -147,19 +172,24 @@ class Cluster:
                 futures = [submit(self.worker.first, f, pure=False) for f in both]
                 kept = [submit(self.worker.second, f, pure=False) for f in both]
                 sizes = [submit(self.worker.entries, f, pure=False) for f in kept]
-            results = self._collect(futures, tracker, stage, weights, span)
+            results = self._collect(futures, tracker, stage, weights, span, log)
             if keep is not None:
                 from .remote_csr import RemotePiece
                 counts = self._gather(sizes)
                 for r, f, c in zip(results, kept, counts):
                     setattr(r, keep, RemotePiece(self, f, int(c)))
                 del both
+                log["kept_entries"] = int(sum(counts))
+            log["seconds"] = time.perf_counter() - t0
+            self.runs.append(log)
             return results
         except Cancelled:
             raise
         except ClusterError:
             raise
         except Exception as exc:
+            if tracker.cancelled():  # what a cancel left behind (its futures cancelled) is the cancel
+                raise Cancelled(f"bake cancelled during {stage}") from None
             if self._lost(exc):
                 raise ClusterError(f"lost the Dask scheduler at {self.address} during {stage}: nothing was "
                                    "written") from None
@@ -173,7 +203,10 @@ class Cluster:
     def _gather(self, futures):
         return self.client.gather(futures)
 
-    def _collect(self, futures, tracker, stage, weights, span):
+    def shared_bytes(self):
+        return sum(a.nbytes for a, _, _ in self._shared.values())
+
+    def _collect(self, futures, tracker, stage, weights, span, log):
         from . import pickling
         distributed = _import_distributed()
         index = {f.key: k for k, f in enumerate(futures)}
@@ -182,6 +215,7 @@ class Cluster:
         done_w = 0.0
         pending = set(futures)
         since = None
+        log["result_bytes"] = 0
         while pending:
             done = set()
             if self.client.status == "running":
@@ -191,7 +225,9 @@ class Cluster:
                     pass
             for f in done:
                 k = index[f.key]
-                results[k] = pickling.loads_result(f.result())
+                data = f.result()
+                log["result_bytes"] += len(data)
+                results[k] = pickling.loads_result(data)
                 done_w += weights[k]
             tracker.update(stage, span[0] + (span[1] - span[0]) * done_w / total)
             if tracker.cancelled():

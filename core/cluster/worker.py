@@ -4,6 +4,8 @@ or the caller's own folder on a local cluster)."""
 import collections
 import threading
 
+import numpy as np
+
 from . import pickling
 
 _works = collections.OrderedDict()  # stage id -> its work, the last few stages read
@@ -48,6 +50,18 @@ def entries(piece):
     return len(piece.w)
 
 
-def product(piece, xf):
-    """piece @ x on the rows it has (CSR.row_sums): x channels first, (k, n) float32."""
-    return piece.row_sums(xf)
+def bundle(*pieces):
+    """The form-factor pieces one worker holds, as one list (one product task per worker)."""
+    return list(pieces)
+
+
+def product(pieces, xf):
+    """(rows, values): the pieces' F @ x summed on the rows they have (CSR.row_sums), x
+    channels first, (k, n) float32."""
+    parts = [p.row_sums(xf) for p in pieces]
+    rows = np.concatenate([r for r, _ in parts])
+    values = np.concatenate([v for _, v in parts])
+    unique, inverse = np.unique(rows, return_inverse=True)
+    out = np.zeros((len(unique), values.shape[1]))
+    np.add.at(out, inverse, values)
+    return unique, out
