@@ -111,12 +111,12 @@ def project(scene, result, wall, info):
           f"{rays:,} rays): caller {caller:.1f} s, compute {info['compute']:.1f} s on the workers, "
           f"scattered {scatter / 2**20:.0f} MiB per worker, results {results / 2**20:.0f} MiB, "
           f"{iterations} products of F, {tasks} tasks")
-    print(f"\n| level | workers | T s | compute / W | network s | caller s | stops shrinking at W |")
+    print("\n| level | workers | T s | compute / W | network s | caller s | stops shrinking at W |")
     print("|---|---:|---:|---:|---:|---:|---:|")
     per_ray_caller = caller / rays
-    for label, k_rays, k_size in (("1M triangles", LEVEL_1M["rays"] / rays, LEVEL_1M["triangles"] / len(scene.triangles)),
-                                  ("10M triangles", 10 * LEVEL_1M["rays"] / rays,
-                                   10 * LEVEL_1M["triangles"] / len(scene.triangles))):
+    size = LEVEL_1M["triangles"] / len(scene.triangles)
+    for label, k_rays, k_size in (("1M triangles", LEVEL_1M["rays"] / rays, size),
+                                  ("10M triangles", 10 * LEVEL_1M["rays"] / rays, 10 * size)):
         R = rays * k_rays
         compute = R / (LEVEL_1M["rays_per_second_2_threads"] / 2)  # one worker thread at the 1M level's rate
         sc, res = scatter * k_size, results * k_rays

@@ -18,8 +18,6 @@ import sys
 import time
 import uuid
 
-import numpy as np
-
 from ..common import parallel
 from ..common.errors import Cancelled
 
