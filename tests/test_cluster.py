@@ -54,6 +54,8 @@ def test_a_bake_lightmap_and_probes_on_the_cluster_equal_the_local_ones(cluster)
         remote_probes = core.bake_probes(remote, probe_points, seed=4)
         F = remote._transport.F_csr
         assert isinstance(F, RemoteCSR) and F.nnz > 0  # the caller holds none of F's entries
+        with pytest.raises(ValueError, match="stay on the cluster's workers"):
+            core.save_transport(remote, "unused.npz")
     from core.common import parallel
     assert not parallel.cluster_active()
     local = core.bake(scene, "draft", seed=4)
@@ -66,13 +68,16 @@ def test_a_bake_lightmap_and_probes_on_the_cluster_equal_the_local_ones(cluster)
     _same(remote_probes.sh, core.bake_probes(local, probe_points, seed=4).sh)
 
 
-def test_a_worker_killed_mid_bake_changes_nothing(cluster):
+@pytest.mark.parametrize("when", ["form factors", "corners"])
+def test_a_worker_killed_mid_bake_changes_nothing(cluster, when):
+    """Killed while the form factors are traced, or after (its pieces of F lost and made
+    again for the solve's products from the same inputs)."""
     _, _, scene = _cornell()
     pids = list(cluster.client.run(os.getpid).values())
     killed = threading.Event()
 
     def progress(fraction, stage):
-        if stage == "form factors" and fraction > 0.1 and not killed.is_set():
+        if stage == when and fraction > 0.1 and not killed.is_set():
             killed.set()
             os.kill(pids[0], signal.SIGKILL)
 
@@ -81,6 +86,25 @@ def test_a_worker_killed_mid_bake_changes_nothing(cluster):
     assert killed.is_set()
     _same(remote.corner_radiance, core.bake(scene, "medium", seed=2).corner_radiance)
     cluster.client.wait_for_workers(2, timeout=60)  # the nanny started a new one
+
+
+def test_the_only_worker_killed_mid_bake_changes_nothing():
+    """A cluster of one: its worker killed during the form factors takes every copy of the
+    scene's arrays with it; they are scattered again to the new worker and the tasks not
+    done are run again."""
+    _, _, scene = _cornell()
+    with connect("local:1") as c:
+        pid = next(iter(c.client.run(os.getpid).values()))
+        killed = threading.Event()
+
+        def progress(fraction, stage):
+            if stage == "form factors" and fraction > 0.15 and not killed.is_set():
+                killed.set()
+                os.kill(pid, signal.SIGKILL)
+
+        remote = core.bake(scene, "draft", seed=5, progress=progress)
+        assert killed.is_set() and any(r["resubmitted"] for r in c.runs)
+    _same(remote.corner_radiance, core.bake(scene, "draft", seed=5).corner_radiance)
 
 
 def test_a_cancel_stops_the_clusters_tasks(cluster):

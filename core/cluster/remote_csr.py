@@ -45,7 +45,15 @@ class RemoteCSR:
         parts = [client.submit(self.cluster.worker.product, b, x_future, pure=False) for b in self.bundles]
         y = np.zeros((self.n, xf.shape[0]))
         back = 0
-        for rows, values in client.gather(parts):
+        try:
+            sums = client.gather(parts)
+        except Exception:
+            if client.status != "running":
+                raise ClusterError("lost the Dask scheduler during the solve: nothing was written") from None
+            raise ClusterError("the workers holding the form factors were lost with the data they were made from "
+                               "(a cluster of one worker, or all of them at once): nothing was written; bake "
+                               "again") from None
+        for rows, values in sums:
             y[rows] += values
             back += rows.nbytes + values.nbytes
         self.cluster.products.append(dict(seconds=time.perf_counter() - t0, sent_bytes=xf.nbytes, back_bytes=back,

@@ -15,6 +15,7 @@ from dataclasses import asdict
 
 import numpy as np
 
+from ..cluster.remote_csr import RemoteCSR
 from ..common.contact import Contact
 from ..common.rays import lift
 from . import relight as relight_checks
@@ -51,6 +52,9 @@ def save(result: BakeResult, path: str, extra: dict | None = None, lightmaps=())
                 for field in CSR_FIELDS:
                     arrays[f"F/{i}/{field}"] = getattr(piece, field)
             plain[name] = dict(pieces=len(value.pieces), n=value.n, threads=value.threads)
+        elif isinstance(value, RemoteCSR):
+            raise ValueError("this bake's form factors stay on the cluster's workers, so its transport cannot be "
+                             "saved: bake without a cluster to keep it")
         elif value is None or isinstance(value, (bool, int, float, np.integer, np.floating)):
             plain[name] = value.item() if isinstance(value, np.generic) else value
         else:
