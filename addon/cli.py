@@ -365,6 +365,7 @@ def _dry_run(job, as_json):
         print(json.dumps({"dry_run": True, **e}), flush=True)
     else:
         texels = f", {e['texels']:,} lightmap texels" if e["texels"] else ""
+        texels += f", {e['probes']:,} light probes" if e["probes"] else ""
         print(f"{e['patches']:,} patches, {e['rays']:,} rays{texels}; about {e['bytes'] / 2**30:.2f} GiB; "
               f"about {e['seconds']:.0f} s on {e['threads']} thread(s) at {e['rays_per_second'] / 1e6:.1f} M "
               "rays/s measured here (nothing baked)", file=sys.stderr)

@@ -97,7 +97,7 @@ class BakeJob:
         rate: the rays per second to assume (default: measured now)."""
         texels = sum(int(self._atlas_texels(self._atlas_meshes(a))[0]) for a in self.atlases)
         return core.estimate(self.scene, texels=texels, for_lightmaps=self.target == "LIGHTMAP", rate=rate,
-                             **self.core_kw)
+                             light_probes=sum(len(p) for _, p in self.probe_grids), **self.core_kw)
 
     def _check_lightmaps(self, context):
         """Refuse, before any work, what the lightmap pass could not write or fit."""

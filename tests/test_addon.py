@@ -343,6 +343,11 @@ def test_cli_dry_run_estimates_and_bakes_nothing(tmp_path, capsys):
     assert line["texels"] == int(0.8 * 64 * 64) and line["bytes"] > 0 and 0 < line["seconds"] < 600
     assert line["rays_per_second"] > 1e5
     assert not out.exists()
+    # light probes count too
+    assert cli.command(["bake", CORNELL, "-o", str(out), "--dry-run", "--json", "--probe-grid",
+                        "0.1,0.1,0.1,0.4,0.4,0.4,2,2,2"]) == 0
+    probed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert probed["probes"] == 8 and not out.exists()
 
 
 def test_threads_follow_blender_unless_set(tmp_path):

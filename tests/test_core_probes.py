@@ -119,3 +119,18 @@ def test_grids_of_a_box_and_of_a_volume():
         grid.box_points((0, 0, 0), (1, 1, 1), (0, 2, 2))
     with pytest.raises(ValueError, match="lower the grid"):
         grid.volume_points(np.eye(4), (200, 200, 200))
+
+
+def test_the_estimate_counts_the_probes_rays():
+    """core.estimate with light_probes adds what bake_probes casts: its sphere rays and a
+    shadow ray per light and emitter sample (those that can reach: within a fifth)."""
+    v, t = box((0, 0, 0), (2, 2, 2), n=2)
+    e = np.zeros((len(t), 3))
+    e[0] = 5.0
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.6), e, lights=[core.PointLight((1.0, 1.0, 1.8), 100.0)])
+    x = grid.box_points((0.2, 0.2, 0.2), (1.8, 1.8, 1.8), (3, 3, 3))
+    plain = core.estimate(scene, "draft", rate=1e6)
+    with_probes = core.estimate(scene, "draft", rate=1e6, light_probes=len(x))
+    assert with_probes["probes"] == 27 and with_probes["seconds"] > plain["seconds"]
+    cast = bake_probes(core.bake(scene, "draft"), x).stats["rays"]
+    np.testing.assert_allclose(with_probes["rays"] - plain["rays"], cast, rtol=0.2)

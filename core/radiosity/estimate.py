@@ -88,11 +88,12 @@ def sky_share(scene: Scene, caster: RayCaster, rng=None) -> float:
 
 
 def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightmaps: bool = False,
-             rate: float | None = None, **settings: Any) -> dict:
-    """A bake's cost before it runs: dict(patches, rays, texels, bytes, rays_per_second,
-    seconds). texels: the lightmap texels to gather (0 for colour attributes); with
-    for_lightmaps the solve is the lightmap one (its preset's patches and rays). rate: rays
-    per second to assume (default: ray_rate() measured now)."""
+             rate: float | None = None, light_probes: int = 0, **settings: Any) -> dict:
+    """A bake's cost before it runs: dict(patches, rays, texels, probes, bytes,
+    rays_per_second, seconds). texels: the lightmap texels to gather (0 for colour
+    attributes); with for_lightmaps the solve is the lightmap one (its preset's patches and
+    rays); light_probes: the probes to gather after it (core.bake_probes). rate: rays per
+    second to assume (default: ray_rate() measured now)."""
     kw = lightmap_solve(dict(settings, quality=quality)) if for_lightmaps else dict(settings, quality=quality)
     cfg = BakeSettings.from_quality(kw.pop("quality"), **{k: v for k, v in kw.items() if k != "seed"})
     size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
@@ -119,11 +120,17 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     probe = min(N, max(16, N // 16))  # as transport.form_factors
     gather = probe + (N - probe) * (1 - sky_share(scene, caster))
     light = sides * cfg.light_samples + corners * cfg.corner_samples + texels * cfg.texel_light_samples
-    rays = probes + sides * gather + texels * cfg.texel_rays + light
+    # a light probe: its sphere rays, and a shadow ray per sample of each light object and of
+    # the emitters (imported here: core.probes reads the bake's results, which import this)
+    from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
+    sources = len(scene.lights) + int(np.any(scene.emission.max(axis=1) > 0))
+    light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
+    sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
+    rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere
     # a light sample's NumPy work grows with the light objects it is weighed against
     work = rays + light * PER_LIGHT * len(scene.lights)
     if rate is None:
         rate = ray_rate(scene, cfg.threads, caster=caster)
-    return dict(patches=patches, rays=int(rays), texels=int(texels), threads=cfg.threads,
+    return dict(patches=patches, rays=int(rays), texels=int(texels), probes=int(light_probes), threads=cfg.threads,
                 bytes=estimate_bytes(patches, len(scene.triangles), len(scene.lights), cfg),
                 rays_per_second=float(rate), seconds=float(SETUP_SECONDS + work / (BAKE_EFFICIENCY * rate)))
