@@ -23,6 +23,7 @@ from ..common.progress import Tracker
 from ..common.rays import RayCaster
 from ..common.topology import interior_backs
 from ..common.warps import cosine_directions, fold_into_triangle
+from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
 from .bake import estimate_bytes
 from .patches import Patches, patch_size_for, split_counts
@@ -121,8 +122,7 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     gather = probe + (N - probe) * (1 - sky_share(scene, caster))
     light = sides * cfg.light_samples + corners * cfg.corner_samples + texels * cfg.texel_light_samples
     # a light probe: its sphere rays, and a shadow ray per sample of each light object and of
-    # the emitters (imported here: core.probes reads the bake's results, which import this)
-    from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
+    # the emitters
     sources = len(scene.lights) + int(np.any(scene.emission.max(axis=1) > 0))
     light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
     sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
