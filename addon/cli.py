@@ -242,21 +242,18 @@ def bake_command(args):
     if args.dry_run:
         return _dry_run(job, args.json)
     from ..core.cluster import ClusterError, connect
-    cluster = contextlib.nullcontext()
-    if args.cluster:
-        try:
-            cluster = connect(args.cluster)
-            cluster.__enter__()
-        except ClusterError as exc:
-            return _fail(str(exc), args.json)
-    for level, text in job.messages:
-        print(f"{level.lower()}: {text}", file=sys.stderr)
-    reported = len(job.messages)
-    job._progress = _Progress(args.json)  # the job's progress hook, on this thread
-    try:
+    # the cluster, if any, for the run alone: the result is the caller's after it
+    with contextlib.ExitStack() as on_cluster:
+        if args.cluster:
+            try:
+                on_cluster.enter_context(connect(args.cluster))
+            except ClusterError as exc:
+                return _fail(str(exc), args.json)
+        for level, text in job.messages:
+            print(f"{level.lower()}: {text}", file=sys.stderr)
+        reported = len(job.messages)
+        job._progress = _Progress(args.json)  # the job's progress hook, on this thread
         job.run()
-    finally:
-        cluster.__exit__(None, None, None)  # the result is the caller's now: the workers' part is done
     if not args.json:
         print(file=sys.stderr)
     if job.error is not None:

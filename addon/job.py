@@ -191,10 +191,8 @@ class BakeJob:
 
     def bake_probes(self, start=0.0):
         """The light probes of the solved result (self.probes), when the settings ask for them."""
-        if self.probe_grids:
-            points = np.concatenate([p for _, p in self.probe_grids])
-            self.probes = core.bake_probes(self.result, points, seed=self.core_kw.get("seed", 0),
-                                           progress=self._span(start, 1.0), cancel=self._cancel.is_set)
+        self.probes = scene_probes.bake(self.result, self.probe_grids, self.core_kw.get("seed", 0),
+                                        self._span(start, 1.0), self._cancel.is_set)
 
     def _bake_lightmaps(self, start, end=1.0):
         opts, targets = self.lightmap_opts, self.data.targets

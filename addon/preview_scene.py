@@ -127,9 +127,7 @@ def read(depsgraph, cam_ob, sharp_shadows=False, progress=None, cancel=None):
         # the direct light is sampled per pixel; the indirect part has to come from a bake
         result = _bake(data, settings.quality, settings.seed, out.notes, "sharp shadows need the indirect light apart",
                        progress, cancel)
-        r = result
-        out.light = core.BakedLight(r.corner_radiance, r.triangle_radiance_back, False, indirect=r.corner_indirect,
-                                    light_scale=r.light_scale, probes=probes, probe_lit=probe_lit)
+        out.light = core.BakedLight.from_result(result, probes, probe_lit)
         return out
     corners = np.zeros((T, 3, 3))
     irradiance = np.zeros(T, bool)

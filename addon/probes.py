@@ -38,6 +38,16 @@ def plan(scene, settings):
     return out
 
 
+def bake(result, grids, seed=0, progress=None, cancel=None):
+    """The probes (core.Probes) of a solved result at plan()'s grids, or None without any
+    (no bpy: runs on the bake's worker thread)."""
+    if not grids:
+        return None
+    from .. import core
+    points = np.concatenate([p for _, p in grids])
+    return core.bake_probes(result, points, seed=seed, progress=progress, cancel=cancel)
+
+
 def write(scene, probes, grids):
     """Keep probes (a core.Probes) on the scene, with the grid descriptions they came from
     (each given its first probe and count, in order)."""

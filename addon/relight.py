@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from .. import core
+from . import probes as scene_probes
 from .extract import as_rendered, extract
 
 # scene name -> the BakeJob of its last bake (in memory while Blender runs)
@@ -160,9 +161,8 @@ class Relight:
             raise core.SceneChanged(self.reasons)
         self.result = self.job.result.relit(self.scene)
         self.lightmaps = [core.relight_lightmap(lm, self.result) for lm in self.job.lightmaps]
-        if self.job.probe_grids:  # gathered again (their rays follow the geometry: as a new bake's)
-            points = np.concatenate([p for _, p in self.job.probe_grids])
-            self.probes = core.bake_probes(self.result, points, seed=self.job.core_kw.get("seed", 0))
+        # probes gathered again: their rays follow the geometry, so they are a new bake's
+        self.probes = scene_probes.bake(self.result, self.job.probe_grids, self.job.core_kw.get("seed", 0))
 
     def finish(self, only=None):
         """Write through the kept job, which then holds the relit state (a second relight

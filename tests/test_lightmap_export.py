@@ -403,10 +403,6 @@ def test_glb_reimports_with_both_uv_maps(exported):
         assert a.shape == b.shape and np.allclose(a, b, atol=2e-4)
 
 
-def _srgb_to_linear(c):
-    c = c / 255.0
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
 
 @pytest.mark.browser
 @pytest.mark.skipif(LTS, reason="one browser run is enough")
@@ -438,7 +434,7 @@ def test_three_js_shows_the_floor_as_our_bake_says(exported_cornell, tmp_path):
     """The exported .glb in three.js (GLTFLoader + a MOZ_lightmap plugin of ours, lightmap on
     UV set 1, three's own meaning of a lightmap: irradiance) in headless Chromium: the floor's
     mean colour on screen is within 10 % of what our bake gives at the same floor points."""
-    from render_glb import render
+    from render_glb import render, srgb_to_linear
     folder, baked = exported_cornell
     shot, ids = tmp_path / "shot.png", tmp_path / "ids.png"
     info = render(str(folder / "scene.glb"), str(shot), 640, 480, query={"mode": "original", "pi": "0"})
@@ -449,7 +445,7 @@ def test_three_js_shows_the_floor_as_our_bake_says(exported_cornell, tmp_path):
     uvpx = images.read_png(str(ids)).astype(np.float64)
     floor = uvpx[..., 2] == number
     assert floor.sum() > 5000
-    screen = _srgb_to_linear(px[floor]).mean(0)
+    screen = srgb_to_linear(px[floor]).mean(0)
     # what our bake says at those points: the floor's albedo x the lightmap there
     bpy.ops.wm.open_mainfile(filepath=baked, load_ui=False)
     image = image_pixels(bpy.data.images["Radiosity_lightmap"])[..., :3]

@@ -32,10 +32,6 @@ SIZE = 256
 VIEW = 2.2  # the orthographic camera's width, over the 2 m wall
 
 
-def _srgb_to_linear(c):
-    c = c / 255.0
-    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-
 
 def _normal_mapped_wall():
     """A 2 x 2 m wall in the plane y = 0 facing -y, its normal map vertical stripes tilted by
@@ -85,10 +81,10 @@ def _normal_mapped_wall():
 
 
 def _shot(folder, tmp_path, name, **query):
-    from render_glb import render
+    from render_glb import render, srgb_to_linear
     png = tmp_path / f"{name}.png"
     info = render(str(folder / "scene.glb"), str(png), SIZE, SIZE, query={"mode": "original", "pi": "0", **query})
-    return _srgb_to_linear(images.read_png(str(png))[..., :3].astype(np.float64)).mean(-1), info
+    return srgb_to_linear(images.read_png(str(png))[..., :3].astype(np.float64)).mean(-1), info
 
 
 def _stripes():
@@ -145,7 +141,7 @@ def test_a_normal_mapped_wall_turns_its_directional_lightmap_with_the_bumps(tmp_
 
 
 def test_a_sphere_lit_by_three_js_light_probes_shows_our_probes(tmp_path):
-    from render_glb import render
+    from render_glb import render, srgb_to_linear
     cornell_blend(tmp_path)
     scene = bpy.context.scene
     s = scene.radiosity
@@ -164,7 +160,7 @@ def test_a_sphere_lit_by_three_js_light_probes_shows_our_probes(tmp_path):
                   query={"mode": "probe", "at": ",".join(f"{v:.6f}" for v in at_gltf), "exposure": str(exposure),
                          "albedo": str(albedo), "r": str(radius)})
     assert info["count"] == 27
-    shown = _srgb_to_linear(images.read_png(str(png))[..., :3].astype(np.float64))
+    shown = srgb_to_linear(images.read_png(str(png))[..., :3].astype(np.float64))
     # the sphere's normal at each pixel (orthographic, looking down glTF's -z), back in Blender's axes
     cc = ((np.arange(128) + 0.5) / 128 - 0.5) * 2
     gx, gy = np.meshgrid(cc, cc)

@@ -112,10 +112,13 @@ class BakedLight:
             self.lightmaps.append((image, full_uv, bool(is_irr)))
 
     @classmethod
-    def from_result(cls, result: BakeResult) -> BakedLight:
-        """The light of a core.bake result: radiance at the corners, and its indirect part."""
+    def from_result(cls, result: BakeResult, probes: tuple | None = None,
+                    probe_lit: ArrayLike | None = None) -> BakedLight:
+        """The light of a core.bake result: radiance at the corners, and its indirect part;
+        probes and probe_lit as the constructor takes them."""
         return cls(result.corner_radiance, result.triangle_radiance_back, False,
-                   indirect=result.corner_indirect, light_scale=result.light_scale)
+                   indirect=result.corner_indirect, light_scale=result.light_scale, probes=probes,
+                   probe_lit=probe_lit)
 
     def albedo_at(self, scene: Scene, tri: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """(n, 3) albedo at hits, textures applied."""

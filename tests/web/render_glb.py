@@ -58,6 +58,13 @@ class RenderError(RuntimeError):
     pass
 
 
+def srgb_to_linear(c):
+    """Screenshot bytes (0..255) to linear values: the inverse of the viewer's output transform."""
+    import numpy as np
+    c = np.asarray(c, np.float64) / 255.0
+    return np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+
+
 class _Handler(http.server.SimpleHTTPRequestHandler):
     extensions_map = {**http.server.SimpleHTTPRequestHandler.extensions_map,
                       ".js": "text/javascript", ".mjs": "text/javascript",
