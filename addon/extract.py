@@ -10,12 +10,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core import AreaLight, PointLight, SpotLight, SunLight, Texture
+from ..core import AreaLight, PointLight, Scene, SpotLight, SunLight, Texture
 from .materials import base_image, image_pixels, read_material, read_surface
 
 LIGHTMAP_UV = "Lightmap"
-# materials with at least this transmission are glass to the diffuse light: it passes through
+# materials with at least this transmission are glass: the bake's rays refract through a
+# closed glass solid and pass straight through a single sheet (core.Scene's glass)
 TRANSPARENT = 0.5
+# materials at least this metallic and at most this rough are mirrors to the bake's rays
+MIRROR_METALLIC = 0.5
+MIRROR_ROUGHNESS = 0.5
 GEOMETRY_TYPES = {"MESH", "CURVE", "SURFACE", "FONT", "META", "CURVES"}
 
 
@@ -50,6 +54,13 @@ class Extracted:
     corner_normals: np.ndarray = None  # (T, 3, 3) shading normal at each corner
     transparent: np.ndarray = None  # (T,) glass: the diffuse light passes through it
     dynamic: np.ndarray = None  # (T,) a dynamic object's (read only when asked for)
+    mirror: np.ndarray = None  # (T,) the reflectance of polished metal, 0 elsewhere
+    glass: np.ndarray = None  # (T,) the index of refraction of glass, 0 elsewhere
+
+    def core_scene(self):
+        """The core.Scene a bake works on: mirrors and glass as the rays meet them."""
+        return Scene(self.vertices, self.triangles, self.albedo, self.emission, self.lights, self.sky, self.textures,
+                     corner_normals=self.corner_normals, mirror=self.mirror, glass=self.glass)
 
 
 def _mesh_arrays(mesh):
@@ -334,7 +345,11 @@ class _SceneReader:
                         np.concatenate(self.emission), self.lights, sky, self._textures(), self.targets,
                         self.messages)
         out.surface = np.concatenate(self.surface)
-        out.transparent = out.surface[:, 5] >= TRANSPARENT
+        s = out.surface
+        out.transparent = s[:, 5] >= TRANSPARENT
+        polished = (s[:, 3] >= MIRROR_METALLIC) & (s[:, 4] <= MIRROR_ROUGHNESS) & ~out.transparent
+        out.mirror = np.where(polished, np.clip(s[:, :3].mean(1), 0.0, 1.0), 0.0)
+        out.glass = np.where(out.transparent, np.maximum(s[:, 6], 1.0), 0.0)
         out.corner_normals = np.concatenate(self.normals)
         out.dynamic = np.zeros(len(out.triangles), bool)
         for first, count in self.dynamic:

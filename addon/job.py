@@ -68,9 +68,7 @@ class BakeJob:
         if not self.data.targets:
             raise ValueError("no mesh can receive the bake: every mesh is excluded, shared, linked or "
                              "has its topology changed by modifiers (see the messages above)")
-        self.scene = core.Scene(self.data.vertices, self.data.triangles, self.data.albedo,
-                                self.data.emission, self.data.lights, self.data.sky, self.data.textures,
-                                transparent=self.data.transparent, corner_normals=self.data.corner_normals)
+        self.scene = self.data.core_scene()
         if not self.scene.has_light():
             raise ValueError("the scene has no light: add a lamp, an emissive material or a world colour")
         if self.target == "LIGHTMAP":

@@ -145,8 +145,7 @@ class Relight:
                      if (t.first, t.count, t.n_loops) != (o.first, o.count, o.n_loops)]
             if moved:
                 self.reasons.append(f"the meshes' faces changed: {', '.join(moved[:5])}")
-        self.scene = core.Scene(data.vertices, data.triangles, data.albedo, data.emission, data.lights, data.sky,
-                                data.textures, transparent=data.transparent, corner_normals=data.corner_normals)
+        self.scene = data.core_scene()
         self.reasons += job.result.changes(self.scene)
         if job.target == "LIGHTMAP" and job.uv_digest != _uv_digest(names):
             self.reasons.append("the Lightmap UV maps were edited")

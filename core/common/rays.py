@@ -15,7 +15,8 @@ def lift(scene):
 
 
 class RayCaster:
-    """One Embree BVH over a core.Scene's valid triangles (vertices as float32), and batched
+    """One Embree BVH over a core.Scene's valid triangles and its mirrors and glass (vertices
+    as float32), and batched
     queries on it: intersect (the nearest hit of each ray: triangle, barycentric u, v,
     distance, and optionally which side it hit) and visible (occlusion within a distance).
     Rays go in as origins and directions (n, 3), converted to float32 (a batch's copy),
@@ -32,7 +33,7 @@ class RayCaster:
         self._scene = scene
         self._token = uuid.uuid4().hex  # names this BVH in other processes' caches (__reduce__)
         self._embree = rtcore_scene.EmbreeScene()
-        keep = np.flatnonzero(scene.valid)
+        keep = np.flatnonzero(scene.occluders)
         # None when every triangle is in the BVH: primitive ids are then triangle ids
         self._tri_of_prim = None if len(keep) == len(scene.valid) else keep
         verts = scene.vertices.astype(np.float32)

@@ -40,19 +40,27 @@ def interior_backs(scene):
 
 
 def _interior_backs(scene):
-    tris = scene.triangles
-    valid = scene.valid
-    out = np.zeros(len(tris), bool)
-    idx = np.flatnonzero(valid)
+    closed, outward = closed_solids(scene.triangles, len(scene.vertices), scene.vertices, scene.valid)
+    return closed & outward
+
+
+def closed_solids(triangles, n_vertices, vertices, mask):
+    """Of the triangles where mask (T,) holds: (T,) bool whether each lies on a closed,
+    edge-manifold, consistently wound component of them, and (T,) bool whether that
+    component's normals point out of its solid (positive signed volume)."""
+    tris = triangles
+    closed = np.zeros(len(tris), bool)
+    outward = np.zeros(len(tris), bool)
+    idx = np.flatnonzero(mask)
     if len(idx) == 0:
-        return out
+        return closed, outward
     t = tris[idx]
-    comp = components(t, len(scene.vertices))
+    comp = components(t, n_vertices)
     # directed edges; a closed, consistently wound component has each edge exactly once
     # in each direction
     src = t.reshape(-1)
     dst = np.roll(t, -1, axis=1).reshape(-1)
-    V = np.int64(len(scene.vertices))
+    V = np.int64(n_vertices)
     fwd = src * V + dst
     rev = dst * V + src
     order = np.argsort(fwd)
@@ -67,9 +75,9 @@ def _interior_backs(scene):
     labels, inv = np.unique(comp, return_inverse=True)
     bad = np.zeros(len(labels), bool)
     np.logical_or.at(bad, inv[np.arange(len(fwd)) // 3], bad_edge)
-    p = scene.vertices[t]
+    p = vertices[t]
     vol6 = np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2]))
     volume = np.bincount(inv, weights=vol6, minlength=len(labels))
-    closed_out = ~bad & (volume > 0)
-    out[idx] = closed_out[inv]
-    return out
+    closed[idx] = (~bad & (volume != 0))[inv]
+    outward[idx] = (volume > 0)[inv]
+    return closed, outward

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..common import specular
 from ..common.emitters import Emitters, Sources, emit_records, near_points, power_heuristic
 from ..common.errors import MemoryEstimateError
 from ..common.memory import available_memory
@@ -271,9 +272,11 @@ class GatherRays(NamedTuple):
     tri, dist           (h,) triangle hit, distance (float32)
     facing              (h,) direction . the triangle's front normal (> 0: the back is hit)
     side                (h,) the patch side hit, 2 p + b
-    lost                (G,) per texel, the rays below its face's plane (with shading normals),
-                        which neither hit nor reach the sky, or None
+    lost                (G,) per texel, the rays below its face's plane (with shading normals)
+                        or taken by a mirror, which neither hit nor reach the sky, or None
     missed              the rays that reach the sky
+    bent                (h,) the hits reached off a mirror or through glass
+    at, way             (h, 3) each hit's point and the direction its ray met it from
     """
     texel: np.ndarray
     origin: np.ndarray
@@ -287,6 +290,9 @@ class GatherRays(NamedTuple):
     side: np.ndarray
     lost: np.ndarray | None = None
     missed: np.ndarray | None = None
+    bent: np.ndarray | None = None
+    at: np.ndarray | None = None
+    way: np.ndarray | None = None
 
 
 class FirstBounce(NamedTuple):
@@ -453,20 +459,31 @@ class TexelGather:
                       np.take(self.frame, groups, 0)).reshape(-1, 3)
         o = self.foot.block(groups, u[:, 2:4].reshape(G, K, 2),
                             self.eps32 * np.take(self.points.n32, groups, 0)).reshape(-1, 3)
-        tri, hu, hv, dist, facing = self.caster.intersect(o, d, facing=True)
-        lost = None
+        below = None
         if self.scene.shading_normal is not None:
             # rays about a shading normal that leave below the face's plane count for nothing
             below = np.matmul(d.reshape(G, K, 3), np.take(self.points.n32, groups, 0)[:, :, None]).reshape(-1) <= 0
-            tri[below] = -1
-            lost = np.bincount(local[below], minlength=G)
+        # off mirrors and through glass to where each ray ends (common/specular.py); a
+        # refinement pass's rays get keys of their own (K differs)
+        key = ((g.astype(np.int64) * 65537 + K) * K + np.tile(np.arange(K), G)) if self.scene.specular_count else None
+        tri, hu, hv, dist, facing, o_end, d_end, bent, gone = specular.trace(self.caster, self.scene, o, d, key)
+        lost = None
+        if below is not None or gone.any():
+            # neither a hit nor the sky: below the face, or taken by a mirror
+            none = gone if below is None else (gone | below)
+            tri[none] = -1
+            lost = np.bincount(local[none], minlength=G)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
         side = 2 * self.patches.locate(th, hu[hit], hv[hit]) + (facing[hit] > 0)
         missed = np.flatnonzero(tri < 0)
         if lost is not None:
-            missed = missed[~below[missed]]
-        return GatherRays(g, o, d, cz, hit, local[hit], th, dist[hit], facing[hit], side, lost, missed)
+            missed = missed[~none[missed]]
+        way = np.take(d_end, hit, 0)
+        at = np.take(o_end, hit, 0)
+        at += way * dist[hit][:, None]
+        return GatherRays(g, o, d, cz, hit, local[hit], th, dist[hit], facing[hit], side, lost, missed, bent[hit], at,
+                          way)
 
     def probe_inside(self, groups, d, K, ni):
         """(G,) bool: whether texels groups are inside or under a closed solid (a floor under
@@ -489,7 +506,7 @@ class TexelGather:
         sel = np.flatnonzero(self.uneven[rays.side])
         hs = rays.hit[sel]
         us = seq(rays.texel[hs], hs % K, slice(2, 8))
-        y = rays.origin[hs] + rays.direction[hs] * rays.dist[sel, None]
+        y = rays.at[sel]
         ny = -np.sign(rays.facing[sel])[:, None] * self.scene.normal[rays.tri[sel]]
         src, val, extra = self.sources.sample_one(self.caster, y, ny, us[:, 0:4])
         live = val > 0
@@ -517,8 +534,11 @@ class TexelGather:
         t2 = rays.tri[on]
         ray = rays.hit[on]
         dn = rays.dist[on].astype(np.float64)
-        cos_e = np.abs(np.einsum("ij,ij->i", rays.direction[ray], self.scene.normal[t2]))
+        cos_e = np.abs(np.einsum("ij,ij->i", rays.way[on], self.scene.normal[t2]))
         pl = self.emitters.area_pdf[t2] * dn ** 2 / np.maximum(cos_e, 1e-12)
+        # reached off a mirror or through glass, no light sample finds the emitter: the ray
+        # takes its light whole (light pdf 0)
+        pl[rays.bent[on]] = 0.0
         pb = rays.cos[ray] / np.pi
         return EmitterHits(rays.texel[ray], t2, pb, pl)
 

@@ -18,6 +18,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..common import specular
 from ..common.emitters import Emitters
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
@@ -119,14 +120,18 @@ class _ProbeGather:
         shift = np.stack([r.random(3) for r in rngs])
         d = np.einsum("gij,nj->gni", turn, self.sphere).reshape(-1, 3)
         o = np.repeat(x, N, 0)
-        tri, u, v, dist, facing = self.caster.intersect(o, d, facing=True)
+        # off mirrors and through glass to where each ray ends (common/specular.py)
+        key = np.repeat(np.asarray(index, np.int64), N) * N + np.tile(np.arange(N), G) if scene.specular_count else None
+        tri, u, v, dist, facing, _, d_end, bent, lost = specular.trace(self.caster, scene, o, d, key)
         hit = tri >= 0
         front = facing < 0
         L = np.broadcast_to(scene.sky, (len(d), 3)).copy()
+        L[lost] = 0.0
         h = np.flatnonzero(hit)
         if len(h):
             t = tri[h]
-            share = self._ray_share(t, d[h], dist[h].astype(np.float64))
+            # an emitter seen off a mirror or through glass: no light sample finds it
+            share = np.where(bent[h], 1.0, self._ray_share(t, d_end[h], dist[h].astype(np.float64)))
             L[h] = self.light.outgoing(scene, t, u[h], v[h], front[h]) - self.emission[t] * (1 - share)[:, None]
         y = sh.basis(d)
         coeffs = np.einsum("gnk,gnc->gkc", y.reshape(G, N, 9), L.reshape(G, N, 3)) * (4 * np.pi / N)

@@ -310,6 +310,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
             rays=tr.ray_count,
             degenerate_triangles=scene.degenerate_count,
             transparent_triangles=scene.transparent_count,
+            specular_triangles=scene.specular_count,
             active_sides=int(tr.active.sum()),
             warnings=list(scene.warnings),
             quality=quality,

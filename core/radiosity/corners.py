@@ -6,8 +6,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..common import specular
 from ..common.arrays import distinct_keys, repeat_rows, row_dot, tile_range
-from ..common.emitters import near_points
+from ..common.emitters import emit_records, near_points
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
 from ..common.warps import cosine_directions
@@ -114,6 +115,8 @@ class CreaseRecords(NamedTuple):
                            K) of the close hits that take their indirect light from a second ray
     ind_w                  per form-factor record, the share of its hits (over K) that take
                            their side's mean indirect light
+    caustic                (rows, emitter triangles, weights over K) of the rays that reach an
+                           emitter off a mirror or through glass
     """
     rows: np.ndarray
     cols: np.ndarray
@@ -128,6 +131,7 @@ class CreaseRecords(NamedTuple):
     x_albedo: np.ndarray | None
     second: tuple
     ind_w: np.ndarray
+    caustic: tuple
 
 
 class _CreaseGather:
@@ -155,10 +159,15 @@ class _CreaseGather:
         n = repeat_rows(self.cshade32[groups], K)
         d, _ = cosine_directions(n, u[:, 0], u[:, 1])
         o = repeat_rows(self.lifted32[groups], K)
-        tri, hu, hv, dist, facing = self.caster.intersect(o, d, facing=True)
-        if self.face32 is not None:
-            # below the face: neither a hit nor the sky
-            tri[row_dot(d, repeat_rows(self.face32[groups], K)) <= 0] = -2
+        below = row_dot(d, repeat_rows(self.face32[groups], K)) <= 0 if self.face32 is not None else None
+        # off mirrors and through glass to where each ray ends (common/specular.py)
+        key = (g.astype(np.int64) * K + tile_range(K, len(groups))) * 2 if self.scene.specular_count else None
+        tri, hu, hv, dist, facing, o, d, bent, lost = specular.trace(self.caster, self.scene, o, d, key)
+        # below the face, or taken by a mirror: neither a hit nor the sky
+        tri[lost] = -2
+        if below is not None:
+            tri[below] = -2
+        caustic = self.caustics(g, tri, bent)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
         facing = facing[hit]
@@ -178,7 +187,7 @@ class _CreaseGather:
         # and one more ray each is noise, not light found (frame_gap 9.9 %, 4.9 % with the
         # means), unless the side is unevenly lit
         across = np.abs(row_dot(np.take(self.normal32, th, 0), np.take(n, hit, 0))) < FACING
-        close = (dist[hit] < self.patches.patch_size) & (self.uneven[dst] | across)
+        close = (dist[hit] < self.patches.patch_size) & (self.uneven[dst] | across) & ~bent[hit]
         n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
         if alb is not None:
             alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
@@ -201,15 +210,26 @@ class _CreaseGather:
             # another (a large share of them by a crease), weigh as many as they are
             n_src = len(self.scene.lights) + len(self.scene.triangles)
             rows_x, src_x, pat_x, w_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
-            rows_2, first_2, side_2, w_2 = _merged(groups, second[0], second[1], S, second[2] + 1, S + 1,
+            rows_2, first_2, side_2, w_2 = _merged(groups, second[0], second[1], S, second[2] + 2, S + 2,
                                                    np.ones(len(second[0]), np.float32))
-            second = (_small(rows_2), _small(first_2), (side_2 - 1).astype(np.int32), None, w_2 / K)
+            second = (_small(rows_2), _small(first_2), (side_2 - 2).astype(np.int32), None, w_2 / K)
         else:
             second = (_small(second[0]), _small(second[1]), second[2].astype(np.int32), second[3],
                       np.full(len(second[0]), 1 / K, np.float32))
         return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
                              _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + n_second, alb_k,
-                             alb_x, second, (n_far / K).astype(np.float32))
+                             alb_x, second, (n_far / K).astype(np.float32), caustic)
+
+    def caustics(self, g, tri, bent):
+        """(corners, emitter triangles, weights over K) of the rays that reach a sampled
+        emitter off a mirror or through glass: the corner's light samples cannot find it."""
+        ray = np.flatnonzero(bent)
+        if len(ray) and len(self.emitters):
+            ray = ray[tri[ray] >= 0]
+            ray = ray[self.emitters.prob[tri[ray]] > 0]
+        else:
+            ray = ray[:0]
+        return emit_records(g[ray], tri[ray], np.full(len(ray), 1 / self.K), len(self.lifted32))
 
     def first_bounce(self, y, ny, u, hit, g_hit, dst, alb):
         """First-bounce records of the hits at y (normals ny): one light sample each, and
@@ -237,10 +257,15 @@ class _CreaseGather:
         yn, nn = y[near], ny[near]
         u2 = u[hit[near], 8:10]
         d2, _ = cosine_directions(nn, u2[:, 0], u2[:, 1])
-        tri2, hu2, hv2, _, facing2 = self.caster.intersect(yn + np.float32(self.eps) * nn, d2, facing=True)
+        key = None
+        if self.scene.specular_count:  # odd: the first rays' keys are even
+            key = (g_hit[near].astype(np.int64) * self.K + hit[near] % self.K) * 2 + 1
+        tri2, hu2, hv2, _, facing2, _, _, _, lost2 = specular.trace(self.caster, self.scene,
+                                                                     yn + np.float32(self.eps) * nn, d2, key)
         ok2 = tri2 >= 0
         side2 = np.full(len(near), -1, np.int64)
         side2[ok2] = 2 * self.patches.locate(tri2[ok2], hu2[ok2], hv2[ok2]) + (facing2[ok2] > 0)
+        side2[lost2] = -2  # taken by a mirror: no light
         return (g_hit[near], dst[near], side2, alb[near] if alb is not None else None), len(near)
 
 
@@ -271,6 +296,7 @@ def _store_crease(tr, chunks, res, K):
     res.clear()
     for p in parts:
         p["c2_rows"], p["c2_first"], p["c2_side"], p["c2_albedo"], p["c2_w"] = p.pop("second")
+        p["cc_rows"], p["cc_tri"], p["cc_w"] = p.pop("caustic")
 
     def joined(field, dtype=np.float64):
         return np.concatenate([p.pop(field) for p in parts]) if parts else np.zeros(0, dtype)
@@ -294,6 +320,10 @@ def _store_crease(tr, chunks, res, K):
     tr.c2_side = joined("c2_side", np.int64)
     tr.c2_albedo = joined("c2_albedo") if textured else None
     tr.c2_w = joined("c2_w")
+    # cc_*: emitters the corners' rays reach off mirrors and through glass (caustics)
+    tr.cc_rows = joined("cc_rows", np.int64)
+    tr.cc_tri = joined("cc_tri", np.int64)
+    tr.cc_w = joined("cc_w")
     tr.csky = np.zeros(len(tr.cpoint))
     for groups, p in zip(chunks, parts):
         tr.csky[groups] = p["sky"]

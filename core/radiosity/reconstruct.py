@@ -50,6 +50,8 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         if len(tr.c2_rows):
             _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered)
         gathered += tr.csky[:, None] * scene.sky[None, :]
+        if len(getattr(tr, "cc_w", ())):
+            gathered += spmv(tr.cc_rows, tr.cc_tri, tr.cc_w, emission, C)
         if len(tr.cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, tr.cX_w, tr.cX_patch, patch_albedo, scene,
                                      emission, light_scale, C, tr.cX_albedo if hit_albedo else None)
@@ -77,12 +79,13 @@ def _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered):
     C = len(gathered)
     step = 1 << 22
     for c in range(3):
-        far = np.append(R_side[:, c] + Le_gather[:, c], scene.sky[c])
+        # past the sides: the sky (side -1) and black (-2, a ray a mirror took)
+        far = np.append(R_side[:, c] + Le_gather[:, c], [scene.sky[c], 0.0])
         rho_c = rho_side[:, c]
         for a in range(0, len(tr.c2_rows), step):
             b = a + step
             side, first = tr.c2_side[a:b], tr.c2_first[a:b]
-            w = far[np.where(side >= 0, side, len(R_side))]
+            w = far[np.where(side >= 0, side, len(R_side) + (side == -2))]
             w *= tr.c2_w[a:b]
             if hit_albedo:
                 w *= tr.c2_albedo[a:b, c] * (rho_c[first] > 0)

@@ -66,7 +66,7 @@ def fingerprint(scene) -> dict:
 def _fingerprint(scene):
     return dict(
         geometry=_digest(scene.vertices, scene.triangles),
-        glass=_digest(scene.valid),
+        glass=_digest(scene.valid, scene.mirror, scene.glass),
         shading=_digest(scene.shading_normal),
         lights=_digest(np.frombuffer(repr([light_placement(l) for l in scene.lights]).encode(), np.uint8)),
         textured=_digest(np.array([len(scene.textures) > 0])),
@@ -86,7 +86,7 @@ def values(scene) -> str:
 
 PART_NAMES = dict(
     geometry="the geometry (vertices, faces or object transforms)",
-    glass="which surfaces are glass or have no area",
+    glass="which surfaces are mirrors or glass (or how well they reflect and refract) or have no area",
     shading="the shading normals (smooth or flat shading, custom normals)",
     lights="the lights' placement (a light moved, turned, resized, added or removed, or its type changed)",
     textured="whether the scene has albedo textures",

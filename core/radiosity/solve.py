@@ -163,6 +163,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
         H_i = D_i + I_i
         I_i = c_i + sum_j F_ij rho_j I_j                          (GMRES, _krylov)
         c_i = sky_i Le_sky + sum_j F_ij Le_j                      (emitters not sampled as lights)
+              + emitters seen off mirrors and through glass       (tr.caustic_*)
               + sum_j F_ij rho_j D_j  over evenly lit sides j     (their mean direct light)
               + first bounce off uneven sides' hit points         (each point's own direct light)
 
@@ -198,6 +199,9 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     # outside the sampled set, and the first bounce off the gather rays' hit points, each hit
     # with its own direct light (a patch half over a lamp would otherwise leak its mean)
     c = tr.sky[:, None] * scene.sky[None, :]
+    if len(getattr(tr, "caustic_w", ())):
+        # emitters seen off mirrors and through glass
+        c = c + spmv(tr.caustic_rows, tr.caustic_tri, tr.caustic_w, emission, S)
     if np.any(Le_g > 0):
         c = c + F @ Le_g
     if len(tr.X_w):

@@ -14,6 +14,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..cluster.remote_csr import pieces_matrix
+from ..common import specular
 from ..common.arrays import distinct_per_row, repeat_rows, row_dot
 from ..common.emitters import Emitters, Sources, emit_records, near_patches, power_heuristic
 from ..common.memory import release_free
@@ -42,6 +43,8 @@ class Transport:
     shadow_edge           (S,) the uneven sides something casts a shadow edge over
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
+    caustic_rows, caustic_tri, caustic_w   H at side rows per unit emission of triangle
+                          caustic_tri, reached off mirrors or through glass: indirect light
     """
 
 
@@ -102,7 +105,7 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker):
     # per destination (patch side, or S for rays that hit nothing), per triangle and a last
     # entry for misses (triangle -1)
     ctx = _GatherContext(patches, scene, caster, caster.eps, side_n32, side_t.astype(np.float32),
-                         side_b.astype(np.float32), gather_seq, np.append(tr.uneven, False), sources, emitters,
+                         side_b.astype(np.float32), gather_seq, np.append(tr.uneven, [False, False]), sources, emitters,
                          N, int(settings.light_samples), S, len(scene.triangles), scene.normal.astype(np.float32),
                          gather_rows, _gather_tables(OffsetLattice.length(N)), np.append(emitters.prob > 0, False))
     results, tr.sky, gather_rays = form_factors(ctx, sides_all, settings.threads, tracker)
@@ -165,7 +168,9 @@ def form_factors(ctx, sides, threads, tracker):
     hits_probe = np.zeros(S, np.int64)
     sky_count = np.zeros(S)
     for (chunk, _, _), r in zip(tasks, res_probe):
-        hits_probe[chunk] += probe - r.sky
+        # a probe that turned at a mirror or glass counts as a hit even if it escaped: what
+        # lies beyond is seen through a small opening, which the probes alone would miss
+        hits_probe[chunk] += probe - r.sky + (0 if r.turned is None else r.turned)
         sky_count[chunk] += r.sky
     rest = sides[hits_probe[sides] > 0] if N > probe else np.zeros(0, np.int64)
     rays_used = np.zeros(S)
@@ -189,8 +194,9 @@ def merge_gather(tr, results, direct_records, threads, flag):
     thread while the corners are traced; flag (Tracker or StopFlag) is polled between fields."""
     S = len(tr.active)
     eparts = [(r.e_rows, r.e_tri, r.e_w) for r in results if r.e_rows is not None]
+    cparts = [(r.c_rows, r.c_tri, r.c_w) for r in results if r.c_rows is not None]
     for r in results:
-        r.e_rows = r.e_tri = r.e_w = None
+        r.e_rows = r.e_tri = r.e_w = r.c_rows = r.c_tri = r.c_w = None
     # F stays in the chunks' pieces (each sorted by row, made by the workers): no copy of
     # all of it is made
     pieces = [r.piece for r in results]
@@ -212,6 +218,14 @@ def merge_gather(tr, results, direct_records, threads, flag):
     tr.emit_rows = np.concatenate([er] + [e[0] for e in eparts])
     tr.emit_tri = np.concatenate([et] + [e[1] for e in eparts])
     tr.emit_w = np.concatenate([ew] + [e[2] for e in eparts])
+    tr.caustic_rows, tr.caustic_tri, tr.caustic_w = _caustics(cparts)
+
+
+def _caustics(parts):
+    """(rows, triangles, weights) joined from a gather's caustic records (empty without)."""
+    if not parts:
+        return np.zeros(0, np.int32), np.zeros(0, np.int32), np.zeros(0, np.float32)
+    return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
 
 def _take(results, field, empty):
@@ -258,7 +272,9 @@ class _GatherChunk:
     sky         (sides,) rays of each side that escaped
     e_rows, e_tri, e_w   emitter hits (MIS records), or None without any
     x_rows, x_src, x_w, x_patch   first-bounce records (side, source, weight, hit patch)
-    rays        rays cast besides the gather rays (light samples, continuation rays)"""
+    rays        rays cast besides the gather rays (light samples, continuation rays)
+    c_rows, c_tri, c_w   emitter hits off mirrors or through glass (caustics), or None
+    turned      (sides,) rays of each side that turned at a mirror or glass, or None"""
     piece: object
     sky: np.ndarray
     e_rows: np.ndarray | None
@@ -269,6 +285,10 @@ class _GatherChunk:
     x_w: np.ndarray
     rays: int
     x_patch: np.ndarray
+    c_rows: np.ndarray | None = None
+    c_tri: np.ndarray | None = None
+    c_w: np.ndarray | None = None
+    turned: np.ndarray | None = None
 
 
 @functools.lru_cache(maxsize=4)
@@ -330,27 +350,30 @@ def _gather(ctx, task):
     sides, m0, m1 = task
     k = m1 - m0
     origin, d, local_d = _gather_rays(ctx, sides, m0, m1)
-    tri, hu, hv, dist, facing = caster.intersect(origin, d, facing=True)
     ns = len(sides)
-    # every ray, hit or not, gets a destination: the patch side it hit, or S for the sky
-    # (one pass each over all rays instead of gathers down to the hits; locate gives a
-    # miss, triangle -1, some patch, replaced here)
+    # off mirrors and through glass to where each ray ends (common/specular.py)
+    key = (np.repeat(sides.astype(np.int64), k) * N + np.tile(np.arange(m0, m1), ns)) if scene.specular_count else None
+    tri, hu, hv, dist, facing, origin, d, bent, lost = specular.trace(caster, scene, origin, d, key)
+    # every ray, hit or not, gets a destination: the patch side it hit, S for the sky, S + 1
+    # for a ray a mirror took (one pass each over all rays instead of gathers down to the
+    # hits; locate gives a miss, triangle -1, some patch, replaced here)
     dst = patches.locate(tri, hu, hv)
     dst *= 2
     dst += facing > 0
     dst[tri < 0] = S
+    dst[lost] = S + 1
     # entries: the distinct (side, destination) pairs; rays are laid out (side, ray)
     lk, col, cnt = distinct_per_row(dst.reshape(ns, k))
     to_sky = col == S
     sky = np.bincount(lk[to_sky], weights=cnt[to_sky], minlength=ns).astype(np.int64)
-    on_patch = ~to_sky
+    on_patch = col < S
     # a side with any hit had all N rays (its probe rays and the rest): F = hits / N
     piece = CSR([sides[lk[on_patch]].astype(np.int32), col[on_patch].astype(np.int32),
                  cnt[on_patch].astype(np.float32) * np.float32(1 / N)], S)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
-    sel = np.flatnonzero(uneven[dst])  # uneven has S + 1 entries, the last (sky) False
+    sel = np.flatnonzero(uneven[dst])  # uneven has S + 2 entries, the last two (sky, lost) False
     local = sel // k
     u_sel = gather_seq(sides[local], m0 + sel % k, slice(4, 10))
     y_hit = np.take(origin, sel, 0)
@@ -375,10 +398,16 @@ def _gather(ctx, task):
     xk //= n_src
     x_rows = sides[xk // patches.count].astype(np.int32)
     x_patch = (xk % patches.count).astype(np.int32)
-    # emitter hits, weighted by the balance heuristic against the light samples
+    # emitter hits, weighted by the balance heuristic against the light samples; those
+    # reached off a mirror or through glass, which no light sample finds, whole (caustics)
     e_rows = e_tri = e_w = None
+    c_rows = c_tri = c_w = None
     if len(emitters):
         ray = np.flatnonzero(emitting[tri])  # emitting[-1], a miss, is False
+        if bent.any():
+            lens = ray[bent[ray]]
+            ray = ray[~bent[ray]]
+            c_rows, c_tri, c_w = emit_records(sides[lens // k], tri[lens], np.full(len(lens), 1 / N), S)
         if len(ray):
             t2 = tri[ray]
             dd = dist[ray].astype(np.float64)
@@ -387,4 +416,6 @@ def _gather(ctx, task):
             pb = local_d[ray, 2].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(sides[ray // k], t2, w, S)
-    return _GatherChunk(piece, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch)
+    turned = np.bincount(np.flatnonzero(bent) // k, minlength=ns) if bent.any() else None
+    return _GatherChunk(piece, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch, c_rows, c_tri, c_w,
+                        turned)

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..common.topology import closed_solids
 from .lights import LIGHT_TYPES, Light
 
 if TYPE_CHECKING:
@@ -28,6 +29,12 @@ class Scene:
     replace `albedo` on the triangles they cover;
     transparent (T,) bool: triangles light passes straight through (glass, to the diffuse
     light), left out of the bake like zero-area ones but counted apart;
+    mirror (T,): the reflectance (0 to 1) of triangles that reflect like a perfect mirror
+    (polished metal), 0 elsewhere; glass (T,): the index of refraction of triangles of clear
+    glass, 0 elsewhere. Both take no light of their own (no patches): the bake's gather rays
+    go on off and through them (core.common.specular), and they cast shadows. Glass that
+    does not close a solid (a window pane, one sheet) passes light straight through, as
+    transparent does;
     corner_normals (T, 3, 3): the shading normal at each triangle corner (smooth shading,
     custom split normals), which weights the light arriving at corners and texels as Cycles'
     shading does; None, or a corner normal on the back of its face, means the face normal."""
@@ -35,7 +42,8 @@ class Scene:
     def __init__(self, vertices: ArrayLike, triangles: ArrayLike, albedo: ArrayLike | None = None,
                  emission: ArrayLike | None = None, lights: Iterable[Light] = (), sky: ArrayLike | None = None,
                  textures: Iterable[Texture] = (), transparent: ArrayLike | None = None,
-                 corner_normals: ArrayLike | None = None):
+                 corner_normals: ArrayLike | None = None, mirror: ArrayLike | None = None,
+                 glass: ArrayLike | None = None):
         self.warnings = []
         v = np.asarray(vertices, dtype=np.float64)
         if v.ndim != 2 or v.shape[1] != 3:
@@ -96,6 +104,18 @@ class Scene:
         see_through = np.zeros(T, bool) if transparent is None else np.asarray(transparent, bool).reshape(-1)
         if see_through.shape != (T,):
             raise ValueError(f"transparent must be one flag per triangle ({T}), got shape {see_through.shape}")
+        reflectance = self._per_triangle_value(mirror, T, "mirror", 0.0, 1.0)
+        ior = self._per_triangle_value(glass, T, "glass", 0.0, np.inf)
+        if np.any((ior > 0) & (ior < 1)):
+            raise ValueError("glass holds an index of refraction below 1: give 1 or more, or 0 for no glass")
+        reflectance[see_through] = ior[see_through] = 0.0
+        # one sheet of glass has no inside to refract into: light passes it straight through
+        solid, outward = closed_solids(t, len(v), v, (ior > 0) & self.valid)
+        see_through |= (ior > 0) & (~solid | (ior == 1.0))  # glass of index 1 bends nothing
+        ior[see_through] = 0.0
+        # (T,) whether a glass triangle's front faces out of its solid: a ray meeting that
+        # side enters the glass
+        self.glass_outward = outward & solid
         self.transparent_count = int(np.sum(see_through & self.valid))
         if self.transparent_count and not (self.valid & ~see_through).any():
             raise ValueError("every surface is transparent (glass): there is nothing for the light to land on")
@@ -104,7 +124,14 @@ class Scene:
         self.normal[self.valid] = cross[self.valid] / double_area[self.valid, None]
         self.degenerate_count = int(np.sum(~self.valid))
         self.shading_normal = self._shading_normals(corner_normals, T)
-        self.valid &= ~see_through
+        # mirrors and glass: in the ray caster's BVH, but no patches of their own
+        self.specular = ((reflectance > 0) | (ior > 0)) & self.valid
+        self.mirror = np.where(self.specular, reflectance, 0.0)
+        self.glass = np.where(self.specular, ior, 0.0)
+        self.specular_count = int(self.specular.sum())
+        self.valid &= ~see_through & ~self.specular
+        if not self.valid.any():
+            raise ValueError("every surface is a mirror or glass: there is nothing for the light to land on")
         self.area = self.area * self.valid
         if not self.has_light():
             self._warn("the scene has no light (no lights, no emission, black sky): the result is black")
@@ -150,6 +177,21 @@ class Scene:
         if not np.all(np.isfinite(a)):
             raise ValueError(f"{name} holds NaN or infinite values")
         return np.array(a)
+
+    def _per_triangle_value(self, a, T, name, lo, hi):
+        if a is None:
+            return np.zeros(T)
+        a = np.asarray(a, dtype=np.float64).reshape(-1)
+        if a.size == 1:
+            a = np.repeat(a, T)
+        if a.shape != (T,) or not np.all(np.isfinite(a)) or np.any(a < lo) or np.any(a > hi):
+            raise ValueError(f"{name} must be one value per triangle ({T}), each from {lo:g} to {hi:g}")
+        return np.array(a)
+
+    @property
+    def occluders(self) -> np.ndarray:
+        """(T,) bool: the triangles rays can meet, the patches' and the mirrors' and glass's."""
+        return self.valid | self.specular
 
     def _warn(self, message):
         self.warnings.append(message)
