@@ -187,10 +187,11 @@ GOAL_NOTES = {
                   "alone, the Cornell box's corners are 0.4-1.7 % off in their direct light and 2-4.5 % in their "
                   "indirect light. Four times the crease corners' gather rays take the box only from 2.77 % to "
                   "2.60 % and four times their light samples change nothing; \"high\" (smaller patches, more "
-                  "rays per patch) reaches 1.96 %, so the patches' own light is what is left. cornell_spheres is "
-                  "off by about 36 % because its walls and floor take light off the mirror and through the glass "
-                  "(caustics), which the radiosity transport does not follow; gather rays continued through the "
-                  "specular surfaces would carry it.",
+                  "rays per patch) reaches 1.96 %, so the patches' own light is what is left. In cornell_spheres the "
+                  "gather rays go on off the mirror and through the glass, and most of what is left is the floor's "
+                  "caustic under the glass ball, which both our gather rays and Cycles' paths find by chance "
+                  "(the floor is off by 47 % RMS at medium, the walls by 6-7 %, the ceiling by 20 %; "
+                  "\"high\" is no closer, so the reference's own caustic noise counts too).",
     "lightmap": "The Cornell lightmap's error at medium is the texels' gather noise by the creases and the lamp's "
                 "gap; \"high\" (more rays) gets closer, so more gather rays where the light changes fast would.",
     "scale": "The level's draft bake splits patches by its gaps (props against walls: about twice the patches, "

@@ -5,7 +5,7 @@ depends on the geometry, the lights' placement and which surfaces emit, never on
 anything is or what colour it has (transport.py). So a relight may change every light's
 power or strength and colour, the sky, the emission of surfaces that already emitted, the
 albedo and the textures; it casts no ray. Anything else (a moved vertex, a light moved,
-resized, added or removed, a surface made glass, a surface that starts to emit, other
+resized, added or removed, a surface made glass or a mirror, a surface that starts to emit, other
 shading normals) changes the rays themselves, and only a bake can follow it.
 
 fingerprint() gives one digest per such part of a scene, so that a kept transport can
