@@ -107,3 +107,18 @@ class PaddedLattice:
         x = self.shift[groups, dims] + self._base[m, dims]
         x -= np.floor(x)
         return x
+
+
+def hashed_uniform(key, stream):
+    """(n,) numbers in [0, 1) from a 64-bit mix (splitmix64) of each integer key and the
+    stream number: the same key and stream give the same number on any thread, in any
+    chunk, for random choices that must not depend on how the work was split."""
+    key = np.asarray(key).astype(np.uint64)
+    with np.errstate(over="ignore"):
+        z = key * np.uint64(0x9E3779B97F4A7C15) + np.uint64(stream + 1) * np.uint64(0xD1B54A32D192ED03)
+        z ^= z >> np.uint64(30)
+        z *= np.uint64(0xBF58476D1CE4E5B9)
+        z ^= z >> np.uint64(27)
+        z *= np.uint64(0x94D049BB133111EB)
+        z ^= z >> np.uint64(31)
+    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2 ** 53)

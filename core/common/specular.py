@@ -18,6 +18,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .sequences import hashed_uniform
+
 MAX_BOUNCES = 8  # a ray in a glass ball turns at least twice, and total reflection adds more
 
 
@@ -61,7 +63,7 @@ def trace(caster, scene, origin, direction, key, far=None):
         y = origin[cur] + direction[cur].astype(np.float64) * dist[cur, None]
         d = direction[cur].astype(np.float64)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
-        new_d, keep = _turn(scene, t, u[cur], v[cur], d, facing[cur], _uniform(key[cur], bounce))
+        new_d, keep = _turn(scene, t, u[cur], v[cur], d, facing[cur], hashed_uniform(key[cur], bounce))
         gone = cur[~keep]
         lost[gone] = True
         tri[gone] = -1
@@ -123,14 +125,3 @@ def _turn(scene, t, u, v, d, facing, xi):
     out /= np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
     return out, keep
 
-
-def _uniform(key, bounce):
-    """(n,) numbers in [0, 1) from a 64-bit mix (splitmix64) of each key and the bounce."""
-    with np.errstate(over="ignore"):
-        z = key * np.uint64(0x9E3779B97F4A7C15) + np.uint64(bounce + 1) * np.uint64(0xD1B54A32D192ED03)
-        z ^= z >> np.uint64(30)
-        z *= np.uint64(0xBF58476D1CE4E5B9)
-        z ^= z >> np.uint64(27)
-        z *= np.uint64(0x94D049BB133111EB)
-        z ^= z >> np.uint64(31)
-    return (z >> np.uint64(11)).astype(np.float64) * (1.0 / 2 ** 53)

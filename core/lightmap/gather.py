@@ -23,9 +23,10 @@ from ..common.memory import available_memory
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
-from ..common.sequences import PaddedLattice
+from ..common.sequences import PaddedLattice, hashed_uniform
 from ..common.topology import interior_backs
 from ..common.warps import cosine_local, tangents
+from ..radiosity import nearfield
 from ..radiosity.direct import CHUNK_RAYS, DirectLight, chunks_of
 from ..radiosity.solve import first_bounce, light_scales, spmv
 from ..scene.textures import point_albedo
@@ -245,19 +246,32 @@ class TexelPoints:
         self.foot = _Footprint(p_tri, uvp, tex.tri, tex.u, tex.v, x, eps)
 
 
-def patch_sends(result, solution):
-    """(S, 3) float32: what each solved patch side sends back into a gather ray that hits it.
-    That is its reflected light, less its mean direct light where the hit takes its own
-    point's instead (Transport.uneven), plus the emission no light sample finds. A hit lands
-    on a side's free part, so the side's mean over that part (the reported area mean times
-    Transport.scale)."""
+def side_light(result, solution):
+    """(S, 3) each solved patch side's reflected light and (S, 3) its albedo as the solve
+    applied it (0 on a side that takes no light). A hit lands on a side's free part, so the
+    side's mean over that part (the reported area mean times Transport.scale)."""
     emission = result.emission
     R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(solution.patches.tri, 2)]
     R_side *= solution.transport.scale[:, None]
     H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None]
-    rho_side = R_side / np.maximum(H_side, 1e-300)
+    return R_side, R_side / np.maximum(H_side, 1e-300)
+
+
+def patch_sends(result, solution):
+    """(S, 3) float32: what each solved patch side sends back into a gather ray that hits it.
+    That is its reflected light, less its mean direct light where the hit takes its own
+    point's instead (Transport.uneven), plus the emission no light sample finds."""
+    R_side, rho_side = side_light(result, solution)
     return (R_side - rho_side * solution.side_direct * solution.transport.uneven[:, None]
             + solution.side_unsampled_emission).astype(np.float32)
+
+
+def near_light(near, n, result, solution):
+    """What the near-field records near (nearfield.NearRecords, weights over one ray) bring
+    each of n texels, against result's solution: (n, 3) and the L1 (n, 3, 3) or None."""
+    R_side, rho_side = side_light(result, solution)
+    return nearfield.light(near, n, R_side + solution.side_unsampled_emission, rho_side, solution.scene,
+                           result.emission, light_scales(solution.scene, result.light_scale))
 
 
 class GatherRays(NamedTuple):
@@ -345,21 +359,25 @@ class KeptGather(NamedTuple):
     """A chunk's gather as records that a relight evaluates against a new solution (all
     texel indices the lightmap's own): hits (texel, side, count), the number of the texel's
     rays that landed on patch side `side` (and for a directional lightmap slope, their
-    slopes summed); bounce, the uneven hits' FirstBounce records with the texel as row and
-    their weight over one ray."""
+    slopes summed); bounce, the FirstBounce records of the hits that take their own point's
+    direct light, with the texel as row and their weight over one ray; near, the close hits'
+    paths (nearfield.NearRecords, the texel as row, weights over one ray)."""
     texel: np.ndarray
     side: np.ndarray
     count: np.ndarray
     bounce: FirstBounce
     slope: np.ndarray | None = None
+    near: nearfield.NearRecords | None = None
 
 
 class TexelGather:
     """The final gather of a lightmap's texels from one solution: cosine rays from each
     texel's footprint pick up what the solved patch sides send back (patch_sends); hits on
-    unevenly lit patch sides take the direct light of their own point, and hits on emitters
-    are kept for the direct light's multiple importance sampling. Each chunk is evaluated as
-    soon as it is traced, so no record outlives its chunk."""
+    unevenly lit patch sides take the direct light of their own point; hits by a crease
+    (closer than a patch, across from the texel) take it too and follow their own paths
+    (radiosity/nearfield.py) instead of their side's mean; hits on emitters are kept for the
+    direct light's multiple importance sampling. Each chunk is evaluated as soon as it is
+    traced, so no record outlives its chunk."""
 
     def __init__(self, result, solution, points, caster, emitters, threads, tracker, keep=False,
                  directional=False):
@@ -379,6 +397,11 @@ class TexelGather:
         self.eps32 = np.float32(caster.eps)
         # a row per channel: 1-d look-ups are fast
         self.sentT = np.ascontiguousarray(patch_sends(result, solution).T, np.float64)
+        self.near = nearfield.NearField(scene, self.patches, caster, self.sources, emitters, self.uneven)
+        self.normal32 = scene.normal.astype(np.float32)
+        R_side, self.rho_side = side_light(result, solution)
+        self.ends = R_side + solution.side_unsampled_emission
+        self.scales = light_scales(scene, result.light_scale)
 
     def run(self, groups, K, seq, probe):
         """Texels groups gathered in chunks (chunks_of) on the worker threads, K rays each with
@@ -403,36 +426,66 @@ class TexelGather:
         if self.directional:
             shade = np.repeat(np.take(self.points.shade32, groups, 0), K, axis=0)
             slope = slopes(rays.direction, shade)
-        bounce, extra = self.uneven_hits(rays, K, seq, slope)
+        close = nearfield.close_hits(self.patches, self.uneven, rays.dist, rays.side,
+                                     np.take(self.points.n32, rays.texel[rays.hit], 0),
+                                     np.take(self.normal32, rays.tri, 0), rays.bent)
+        bounce, extra = self.uneven_hits(rays, K, seq, slope, close)
+        near = self.near_paths(groups, rays, close, K, slope)
         hits = self.emitter_hits(rays)
-        kept = self.kept(groups, rays, bounce, slope) if self.keep else None
+        kept = self.kept(groups, rays, bounce, slope, close, near, K) if self.keep else None
+        near_I, near_l1 = nearfield.light(near, G, self.ends, self.rho_side, self.scene, self.emission, self.scales)
         l1 = sky_l1 = None
         if self.directional:
-            l1, sky_l1 = self.gathered_l1(rays, bounce, slope, G, K)
-        return GatherChunk(self.indirect(rays, bounce, G, K), sky / K, len(rays.texel) + extra + G * ni, inside,
-                           inv_d, hits, kept, l1, sky_l1)
+            l1, sky_l1 = self.gathered_l1(rays, bounce, slope, G, K, close)
+            l1 += near_l1
+        return GatherChunk(self.indirect(rays, bounce, G, K, close) + near_I, sky / K,
+                           len(rays.texel) + extra + near.rays + G * ni, inside, inv_d, hits, kept, l1, sky_l1)
 
-    def kept(self, groups, rays, bounce, slope=None):
-        """KeptGather of a chunk: its hits counted per (texel, side)."""
+    def near_paths(self, groups, rays, close, K, slope=None):
+        """nearfield.NearRecords of the chunk's close hits (rows the chunk's, weights over K)."""
+        c = np.flatnonzero(close)
+        r = rays.hit[c]
+        # the gather ray's own key (as in trace), so that every path's choices are its own
+        key = (rays.texel[r].astype(np.int64) * 65537 + K) * K + r % K
+        y = rays.at[c]
+        ny = np.take(self.normal32, rays.tri[c], 0)
+        ny *= -np.sign(rays.facing[c])[:, None]
+        u = np.stack([hashed_uniform(key, 6), hashed_uniform(key, 7)], 1)
+        rec = self.near.follow(rays.local[c], y, ny, rays.side[c], None, key, u,
+                               None if slope is None else slope[r])
+        n_src = len(self.scene.lights) + len(self.scene.triangles)
+        return nearfield.merged(np.arange(len(groups)), rec, n_src, K)
+
+    def kept(self, groups, rays, bounce, slope=None, close=None, near=None, K=1):
+        """KeptGather of a chunk: its hits counted per (texel, side), the close ones apart as
+        their paths (near, weights over K: kept over one ray)."""
         S = np.int64(2 * self.patches.count)
-        key, inverse, count = np.unique(rays.local.astype(np.int64) * S + rays.side, return_inverse=True,
+        far = np.flatnonzero(~close)
+        key, inverse, count = np.unique(rays.local[far].astype(np.int64) * S + rays.side[far], return_inverse=True,
                                         return_counts=True)
+        kept_near = near._replace(end_rows=groups[near.end_rows].astype(np.int32),
+                                  x_rows=groups[near.x_rows].astype(np.int32),
+                                  end_w=near.end_w * np.float32(K), x_w=near.x_w * np.float32(K),
+                                  end_slope=None if near.end_slope is None else near.end_slope * np.float32(K),
+                                  x_slope=None if near.x_slope is None else near.x_slope * np.float32(K))
         pair_slope = None
         if slope is not None:
-            s = slope[rays.hit]
+            s = slope[rays.hit[far]]
             pair_slope = np.stack([np.bincount(inverse, weights=s[:, a], minlength=len(key)) for a in range(3)],
                                   1).astype(np.float32)
         # 4-byte numbers: the records are as many as a lightmap's gather rays, near enough
         return KeptGather(groups[key // S].astype(np.int32), (key % S).astype(np.int32), count.astype(np.float32),
                           FirstBounce(groups[bounce.row].astype(np.int32), bounce.source.astype(np.int32),
                                       bounce.weight.astype(np.float32), bounce.patch.astype(np.int32),
-                                      bounce.slope), pair_slope)
+                                      bounce.slope), pair_slope, kept_near)
 
-    def gathered_l1(self, rays, bounce, slope, G, K):
+    def gathered_l1(self, rays, bounce, slope, G, K, close):
         """(G, 3, 3) the L1 the chunk's rays gathered from the patches (what each hit side
-        sends, and the uneven hits' first bounce), and (G, 3) per unit of sky radiance."""
+        sends but the close ones, and the uneven hits' first bounce), and (G, 3) per unit of
+        sky radiance."""
         l1 = np.zeros((G, 3, 3))
-        add_weighted(l1, rays.local, self.sentT.T[rays.side], slope[rays.hit])
+        far = np.flatnonzero(~close)
+        add_weighted(l1, rays.local[far], self.sentT.T[rays.side[far]], slope[rays.hit[far]])
         if len(bounce.weight):
             amounts = first_bounce(np.arange(len(bounce.weight)), bounce.source, bounce.weight, bounce.patch,
                                    self.patch_albedo, self.scene, self.emission, self.light_scale, len(bounce.weight))
@@ -497,13 +550,14 @@ class TexelGather:
         back = (t_in >= 0) & (f_in > 0) & self.interior[np.maximum(t_in, 0)]
         return back.reshape(G, ni).sum(1) >= ni / 2
 
-    def uneven_hits(self, rays, K, seq, slope=None):
-        """FirstBounce records of the hits on unevenly lit patch sides, and the rays cast for
-        them. Such a hit takes the direct light of the hit point itself: a patch reaching under
-        a wall must not carry the lit side's light to the other, and one beside a lamp keeps
-        its bright rim where it is. Each takes one light sample and, with emitters in the
-        scene, one cosine ray that may find an emitter (balanced against that sample)."""
-        sel = np.flatnonzero(self.uneven[rays.side])
+    def uneven_hits(self, rays, K, seq, slope=None, close=None):
+        """FirstBounce records of the hits on unevenly lit patch sides and the close ones,
+        and the rays cast for them. Such a hit takes the direct light of the hit point itself:
+        a patch reaching under a wall must not carry the lit side's light to the other, one
+        beside a lamp keeps its bright rim where it is, and by a crease the light falls off
+        across the patch. Each takes one light sample and, with emitters in the scene, one
+        cosine ray that may find an emitter (balanced against that sample)."""
+        sel = np.flatnonzero(self.uneven[rays.side] | close)
         hs = rays.hit[sel]
         us = seq(rays.texel[hs], hs % K, slice(2, 8))
         y = rays.at[sel]
@@ -542,10 +596,13 @@ class TexelGather:
         pb = rays.cos[ray] / np.pi
         return EmitterHits(rays.texel[ray], t2, pb, pl)
 
-    def indirect(self, rays, bounce, G, K):
-        """(G, 3) E/pi of the chunk's texels over K rays: what the hit patch sides send (one
-        count over (texel, channel) for all three) and the uneven hits' first bounce."""
-        I_chunk = np.stack([np.bincount(rays.local, weights=np.take(sent_c, rays.side), minlength=G)
+    def indirect(self, rays, bounce, G, K, close):
+        """(G, 3) E/pi of the chunk's texels over K rays: what the hit patch sides send but
+        the close ones (one count over (texel, channel) for all three) and the uneven and
+        close hits' first bounce."""
+        far = np.flatnonzero(~close)
+        local, side = rays.local[far], rays.side[far]
+        I_chunk = np.stack([np.bincount(local, weights=np.take(sent_c, side), minlength=G)
                             for sent_c in self.sentT], 1) / K
         if len(bounce.weight):
             I_chunk += first_bounce(bounce.row, bounce.source, bounce.weight / K, bounce.patch, self.patch_albedo,
@@ -866,8 +923,10 @@ def joined_gather(pieces):
     def cat(parts):
         return None if parts[0] is None else np.concatenate(parts)
     bounce = FirstBounce(*(cat([getattr(k.bounce, f) for k in pieces]) for f in FirstBounce._fields))
+    near = nearfield.NearRecords(rays=0, **{f: cat([getattr(k.near, f) for k in pieces])
+                                            for f in nearfield.NearRecords._fields if f != "rays"})
     return KeptGather(*(cat([getattr(k, f) for k in pieces]) for f in ("texel", "side", "count")), bounce,
-                      cat([k.slope for k in pieces]))
+                      cat([k.slope for k in pieces]), near)
 
 
 def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding, l1=None):

@@ -17,7 +17,7 @@ import numpy as np
 from ..radiosity.relight import SceneChanged
 from ..radiosity.solve import first_bounce, spmv
 from .directional import add_weighted, direct_l1
-from .gather import Lightmap, direct_irradiance, finish, patch_light, patch_sends
+from .gather import Lightmap, direct_irradiance, finish, near_light, patch_light, patch_sends
 
 if TYPE_CHECKING:
     from ..radiosity.bake import BakeResult
@@ -47,6 +47,11 @@ def relight_lightmap(lightmap: Lightmap, result: BakeResult) -> Lightmap:
         if len(b.weight):
             I += first_bounce(b.row, b.source, b.weight, b.patch, solution.patch_albedo, scene, result.emission,
                               result.light_scale, m)
+        if g.near is not None:
+            near_I, near_l1 = near_light(g.near, m, result, solution)
+            I += near_I
+            if directional:
+                indirect += near_l1
         if directional:
             add_weighted(indirect, g.texel, sent[g.side], g.slope)
             if len(b.weight):

@@ -13,14 +13,12 @@ from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
 from ..common.warps import cosine_directions
 from ..scene.textures import point_albedo
+from . import nearfield
 from .direct import DirectLight, chunks_of
 from .refine import under_a_gap
 
 # corners near an emitter take this many times the corner samples
 NEAR_CORNER_FACTOR = 16
-# a close hit on a surface whose normal is within about 25 degrees of the corner's (|cos| above
-# this) faces it across a gap rather than meeting it at a crease
-FACING = 0.9
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -81,7 +79,7 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     """Final gather at the corners on creases and open borders (tr.cedge): interpolating
     patches there is off by the patch's size on the steep fall-off where two faces meet, so
     each such corner casts settings.rays_per_patch cosine rays of its own. Fills tr's cg_*,
-    cX_*, c2_* and csky arrays (CreaseRecords, joined by _store_crease); returns the rays cast."""
+    cX_*, cn_* and csky arrays (CreaseRecords, joined by _store_crease); returns the rays cast."""
     K = int(settings.rays_per_patch)
     # corners beside a partly shadowed patch gather too: its mean indirect light spreads the
     # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
@@ -111,8 +109,7 @@ class CreaseRecords(NamedTuple):
     albedo                 (records, 3) float32 mean albedo where the far hits of each
                            form-factor record landed, or None without textures
     x_albedo               (x records, 3) the albedo at each first-bounce record's hit, or None
-    second                 (rows, first side, second side or -1, albedo or None, weight over
-                           K) of the close hits that take their indirect light from a second ray
+    near                   nearfield.NearRecords of the close hits' paths, weights over K
     ind_w                  per form-factor record, the share of its hits (over K) that take
                            their side's mean indirect light
     caustic                (rows, emitter triangles, weights over K) of the rays that reach an
@@ -129,7 +126,7 @@ class CreaseRecords(NamedTuple):
     rays: int
     albedo: np.ndarray | None
     x_albedo: np.ndarray | None
-    second: tuple
+    near: nearfield.NearRecords
     ind_w: np.ndarray
     caustic: tuple
 
@@ -138,7 +135,8 @@ class _CreaseGather:
     """The gather at crease corners, run_chunks' work on one chunk of corners (a call gives
     its CreaseRecords): K cosine rays per corner from an R_10 lattice shifted per corner.
     Dimensions 0-1 give the direction, 2-5 the light sample at the hit (Sources.sample_one),
-    6-7 the continuation ray towards emitters, 8-9 the second ray from a close hit."""
+    6-7 the continuation ray towards emitters, 8-9 the next ray from a close hit (the near
+    field's, nearfield.py)."""
 
     def __init__(self, tr, scene, patches, caster, seq, emitters, sources, K):
         self.scene, self.patches, self.caster, self.seq = scene, patches, caster, seq
@@ -150,6 +148,7 @@ class _CreaseGather:
         self.face32 = tr.cnormal.astype(np.float32) if scene.shading_normal is not None else None
         self.normal32 = scene.normal.astype(np.float32)
         self.uneven = tr.uneven
+        self.near = nearfield.NearField(scene, patches, caster, sources, emitters, tr.uneven)
 
     def __call__(self, groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
@@ -178,16 +177,15 @@ class _CreaseGather:
         # ray lands, not its patch's mean (a patch straddling two checker squares), is what
         # it reflects, for the first bounce and the later ones alike
         alb = point_albedo(self.scene, th, np.stack([hu[hit], hv[hit]], 1))
-        # hits closer than a patch's width take their indirect light from one more cosine ray
-        # at the hit point instead of their side's mean: the mean averages in what the corner
+        # hits closer than a patch's width take their indirect light from their own paths
+        # (nearfield.py) instead of their side's mean: the mean averages in what the corner
         # does not see there (a floor patch half under a box), and at a crease the other
         # face's light falls off towards the corner itself (the Cornell box's wall and ceiling:
-        # corner RMS 5.08 % with the means on every side but the unevenly lit ones, 3.27 %).
-        # Facing surfaces (a gap's two sides) keep the mean: there almost every ray is close,
-        # and one more ray each is noise, not light found (frame_gap 9.9 %, 4.9 % with the
-        # means), unless the side is unevenly lit
-        across = np.abs(row_dot(np.take(self.normal32, th, 0), np.take(n, hit, 0))) < FACING
-        close = (dist[hit] < self.patches.patch_size) & (self.uneven[dst] | across) & ~bent[hit]
+        # corner RMS 5.08 % with the means on every side but the unevenly lit ones, 3.27 %
+        # with one more ray). Facing surfaces (a gap's two sides) keep the mean (frame_gap
+        # 9.9 % with one more ray, 4.9 % with the means), unless the side is unevenly lit
+        close = nearfield.close_hits(self.patches, self.uneven, dist[hit], dst, np.take(n, hit, 0),
+                                     np.take(self.normal32, th, 0), bent[hit])
         n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
         if alb is not None:
             alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
@@ -203,22 +201,23 @@ class _CreaseGather:
         ny = np.take(self.normal32, th, 0)
         ny *= -np.sign(facing)[:, None]
         rows_x, src_x, w_x, pat_x, alb_x, extra = self.first_bounce(y, ny, u, hit, g_hit, dst, alb)
-        second, n_second = self.second_rays(y, ny, u, hit, close, g_hit, dst, alb)
+        c = np.flatnonzero(close)
+        key = g_hit[c].astype(np.int64) * K + hit[c] % K
+        near = self.near.follow(g_hit[c], y[c], ny[c], dst[c], alb[c] if alb is not None else None, key,
+                                u[hit[c], 8:10])
+        n_src = len(self.scene.lights) + len(self.scene.triangles)
+        near = nearfield.merged(groups, near, n_src, K)
+        near = near._replace(end_rows=_small(near.end_rows), x_rows=_small(near.x_rows), end_side=near.end_side.astype(
+            np.int32), x_src=_small(near.x_src))
         if alb is None:
             # untextured, records that differ only in their ray are one: a corner's rays that
             # land on one patch lit by one source, or whose second rays go from one side to
             # another (a large share of them by a crease), weigh as many as they are
             n_src = len(self.scene.lights) + len(self.scene.triangles)
             rows_x, src_x, pat_x, w_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
-            rows_2, first_2, side_2, w_2 = _merged(groups, second[0], second[1], S, second[2] + 2, S + 2,
-                                                   np.ones(len(second[0]), np.float32))
-            second = (_small(rows_2), _small(first_2), (side_2 - 2).astype(np.int32), None, w_2 / K)
-        else:
-            second = (_small(second[0]), _small(second[1]), second[2].astype(np.int32), second[3],
-                      np.full(len(second[0]), 1 / K, np.float32))
         return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
-                             _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + n_second, alb_k,
-                             alb_x, second, (n_far / K).astype(np.float32), caustic)
+                             _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + near.rays, alb_k,
+                             alb_x, near, (n_far / K).astype(np.float32), caustic)
 
     def caustics(self, g, tri, bent):
         """(corners, emitter triangles, weights over K) of the rays that reach a sampled
@@ -251,23 +250,6 @@ class _CreaseGather:
                 alb_x = np.concatenate([alb_x, alb[k_ok]])
         return rows_x, src_x, w_x, pat_x, alb_x, extra
 
-    def second_rays(self, y, ny, u, hit, close, g_hit, dst, alb):
-        """One cosine ray from each close hit: CreaseRecords.second, and the rays cast."""
-        near = np.flatnonzero(close)
-        yn, nn = y[near], ny[near]
-        u2 = u[hit[near], 8:10]
-        d2, _ = cosine_directions(nn, u2[:, 0], u2[:, 1])
-        key = None
-        if self.scene.specular_count:  # odd: the first rays' keys are even
-            key = (g_hit[near].astype(np.int64) * self.K + hit[near] % self.K) * 2 + 1
-        tri2, hu2, hv2, _, facing2, _, _, _, lost2 = specular.trace(self.caster, self.scene,
-                                                                     yn + np.float32(self.eps) * nn, d2, key)
-        ok2 = tri2 >= 0
-        side2 = np.full(len(near), -1, np.int64)
-        side2[ok2] = 2 * self.patches.locate(tri2[ok2], hu2[ok2], hv2[ok2]) + (facing2[ok2] > 0)
-        side2[lost2] = -2  # taken by a mirror: no light
-        return (g_hit[near], dst[near], side2, alb[near] if alb is not None else None), len(near)
-
 
 def _small(a):
     """Indices as int32 where they fit: the records are as many as the gather's hits."""
@@ -295,7 +277,9 @@ def _store_crease(tr, chunks, res, K):
     parts = [r._asdict() for r in res]
     res.clear()
     for p in parts:
-        p["c2_rows"], p["c2_first"], p["c2_side"], p["c2_albedo"], p["c2_w"] = p.pop("second")
+        for name, value in p.pop("near")._asdict().items():
+            if name not in ("rays", "end_slope", "x_slope"):
+                p["cn_" + name] = value
         p["cc_rows"], p["cc_tri"], p["cc_w"] = p.pop("caustic")
 
     def joined(field, dtype=np.float64):
@@ -312,14 +296,18 @@ def _store_crease(tr, chunks, res, K):
     tr.cg_albedo = joined("albedo") if textured else None
     tr.cX_albedo = joined("x_albedo") if textured else None
     # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
-    # light; c2_*: the close hits that take it from a second ray instead (c2_w: their share
-    # over K; c2_side -1 for the sky)
+    # light; cn_*: the close hits that take it from their paths instead (nearfield.NearRecords)
     tr.cg_ind_w = joined("ind_w")
-    tr.c2_rows = joined("c2_rows", np.int64)
-    tr.c2_first = joined("c2_first", np.int64)
-    tr.c2_side = joined("c2_side", np.int64)
-    tr.c2_albedo = joined("c2_albedo") if textured else None
-    tr.c2_w = joined("c2_w")
+    W = nearfield.MAX_NEAR
+    for name, dtype, shape in (("end_rows", np.int64, (0,)), ("end_path", np.int32, (0, W)),
+                               ("end_side", np.int32, (0,)), ("end_w", np.float32, (0,)),
+                               ("x_rows", np.int64, (0,)), ("x_path", np.int32, (0, W)),
+                               ("x_src", np.int64, (0,)), ("x_w", np.float32, (0,))):
+        parts_of = [p.pop("cn_" + name) for p in parts]
+        setattr(tr, "cn_" + name, np.concatenate(parts_of) if parts_of else np.zeros(shape, dtype))
+    for name in ("end_albedo", "x_albedo"):
+        parts_of = [p.pop("cn_" + name) for p in parts]
+        setattr(tr, "cn_" + name, np.concatenate(parts_of) if textured and parts_of else None)
     # cc_*: emitters the corners' rays reach off mirrors and through glass (caustics)
     tr.cc_rows = joined("cc_rows", np.int64)
     tr.cc_tri = joined("cc_tri", np.int64)

@@ -7,6 +7,7 @@ emission of the corner's own triangle are applied last, so material borders stay
 """
 import numpy as np
 
+from .nearfield import NearRecords, light as near_light
 from .solve import first_bounce, light_scales, spmv
 
 
@@ -41,14 +42,15 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         hit_albedo = textured and getattr(tr, "cg_albedo", None) is not None
         gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, Le_gather, C)
         # the indirect light the hit sides reflect on (R - rho D = rho I), except where
-        # second rays take it at the hit points themselves
+        # the close hits' paths take it (nearfield.py)
         w_ind = tr.cg_ind_w
         ind = (H_side - D_side) * (rho_side > 0)
         for c in range(3):
             a = tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
             gathered[:, c] += np.bincount(tr.cg_rows, weights=w_ind * a * ind[tr.cg_cols, c], minlength=C)
-        if len(tr.c2_rows):
-            _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered)
+        near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
+        gathered += near_light(near, C, R_side + Le_gather, rho_side, scene, emission,
+                               light_scales(scene, light_scale), hit_albedo)[0]
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(getattr(tr, "cc_w", ())):
             gathered += spmv(tr.cc_rows, tr.cc_tri, tr.cc_w, emission, C)
@@ -70,28 +72,6 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     L = emission[:, None, :] + corner_albedo * H
     L[~scene.valid] = 0
     return H, L, ind
-
-
-def _second_rays(tr, scene, R_side, Le_gather, rho_side, hit_albedo, gathered):
-    """Add into gathered (C, 3) what the crease corners' second rays met (a side's reflected
-    light and unsampled emission, or the sky) times the albedo where the first ray landed:
-    one channel and one block of records at a time, since they are as many as the hits."""
-    C = len(gathered)
-    step = 1 << 22
-    for c in range(3):
-        # past the sides: the sky (side -1) and black (-2, a ray a mirror took)
-        far = np.append(R_side[:, c] + Le_gather[:, c], [scene.sky[c], 0.0])
-        rho_c = rho_side[:, c]
-        for a in range(0, len(tr.c2_rows), step):
-            b = a + step
-            side, first = tr.c2_side[a:b], tr.c2_first[a:b]
-            w = far[np.where(side >= 0, side, len(R_side) + (side == -2))]
-            w *= tr.c2_w[a:b]
-            if hit_albedo:
-                w *= tr.c2_albedo[a:b, c] * (rho_c[first] > 0)
-            else:
-                w *= rho_c[first]
-            gathered[:, c] += np.bincount(tr.c2_rows[a:b], weights=w, minlength=C)
 
 
 def per_vertex(scene, corner_values):

@@ -26,7 +26,7 @@ from .solve import CSR, PiecesCSR
 from .transport import Transport
 
 FORMAT = "radiosity-transport"
-VERSION = 2
+VERSION = 3
 # Transport attributes that are rebuilt from the scene, not stored
 REBUILT = {"contact"}
 CSR_FIELDS = ("cols", "w", "starts", "rows_present")  # what a form-factor piece holds (solve.CSR)
@@ -171,6 +171,9 @@ def _lightmap_arrays(arrays, i, lm):
         arrays[p + "gather/" + name] = getattr(g, name)
     for name in g.bounce._fields[:4]:
         arrays[p + "bounce/" + name] = getattr(g.bounce, name)
+    for name, a in g.near._asdict().items():
+        if name != "rays" and a is not None:
+            arrays[p + "near/" + name] = a
     arrays[p + "direct/light"] = k.direct.light
     for j, a in enumerate(k.direct.records):
         arrays[p + f"direct/records/{j}"] = a
@@ -186,6 +189,7 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
     from ..lightmap.gather import FirstBounce, KeptGather, KeptLightmap, Lightmap, TexelPoints
     from ..lightmap.texels import Texels
     from .direct import DirectSamples
+    from .nearfield import NearRecords
     scene = result._scene
     out = []
     with _open(path) as data:
@@ -200,8 +204,9 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
                 return data[key] if key in data.files else None
             bounce = FirstBounce(*(data[p + "bounce/" + f] for f in FirstBounce._fields[:4]),
                                  optional(p + "bounce/slope"))
+            near = NearRecords(rays=0, **{f: optional(p + "near/" + f) for f in NearRecords._fields if f != "rays"})
             gather = KeptGather(*(data[p + "gather/" + f] for f in ("texel", "side", "count")), bounce,
-                                optional(p + "gather/slope"))
+                                optional(p + "gather/slope"), near)
             n = len(a["idx"])
             direct = DirectSamples(data[p + "direct/light"], tuple(data[p + f"direct/records/{j}"] for j in range(3)),
                                    0, np.zeros(n, bool), np.zeros(n, bool))
