@@ -183,17 +183,24 @@ def fmt_s(x):
 # what stops a goal the run does not meet, and what would meet it (measured outside the
 # report: the commands are named)
 GOAL_NOTES = {
-    "attributes": "At \"medium\" the indirect part is the error: against a Cycles bake of the direct light "
-                  "alone, the Cornell box's corners are 0.4-1.7 % off in their direct light and 2-4.5 % in their "
-                  "indirect light. Four times the crease corners' gather rays take the box only from 2.77 % to "
-                  "2.60 % and four times their light samples change nothing; \"high\" (smaller patches, more "
-                  "rays per patch) reaches 1.96 %, so the patches' own light is what is left. In cornell_spheres the "
+    "attributes": "What is left at \"medium\" is about as much noise as bias: the mean of four seeds' bakes of the "
+                  "Cornell box is 1.58 % off the reference where one seed's is 1.93-2.92 % (bakes through the "
+                  "extension at seeds 0-3). The noise is led by a few corners: by the lamp's "
+                  "0.8 mm gap (the ceiling beside it, whose light in part leaks out of the gap) and in the room's "
+                  "dark corners, where a rare gather ray into the bright gap counts many-fold; twice the crease "
+                  "corners' rays (the preset's corner_rays) took the box from 2.10 to 1.93 %. For 1 % at \"high\" "
+                  "both must halve: more rays at the corners whose light is mostly indirect, and a gather at the "
+                  "corners beside a block's foot, which interpolate the patches' means today (a floor corner 2.7 cm "
+                  "from the tall block is 13 % dark). In cornell_spheres the "
                   "gather rays go on off the mirror and through the glass, and most of what is left is the floor's "
                   "caustic under the glass ball, which both our gather rays and Cycles' paths find by chance "
                   "(the floor is off by 47 % RMS at medium, the walls by 6-7 %, the ceiling by 20 %; "
                   "\"high\" is no closer, so the reference's own caustic noise counts too).",
-    "lightmap": "The Cornell lightmap's error at medium is the texels' gather noise by the creases and the lamp's "
-                "gap; \"high\" (more rays) gets closer, so more gather rays where the light changes fast would.",
+    "lightmap": "With the near field in the texels' gather, the Cornell lightmap at medium is off by 2.15 %; four "
+                "times the texel rays and light samples reach 1.60 % and eight times 1.58 % (the lightmap solve's "
+                "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias: a band "
+                "along the foot of the short block on the floor, ours about 10 % bright, and the lamp's rim on the "
+                "ceiling. Those texels, not more rays, are what would reach 1.5 %.",
     "scale": "The level's draft bake splits patches by its gaps (props against walls: about twice the patches, "
              "bench.refine_bench) and the form-factor pass runs at about half of raw embreex's rate on the 1M "
              "level, whose BVH outgrows the caches; `--no-refine-gaps` and a patch count that grows slower than "

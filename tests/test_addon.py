@@ -199,12 +199,13 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 # RMS of the corners' relative error, the reference's noise taken out (the mean hides a few
 # corners far off). At "draft" measured 7.5 / 3.1 / 6.9 % (Cornell box, lamp room, window
 # room); the bound catches light samples tied to the gather rays' directions the same way on
-# every side (the Cornell box's corners 29.6 %). At "medium" measured 2.77 / 1.31 / 2.19 %;
-# the bound holds the split of corners by a wall standing on their vertex, the crease
-# corners' second ray and the gather beside shadow edges: without all three the scenes
-# measure about 5.0 / 3.1 / 3.3 %
+# every side (the Cornell box's corners 29.6 %). At "medium" measured 2.10 / 1.12 / 2.06 %;
+# the bound holds the near field of the crease corners' gather (core/radiosity/nearfield.py:
+# 2.77 / 1.29 / 2.19 % with one more ray from each close hit ending on a patch mean), the
+# split of corners by a wall standing on their vertex and the gather beside shadow edges:
+# without the last two and the near field the scenes measure about 5.0 / 3.1 / 3.3 %
 CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
-              "medium": {"cornell_box": 0.032, "lamp_room": 0.016, "window_room": 0.026}}
+              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235}}
 
 
 @pytest.mark.cycles

@@ -488,13 +488,14 @@ def test_overlapping_reused_uvs_are_warned_about_and_reunwrapped_on_request():
 def test_cornell_lightmap_against_cycles():
     """The Cornell box lightmap (light only) on the reference's own UVs against two Cycles
     8192-sample DIFFUSE bakes of that atlas (tests/data/cornell_lightmap.npz), their noise
-    taken out: RMS relative error at most 3 % at "medium" (measured 2.85 %; 2.70 and 2.80 %
-    with seeds 1 and 2) and at "high" (2.15 %)."""
+    taken out: RMS relative error at most 2.5 % at "medium" (measured 2.15 %; 2.29 % without
+    the near field of the texels' gather, core/radiosity/nearfield.py) and 2 % at "high"
+    (1.68 %)."""
     from tests.support.agreement import lightmap_agreement
-    for quality in ("medium", "high"):
+    for quality, bound in (("medium", 0.025), ("high", 0.02)):
         r = lightmap_agreement(quality)
         assert r["texels"] > 30000 and r["reference_noise"] < 0.015
-        assert r["rms"] <= 0.03, (quality, r["rms"])
+        assert r["rms"] <= bound, (quality, r["rms"])
         # the light's overall level agrees closely: the mean over all compared texels
         ours, ref = r["ours"][r["compared"]], r["reference"][r["compared"]]
         np.testing.assert_allclose(ours.mean(0), ref.mean(0), rtol=0.01)

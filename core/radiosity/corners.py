@@ -78,9 +78,9 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow=None):
     """Final gather at the corners on creases and open borders (tr.cedge): interpolating
     patches there is off by the patch's size on the steep fall-off where two faces meet, so
-    each such corner casts settings.rays_per_patch cosine rays of its own. Fills tr's cg_*,
+    each such corner casts settings.crease_rays cosine rays of its own. Fills tr's cg_*,
     cX_*, cn_* and csky arrays (CreaseRecords, joined by _store_crease); returns the rays cast."""
-    K = int(settings.rays_per_patch)
+    K = int(settings.crease_rays)
     # corners beside a partly shadowed patch gather too: its mean indirect light spreads the
     # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
     # block: corner RMS 5.2 % on the floor, 2.9 % gathered)

@@ -6,9 +6,11 @@ cast them) through the scene's own BVH, on the bake's threads. The whole bake ru
 half that raw rate (the per-ray NumPy work around embree), so the estimate divides by
 BAKE_EFFICIENCY, and adds SETUP_SECONDS. The patches are counted after the gaps'
 refinement, made as the bake makes it; the rays are the sides' gather rays and light
-samples (sides that see only the sky casting the probes alone, sky_share) and the corners'
-light samples. Crease corners and unevenly lit sides cast rays of their own, so the count
-is off by up to about 2 x either way (bench.estimate_bench).
+samples (sides that see only the sky casting the probes alone, sky_share), the corners'
+light samples and the gather of the corners on hard edges and open borders (crease_corners;
+CREASE_RAYS_PER_RAY rays for each of their gather rays: the light sample at its hit and the
+near field's). Corners beside shadow edges and unevenly lit sides cast rays of their own, so
+the count is off by up to about 2 x either way (bench.estimate_bench).
 """
 from __future__ import annotations
 
@@ -34,6 +36,8 @@ from .settings import BakeSettings, lightmap_solve
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
 PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the lamp room's three: 2 x)
 SETUP_SECONDS = 0.15  # what any bake spends besides its rays (the BVHs, the patches, the solve's start)
+# rays a crease corner casts per gather ray (at medium the Cornell box 3.4, the lamp and window rooms 2.7)
+CREASE_RAYS_PER_RAY = 3.0
 CALIBRATION_RAYS = 1 << 16  # per thread
 CALIBRATION_ROUNDS = 4
 
@@ -88,6 +92,30 @@ def sky_share(scene: Scene, caster: RayCaster, rng=None) -> float:
     return float(np.mean(np.all(hit.reshape(SKY_POINTS, SKY_PROBES) < 0, axis=1)))
 
 
+def crease_corners(scene: Scene, hard_edge_degrees: float) -> int:
+    """About how many corner points gather light of their own: one per plane at each vertex
+    on an edge sharper than hard_edge_degrees or on an open border."""
+    tris = scene.triangles[scene.valid]
+    if not len(tris):
+        return 0
+    normal = scene.normal[scene.valid]
+    cv = tris.reshape(-1)
+    cn = np.repeat(normal, 3, axis=0)
+    V = len(scene.vertices)
+    # a vertex whose faces' normals spread wider than the hard edge angle
+    first = np.full((V, 3), np.nan)
+    first[cv[::-1]] = cn[::-1]
+    lim = np.cos(np.radians(hard_edge_degrees))
+    sharp = np.zeros(V, bool)
+    sharp[cv[np.abs(np.einsum("ij,ij->i", cn, first[cv])) < lim]] = True
+    e = np.sort(np.stack([tris, np.roll(tris, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    edges, count = np.unique(e, axis=0, return_counts=True)
+    sharp[edges[count == 1].reshape(-1)] = True
+    on = sharp[cv]
+    q = np.round(cn[on] * 1e3).astype(np.int64)
+    return int(len(np.unique(np.concatenate([cv[on, None], q], 1), axis=0)))
+
+
 def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightmaps: bool = False,
              rate: float | None = None, light_probes: int = 0, **settings: Any) -> dict:
     """A bake's cost before it runs: dict(patches, rays, texels, probes, bytes,
@@ -126,7 +154,8 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     sources = len(scene.lights) + int(np.any(scene.emission.max(axis=1) > 0))
     light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
     sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
-    rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere
+    crease = crease_corners(scene, cfg.hard_edge_degrees) * cfg.crease_rays * CREASE_RAYS_PER_RAY
+    rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere + crease
     # a light sample's NumPy work grows with the light objects it is weighed against
     work = rays + light * PER_LIGHT * len(scene.lights)
     if rate is None:

@@ -15,7 +15,9 @@ QUALITY_PRESETS = {
     # 4.2 % at 2000 x 256)
     "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3,
                   texel_rays=32, texel_light_samples=16),
-    "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4,
+    # a crease corner's own gather is the colour attributes' noise at medium: twice the rays
+    # take the Cornell box's corners from 2.10 to 1.93 % RMS, the window room's from 2.06 to 1.85 %
+    "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
     "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5,
                  texel_rays=256, texel_light_samples=128),
@@ -30,6 +32,7 @@ class BakeSettings:
     rays_per_patch: int = 768
     light_samples: int = 64
     corner_light_samples: int | None = None  # per corner; default 2 x light_samples
+    corner_rays: int | None = None  # gather rays per crease or border corner; default rays_per_patch
     tolerance: float = 1e-4
     texel_rays: int = 64
     texel_light_samples: int = 32
@@ -64,6 +67,10 @@ class BakeSettings:
                      "texel_rays", "texel_light_samples"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1")
+        for name in ("corner_light_samples", "corner_rays"):
+            value = getattr(self, name)
+            if value is not None and int(value) < 1:
+                raise ValueError(f"{name} must be at least 1 (or None for its default)")
         if not (0 < self.tolerance < 1):
             raise ValueError("tolerance must lie between 0 and 1 (a relative residual)")
 
@@ -71,13 +78,19 @@ class BakeSettings:
     def corner_samples(self) -> int:
         return self.corner_light_samples or 2 * self.light_samples
 
+    @property
+    def crease_rays(self) -> int:
+        return self.corner_rays or self.rays_per_patch
+
 
 def lightmap_solve(kw: dict) -> dict:
     """core.bake keywords kw for a solve that lightmaps will gather from: the preset's
-    lightmap_* patch count and rays, unless kw sets the patches or rays itself."""
+    lightmap_* patch count and rays, unless kw sets the patches or rays itself; its crease
+    corners take as many rays as its patches (the lightmap, not the corners, is what it is for)."""
     cfg = BakeSettings.from_quality(kw.get("quality", "medium"))
     out = dict(kw)
     if cfg.lightmap_patches and not any(k in kw for k in ("patch_size", "target_patches", "rays_per_patch")):
         out["target_patches"] = cfg.lightmap_patches
         out["rays_per_patch"] = cfg.lightmap_rays_per_patch or cfg.rays_per_patch
+        out.setdefault("corner_rays", out["rays_per_patch"])
     return out
