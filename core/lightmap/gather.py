@@ -397,7 +397,8 @@ class TexelGather:
         self.eps32 = np.float32(caster.eps)
         # a row per channel: 1-d look-ups are fast
         self.sentT = np.ascontiguousarray(patch_sends(result, solution).T, np.float64)
-        self.near = nearfield.NearField(scene, self.patches, caster, self.sources, emitters, self.uneven)
+        self.near = nearfield.NearField(scene, self.patches, caster, self.sources, emitters, self.uneven,
+                                        solution.settings.near_hits)
         self.normal32 = scene.normal.astype(np.float32)
         R_side, self.rho_side = side_light(result, solution)
         self.ends = R_side + solution.side_unsampled_emission

@@ -88,12 +88,12 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     tr.cedge |= beside & ~tr.cpressed
     edge = np.flatnonzero(tr.cedge)
     gather = _CreaseGather(tr, scene, patches, caster, ShiftedLattice(len(tr.cpoint), 10, rng), emitters, sources,
-                           K)
+                           K, settings.near_hits)
     chunks = chunks_of(edge, K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "corners",
                      span=(0.5, 1.0), grow=grow) if len(edge) else []
     rays = len(edge) * K + sum(r.rays for r in res)
-    _store_crease(tr, chunks, res, K)
+    _store_crease(tr, chunks, res, settings.near_hits)
     return rays
 
 
@@ -138,7 +138,7 @@ class _CreaseGather:
     6-7 the continuation ray towards emitters, 8-9 the next ray from a close hit (the near
     field's, nearfield.py)."""
 
-    def __init__(self, tr, scene, patches, caster, seq, emitters, sources, K):
+    def __init__(self, tr, scene, patches, caster, seq, emitters, sources, K, near_hits):
         self.scene, self.patches, self.caster, self.seq = scene, patches, caster, seq
         self.emitters, self.sources, self.K = emitters, sources, K
         self.eps = caster.eps
@@ -148,7 +148,7 @@ class _CreaseGather:
         self.face32 = tr.cnormal.astype(np.float32) if scene.shading_normal is not None else None
         self.normal32 = scene.normal.astype(np.float32)
         self.uneven = tr.uneven
-        self.near = nearfield.NearField(scene, patches, caster, sources, emitters, tr.uneven)
+        self.near = nearfield.NearField(scene, patches, caster, sources, emitters, tr.uneven, near_hits)
 
     def __call__(self, groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
@@ -270,7 +270,7 @@ def _merged(groups, rows, a, a_count, b, b_count, w):
     return groups[rest // a_count], rest % a_count, b_u, summed
 
 
-def _store_crease(tr, chunks, res, K):
+def _store_crease(tr, chunks, res, W):
     """The chunks' CreaseRecords joined into tr's arrays (empty ones without crease corners),
     each chunk's copy let go as its field is joined."""
     textured = bool(res) and res[0].albedo is not None
@@ -298,7 +298,6 @@ def _store_crease(tr, chunks, res, K):
     # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
     # light; cn_*: the close hits that take it from their paths instead (nearfield.NearRecords)
     tr.cg_ind_w = joined("ind_w")
-    W = nearfield.MAX_NEAR
     for name, dtype, shape in (("end_rows", np.int64, (0,)), ("end_path", np.int32, (0, W)),
                                ("end_side", np.int32, (0,)), ("end_w", np.float32, (0,)),
                                ("x_rows", np.int64, (0,)), ("x_path", np.int32, (0, W)),

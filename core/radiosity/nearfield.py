@@ -8,7 +8,9 @@ that ends on the patch means after one more ray came out 21 % too bright, after 
 and within its noise when every close hit is followed until its ray lands a patch away.
 So each close hit takes the direct light of its own point (a light sample, as every
 gather hit does) and casts one more cosine ray; where that ray lands close again the path
-goes on, up to MAX_NEAR close hits; elsewhere it ends on the side it reached.
+goes on, up to the bake's near_hits close hits (BakeSettings; MAX_NEAR at "medium" and
+"high", one at "draft", where it costs most: a draft's patches are large, so more hits are
+close); elsewhere it ends on the side it reached.
 
 Records stay free of albedo, so a relight with new colours reuses them: each holds the
 sides of its path's close hits, whose albedos the reconstruction multiplies in.
@@ -44,7 +46,7 @@ class NearRecords(NamedTuple):
     """What the followed paths of one chunk found; weights over one ray.
 
     end_rows, end_path, end_side, end_albedo, end_w   paths that ended: the point they
-        belong to, their close hits' sides (n, MAX_NEAR) int32, -1 past the path's length,
+        belong to, their close hits' sides (n, near_hits) int32, -1 past the path's length,
         the side the last ray reached (-1 the sky, -2 black: a ray a mirror took), the
         product of the close hits' albedos where they landed (n, 3) float32 (None without
         textures)
@@ -75,7 +77,8 @@ class NearField:
     """Follows close gather hits on (module docstring). One per bake pass; its follow() is
     called from run_chunks' worker threads."""
 
-    def __init__(self, scene, patches, caster, sources, emitters, uneven):
+    def __init__(self, scene, patches, caster, sources, emitters, uneven, near_hits=MAX_NEAR):
+        self.width = int(near_hits)
         self.scene, self.patches, self.caster = scene, patches, caster
         self.sources, self.emitters, self.uneven = sources, emitters, uneven
         self.normal32 = scene.normal.astype(np.float32)
@@ -89,7 +92,7 @@ class NearField:
         so that the many crease rays stay stratified), slope (n, 3) the gather rays' slopes for
         a directional lightmap (or None). Returns NearRecords, unweighted (one ray each) and
         unmerged."""
-        W = MAX_NEAR
+        W = self.width
         textured, sloped = albedo is not None, slope is not None
         path = np.full((len(rows), W), -1, np.int32)
         path[:, 0] = side
@@ -137,7 +140,7 @@ class NearField:
             albedo = alb2
             xs.append(self._light(rows, path, y, ny, albedo, key, level, slope))
             rays += xs[-1][5]
-        return _joined(ends, xs, rays, textured, sloped)
+        return _joined(ends, xs, rays, textured, sloped, W)
 
     def _light(self, rows, path, y, ny, albedo, key, level, slope=None):
         """The light sample (and with emitters the continuation ray that balances it) at the
@@ -156,12 +159,11 @@ class NearField:
                 np.concatenate(ws), rays, None if slope is None else slope[idx])
 
 
-def _joined(ends, xs, rays, textured, sloped):
+def _joined(ends, xs, rays, textured, sloped, W):
     def cat(parts, i, shape=(0,), dtype=np.int64):
         return np.concatenate([q[i] for q in parts]) if parts else np.zeros(shape, dtype)
     end_alb = cat(ends, 3, (0, 3), np.float32).astype(np.float32) if textured else None
     x_alb = cat(xs, 3, (0, 3), np.float32).astype(np.float32) if textured else None
-    W = MAX_NEAR
     end_w = np.ones(sum(len(e[0]) for e in ends), np.float32)
     x_w = cat(xs, 4, dtype=np.float64)
     end_slope = x_slope = None
@@ -202,7 +204,7 @@ def merged(groups, rec, n_src, K):
         scaled = {k: (getattr(rec, k) / K).astype(np.float32) for k in ("end_w", "x_w", "end_slope", "x_slope")
                   if getattr(rec, k) is not None}
         return rec._replace(**scaled)
-    W = MAX_NEAR
+    W = rec.end_path.shape[1]
     er, ec, ew, es = one(rec.end_rows, np.concatenate([rec.end_path, rec.end_side[:, None]], 1), rec.end_w,
                          rec.end_slope)
     xr, xc, xw, xsl = one(rec.x_rows, np.concatenate([rec.x_path, rec.x_src[:, None]], 1), rec.x_w, rec.x_slope)

@@ -13,13 +13,15 @@ QUALITY_PRESETS = {
     # rays each beat fewer, cleaner ones at the same cost: the Cornell lightmap at 256^2 with 32
     # light samples is off Cycles' by 3.2 % at 16000 patches x 128 rays, 3.4 % at 4000 x 768,
     # 4.2 % at 2000 x 256)
-    "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3,
+    # the near field (nearfield.py) is followed one close hit deep at draft, six at the others
+    "draft": dict(target_patches=1500, rays_per_patch=128, light_samples=32, tolerance=1e-3, near_hits=1,
                   texel_rays=32, texel_light_samples=16),
-    # a crease corner's own gather is the colour attributes' noise at medium: twice the rays
-    # take the Cornell box's corners from 2.10 to 1.93 % RMS, the window room's from 2.06 to 1.85 %
+    # a crease corner's own gather is the colour attributes' noise: at medium twice the patches'
+    # rays take the Cornell box's corners from 2.10 to 1.93 % RMS, the window room's from 2.06
+    # to 1.85 %; at high four times take the Cornell box from 1.84 to 0.98 % (+1.3 s)
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
-    "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5,
+    "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5, corner_rays=4096,
                  texel_rays=256, texel_light_samples=128),
 }
 
@@ -33,6 +35,7 @@ class BakeSettings:
     light_samples: int = 64
     corner_light_samples: int | None = None  # per corner; default 2 x light_samples
     corner_rays: int | None = None  # gather rays per crease or border corner; default rays_per_patch
+    near_hits: int = 6  # close hits a crease corner's or texel's ray follows (nearfield.py)
     tolerance: float = 1e-4
     texel_rays: int = 64
     texel_light_samples: int = 32
@@ -64,7 +67,7 @@ class BakeSettings:
         if self.patch_size is not None and not (self.patch_size > 0):
             raise ValueError("patch_size must be a positive length in scene units")
         for name in ("target_patches", "rays_per_patch", "light_samples", "max_iterations", "threads",
-                     "texel_rays", "texel_light_samples"):
+                     "texel_rays", "texel_light_samples", "near_hits"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1")
         for name in ("corner_light_samples", "corner_rays"):
@@ -92,5 +95,5 @@ def lightmap_solve(kw: dict) -> dict:
     if cfg.lightmap_patches and not any(k in kw for k in ("patch_size", "target_patches", "rays_per_patch")):
         out["target_patches"] = cfg.lightmap_patches
         out["rays_per_patch"] = cfg.lightmap_rays_per_patch or cfg.rays_per_patch
-        out.setdefault("corner_rays", out["rays_per_patch"])
+    out.setdefault("corner_rays", out.get("rays_per_patch", cfg.rays_per_patch))
     return out
