@@ -427,9 +427,15 @@ class TexelGather:
         if self.directional:
             shade = np.repeat(np.take(self.points.shade32, groups, 0), K, axis=0)
             slope = slopes(rays.direction, shade)
-        close = nearfield.close_hits(self.patches, self.uneven, rays.dist, rays.side,
-                                     np.take(self.points.n32, rays.texel[rays.hit], 0),
-                                     np.take(self.normal32, rays.tri, 0), rays.bent)
+        if self.near.width > 1:
+            close = nearfield.close_hits(self.patches, self.uneven, rays.dist, rays.side,
+                                         np.take(self.points.n32, rays.texel[rays.hit], 0),
+                                         np.take(self.normal32, rays.tri, 0), rays.bent)
+        else:
+            # one close hit deep the near field ends on a patch mean right by the crease as
+            # well, and its extra ray is only noise: the Cornell lightmap at draft 4.17 % RMS
+            # with the hits' own means, 4.60 % with one close hit followed, 3.80 % with six
+            close = np.zeros(len(rays.hit), bool)
         bounce, extra = self.uneven_hits(rays, K, seq, slope, close)
         near = self.near_paths(groups, rays, close, K, slope)
         hits = self.emitter_hits(rays)

@@ -10,7 +10,8 @@ So each close hit takes the direct light of its own point (a light sample, as ev
 gather hit does) and casts one more cosine ray; where that ray lands close again the path
 goes on, up to the bake's near_hits close hits (BakeSettings; MAX_NEAR at "medium" and
 "high", one at "draft", where it costs most: a draft's patches are large, so more hits are
-close); elsewhere it ends on the side it reached.
+close); elsewhere it ends on the side it reached. Lightmap texels follow it only more than
+one close hit deep (core/lightmap/gather.py says why).
 
 Records stay free of albedo, so a relight with new colours reuses them: each holds the
 sides of its path's close hits, whose albedos the reconstruction multiplies in.

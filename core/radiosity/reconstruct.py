@@ -7,7 +7,8 @@ emission of the corner's own triangle are applied last, so material borders stay
 """
 import numpy as np
 
-from .nearfield import NearRecords, light as near_light
+from .nearfield import NearRecords
+from .nearfield import light as near_light
 from .solve import first_bounce, light_scales, spmv
 
 
