@@ -211,9 +211,8 @@ class _CreaseGather:
             np.int32), x_src=_small(near.x_src))
         if alb is None:
             # untextured, records that differ only in their ray are one: a corner's rays that
-            # land on one patch lit by one source, or whose second rays go from one side to
-            # another (a large share of them by a crease), weigh as many as they are
-            n_src = len(self.scene.lights) + len(self.scene.triangles)
+            # land on one patch lit by one source weigh as many as they are (nearfield.merged
+            # does the same for the close hits' paths)
             rows_x, src_x, pat_x, w_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
         return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
                              _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + near.rays, alb_k,
