@@ -71,7 +71,8 @@ class RadiositySettings(bpy.types.PropertyGroup):
                                           "preset's patch count")
     rays_per_patch: IntProperty(name="Rays per Patch", default=768, min=8, max=65536,
                                 description="Gather rays each patch side casts to find the patches it sees "
-                                            "(its form factors); corners on creases cast twice as many")
+                                            "(its form factors); corners on creases cast the preset's multiple "
+                                            "of it (2 x at Medium, 4 x at High)")
     light_samples: IntProperty(name="Light Samples", default=64, min=1, max=65536,
                                description="Shadow rays each patch side and corner casts towards the lights")
     tolerance: FloatProperty(name="Tolerance", default=1e-4, min=1e-7, max=0.1, precision=6,
@@ -167,8 +168,8 @@ class RadiositySettings(bpy.types.PropertyGroup):
         """Keyword arguments for core.bake."""
         kw = dict(quality=self.quality, seed=self.seed, refine_gaps=self.refine_gaps, threads=self.worker_threads())
         if self.use_advanced:
-            kw.update(rays_per_patch=self.rays_per_patch, corner_rays=2 * self.rays_per_patch,
-                      light_samples=self.light_samples, tolerance=self.tolerance)
+            kw.update(rays_per_patch=self.rays_per_patch, light_samples=self.light_samples,
+                      tolerance=self.tolerance)
             if self.patch_size > 0:
                 kw["patch_size"] = self.patch_size
         return kw

@@ -58,7 +58,11 @@ class BakeSettings:
         if bad:
             raise TypeError(f"unknown bake setting(s): {', '.join(sorted(bad))}")
         given = {k: v for k, v in overrides.items() if v is not None}
-        s = replace(cls(), **{**QUALITY_PRESETS[quality], **given})
+        preset = QUALITY_PRESETS[quality]
+        if "rays_per_patch" in given and "corner_rays" not in given and "corner_rays" in preset:
+            # crease corners keep the preset's multiple of the patches' rays
+            given["corner_rays"] = int(given["rays_per_patch"]) * preset["corner_rays"] // preset["rays_per_patch"]
+        s = replace(cls(), **{**preset, **given})
         s.check()
         return s
 
