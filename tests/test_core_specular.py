@@ -13,20 +13,7 @@ import pytest
 import core
 from core.common import specular
 from core.common.rays import RayCaster
-
-
-def _quad(c, e1, e2):
-    c, e1, e2 = (np.asarray(a, float) for a in (c, e1, e2))
-    return np.array([c, c + e1, c + e1 + e2, c + e2]), np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def _joined(parts):
-    verts, tris, off = [], [], 0
-    for v, t in parts:
-        verts.append(v)
-        tris.append(t + off)
-        off += len(v)
-    return np.concatenate(verts), np.concatenate(tris)
+from tests.support.shapes import merge, quad, solid_box
 
 
 def _corner_rect(a, b, c):
@@ -51,9 +38,9 @@ EMITTER = (0.6, 0.8, 1.5)  # side, centre's offset in x, height: beside and abov
 def mirror_scene(reflectance):
     a, x0, h = EMITTER
     r = RECEIVER
-    v, t = _joined([_quad((-r / 2, -r / 2, 1), (0, r, 0), (r, 0, 0)),       # faces -z
-                    _quad((-50, -50, 0), (100, 0, 0), (0, 100, 0)),          # the mirror, faces +z
-                    _quad((x0 - a / 2, -a / 2, h), (a, 0, 0), (0, a, 0))])   # emits both ways
+    v, t = merge(quad((-r / 2, -r / 2, 1), (0, r, 0), (r, 0, 0)),       # faces -z
+                 quad((-50, -50, 0), (100, 0, 0), (0, 100, 0)),          # the mirror, faces +z
+                 quad((x0 - a / 2, -a / 2, h), (a, 0, 0), (0, a, 0)))   # emits both ways
     emission = np.zeros((6, 3))
     emission[4:] = 1.0
     with warnings.catch_warnings():
@@ -82,10 +69,10 @@ def test_without_the_mirror_the_receiver_is_dark():
 
 
 def test_glass_closed_refracts_and_a_sheet_passes_light_straight():
-    cube_v, cube_t = _box((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5))
-    sheet_v, sheet_t = _quad((-1, -1, 0), (2, 0, 0), (0, 2, 0))
-    floor_v, floor_t = _quad((-20, -20, -10), (40, 0, 0), (0, 40, 0))
-    v, t = _joined([(cube_v, cube_t), (sheet_v + [5, 0, 0], sheet_t), (floor_v, floor_t)])
+    cube_v, cube_t = solid_box((-0.5, -0.5, -0.5), (0.5, 0.5, 0.5))
+    sheet_v, sheet_t = quad((-1, -1, 0), (2, 0, 0), (0, 2, 0))
+    floor_v, floor_t = quad((-20, -20, -10), (40, 0, 0), (0, 40, 0))
+    v, t = merge((cube_v, cube_t), (sheet_v + [5, 0, 0], sheet_t), (floor_v, floor_t))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", core.BakeWarning)
         s = core.Scene(v, t, np.full((len(t), 3), 0.5), glass=[1.5] * 14 + [0, 0])
@@ -128,19 +115,10 @@ def test_same_seed_same_paths():
 
 
 def test_bad_mirror_and_glass_values_are_refused():
-    v, t = _quad((0, 0, 0), (1, 0, 0), (0, 1, 0))
+    v, t = quad((0, 0, 0), (1, 0, 0), (0, 1, 0))
     with pytest.raises(ValueError, match="mirror must be one value per triangle"):
         core.Scene(v, t, mirror=[0.5, 1.5], emission=np.ones((2, 3)))
     with pytest.raises(ValueError, match="below 1"):
         core.Scene(v, t, glass=[0.5, 0.5], emission=np.ones((2, 3)))
     with pytest.raises(ValueError, match="every surface is a mirror or glass"):
         core.Scene(v, t, mirror=1.0, emission=np.ones((2, 3)))
-
-
-def _box(lo, hi):
-    """A closed axis box, outward normals: (vertices, triangles)."""
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    corners = np.array([[x, y, z] for z in (lo[2], hi[2]) for y in (lo[1], hi[1]) for x in (lo[0], hi[0])])
-    quads = [(0, 2, 3, 1), (4, 5, 7, 6), (0, 1, 5, 4), (2, 6, 7, 3), (0, 4, 6, 2), (1, 3, 7, 5)]
-    tris = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
-    return corners, tris

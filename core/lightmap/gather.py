@@ -463,7 +463,7 @@ class TexelGather:
         n_src = len(self.scene.lights) + len(self.scene.triangles)
         return nearfield.merged(np.arange(len(groups)), rec, n_src, K)
 
-    def kept(self, groups, rays, bounce, slope=None, close=None, near=None, K=1):
+    def kept(self, groups, rays, bounce, slope, close, near, K):
         """KeptGather of a chunk: its hits counted per (texel, side), the close ones apart as
         their paths (near, weights over K: kept over one ray)."""
         S = np.int64(2 * self.patches.count)
@@ -557,7 +557,7 @@ class TexelGather:
         back = (t_in >= 0) & (f_in > 0) & self.interior[np.maximum(t_in, 0)]
         return back.reshape(G, ni).sum(1) >= ni / 2
 
-    def uneven_hits(self, rays, K, seq, slope=None, close=None):
+    def uneven_hits(self, rays, K, seq, slope, close):
         """FirstBounce records of the hits on unevenly lit patch sides and the close ones,
         and the rays cast for them. Such a hit takes the direct light of the hit point itself:
         a patch reaching under a wall must not carry the lit side's light to the other, one
