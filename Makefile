@@ -46,7 +46,7 @@ web: $(WEB)
 # the whole suite on Blender 5.0, then the extension, lightmap and package tests on 4.2 LTS
 # and 4.5 LTS
 test: venv build $(LTS)/.installed $(LTS45)/.installed $(WEB)
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q --durations=15
 	$(LTS)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
 	$(LTS45)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
 

@@ -35,24 +35,29 @@ class RemoteCSR:
                                       allow_other_workers=True, pure=False) for addr, futures in groups.items()]
 
     def __matmul__(self, x):
-        from .session import ClusterError
+        from .session import REVIVALS, ClusterError
         client = self.cluster.client
         if client.status != "running":
             raise ClusterError("the bake's form factors were held by a cluster that is closed or lost")
         t0 = time.perf_counter()
         xf = np.ascontiguousarray(np.asarray(x).T, dtype=np.float32)
-        x_future = self.cluster.scatter(xf)
-        parts = [client.submit(self.cluster.worker.product, b, x_future, pure=False) for b in self.bundles]
         y = np.zeros((self.n, xf.shape[0]))
         back = 0
-        try:
-            sums = client.gather(parts)
-        except Exception:
-            if client.status != "running":
-                raise ClusterError("lost the Dask scheduler during the solve: nothing was written") from None
-            raise ClusterError("the workers holding the form factors were lost with the data they were made from "
-                               "(a cluster of one worker, or all of them at once): nothing was written; bake "
-                               "again") from None
+        # x lives on one worker until the products fetch it: that worker's death loses it,
+        # so a failed product sends x again (a lost bundle Dask makes again from its inputs)
+        for attempt in range(REVIVALS + 1):
+            x_future = self.cluster.scatter(xf)
+            parts = [client.submit(self.cluster.worker.product, b, x_future, pure=False) for b in self.bundles]
+            try:
+                sums = client.gather(parts)
+                break
+            except Exception:
+                if client.status != "running":
+                    raise ClusterError("lost the Dask scheduler during the solve: nothing was written") from None
+                if attempt == REVIVALS:
+                    raise ClusterError("the workers holding the form factors were lost with the data they were "
+                                       "made from (a cluster of one worker, or all of them at once): nothing was "
+                                       "written; bake again") from None
         for rows, values in sums:
             y[rows] += values
             back += rows.nbytes + values.nbytes

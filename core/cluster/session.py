@@ -4,8 +4,8 @@
         result = core.bake(scene)                      # its chunk runs go to the workers
 
 While a Cluster is active, common.parallel.run_chunks hands it every chunk run: the work is
-pickled once per run (pickling.py; its large arrays scattered to every worker once per
-session), each task is one chunk, and the results come back in task order while the
+pickled once per run (pickling.py; its large arrays sent to the cluster once per session
+and fetched by each worker once), each task is one chunk, and the results come back in task order while the
 caller's thread keeps reporting progress and polling cancel, as with threads. A run may keep
 one field of its results on the workers (the form factors: RemoteCSR), so that no process
 holds all of them. Dask reschedules the tasks of a worker that dies (and recomputes what it
@@ -157,8 +157,23 @@ class Cluster:
         return token
 
     def scatter(self, array):
-        """array on every worker, as an aligned copy (pickling.AlignedArray)."""
-        return self.client.scatter(self.names.AlignedArray(array), broadcast=True, hash=False)
+        """array on one worker, as an aligned copy (pickling.AlignedArray)."""
+        return self.put(self.names.AlignedArray(array))
+
+    def put(self, value):
+        """value on one worker; the others fetch it from there for their first task that reads
+        it and keep their copy (the active memory manager is off). Never broadcast: Dask's
+        broadcast replicates in a loop that does not end when a worker dies during it
+        (dask/distributed#5704: the scheduler spins and the caller waits for ever). A worker
+        that dies while it is sent fails the scatter until the scheduler has removed it:
+        then it goes to another."""
+        for attempt in range(REVIVALS + 1):
+            try:
+                return self.client.scatter(value, hash=False)
+            except Exception:
+                if self.client.status != "running" or attempt == REVIVALS:
+                    raise
+                time.sleep(POLL)
 
     def _futures_of(self, tokens):
         by_token = {t: f for _, t, f in self._shared.values()}
@@ -182,7 +197,7 @@ class Cluster:
         state = dict(done_w=0.0, total=float(sum(weights)) or 1.0)
         try:
             for attempt in range(REVIVALS + 1):
-                blob_f = self.client.scatter(blob, broadcast=True, hash=False)
+                blob_f = self.put(blob)
                 shared = self._futures_of(tokens)
                 futures = self._submit(stage_id, blob_f, shared, [tasks[k] for k in todo], keep)
                 with contextlib.suppress(_LostInputs):
