@@ -199,13 +199,15 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 # RMS of the corners' relative error, the reference's noise taken out (the mean hides a few
 # corners far off). At "draft" measured 7.5 / 3.1 / 6.9 % (Cornell box, lamp room, window
 # room); the bound catches light samples tied to the gather rays' directions the same way on
-# every side (the Cornell box's corners 29.6 %). At "medium" measured 2.10 / 1.12 / 2.06 %;
+# every side (the Cornell box's corners 29.6 %). At "medium" measured 1.93 / 1.01 / 1.85 %;
 # the bound holds the near field of the crease corners' gather (core/radiosity/nearfield.py:
 # 2.77 / 1.29 / 2.19 % with one more ray from each close hit ending on a patch mean), the
 # split of corners by a wall standing on their vertex and the gather beside shadow edges:
 # without the last two and the near field the scenes measure about 5.0 / 3.1 / 3.3 %
 CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
-              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235}}
+              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235},
+              # 0.86 / 0.67 / 0.88 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %)
+              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095}}
 
 
 @pytest.mark.cycles

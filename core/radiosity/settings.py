@@ -18,11 +18,16 @@ QUALITY_PRESETS = {
                   texel_rays=32, texel_light_samples=16),
     # a crease corner's own gather is the colour attributes' noise: at medium twice the patches'
     # rays take the Cornell box's corners from 2.10 to 1.93 % RMS, the window room's from 2.06
-    # to 1.85 %; at high four times take the Cornell box from 1.84 to 0.98 % (+1.3 s)
+    # to 1.85 %; at high 4096 take the Cornell box from 1.84 to 0.98 % (+1.3 s). At high what
+    # is left is the patches' own noise: the window room's corners at seeds 0 / 1 are 1.54 /
+    # 1.47 % off with 1024 rays a patch, 1.20 / 1.10 with 1536, 0.88 / 0.83 with 2048 (the mean
+    # of four seeds' bakes at 1024: 0.73 %; 8192 corner rays or 1024 light samples: no change);
+    # the Cornell box 0.98 / 1.07 -> 0.86 / 0.95, the lamp room 0.72 -> 0.67 (+40-55 % time).
+    # Its lightmaps gather from the solve they had (16000 patches x 1024 rays)
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
-    "high": dict(target_patches=16000, rays_per_patch=1024, light_samples=512, tolerance=1e-5, corner_rays=4096,
-                 texel_rays=256, texel_light_samples=128),
+    "high": dict(target_patches=16000, rays_per_patch=2048, light_samples=512, tolerance=1e-5, corner_rays=4096,
+                 texel_rays=256, texel_light_samples=128, lightmap_patches=16000, lightmap_rays_per_patch=1024),
 }
 
 
