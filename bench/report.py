@@ -183,9 +183,9 @@ def fmt_s(x):
 # what stops a goal the run does not meet, and what would meet it (measured outside the
 # report: the commands are named)
 GOAL_NOTES = {
-    "attributes": "window_room at \"high\" is 1.54 % off: not taken apart yet; at \"medium\" its bakes at "
-                  "two seeds differ by about 1.2 % RMS, so noise is a large part, as it was in the Cornell box "
-                  "before its crease corners took four times the rays at \"high\" (1.84 -> 0.98 %). "
+    "attributes": "At \"high\" the corners' error is mostly the patches' own noise (`python -m bench.seeds "
+                  "window_room high 0,1,2,3`): with 1024 rays a patch the window room's four bakes were 1.46-1.54 % "
+                  "off and their mean 0.73 %; the preset's 2048 rays a patch take one bake to 0.88 %. "
                   "In the Cornell box what is left at \"medium\" is about as much noise as bias: the mean of four "
                   "seeds' bakes is 1.58 % off the reference where one seed's is 1.93-2.92 % (bakes through the "
                   "extension at seeds 0-3); the noise is led by corners by the lamp's 0.8 mm gap and dark corners "
