@@ -88,6 +88,19 @@ def test_a_worker_killed_mid_bake_changes_nothing(cluster, when):
     cluster.client.wait_for_workers(2, timeout=60)  # the nanny started a new one
 
 
+def test_data_sent_as_a_worker_dies_reaches_another(cluster):
+    """Sent while the scheduler still lists the worker just killed: each send lands whole on
+    a live worker (a broadcast would never return: the scheduler's copying loop waits for the
+    dead worker)."""
+    pids = list(cluster.client.run(os.getpid).values())
+    os.kill(pids[0], signal.SIGKILL)
+    sent = [np.arange(1000.0) + k for k in range(20)]
+    futures = [cluster.scatter(a) for a in sent]
+    for a, f in zip(sent, futures):
+        np.testing.assert_array_equal(np.asarray(f.result(timeout=60)), a)
+    cluster.client.wait_for_workers(2, timeout=60)
+
+
 def test_the_only_worker_killed_mid_bake_changes_nothing():
     """A cluster of one: its worker killed during the form factors takes every copy of the
     scene's arrays with it; they are scattered again to the new worker and the tasks not

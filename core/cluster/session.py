@@ -5,8 +5,9 @@
 
 While a Cluster is active, common.parallel.run_chunks hands it every chunk run: the work is
 pickled once per run (pickling.py; its large arrays sent to the cluster once per session
-and fetched by each worker once), each task is one chunk, and the results come back in task order while the
-caller's thread keeps reporting progress and polling cancel, as with threads. A run may keep
+and fetched by each worker once), each task is one chunk, and the results come back in
+task order while the caller's thread keeps reporting progress and polling cancel, as with
+threads. A run may keep
 one field of its results on the workers (the form factors: RemoteCSR), so that no process
 holds all of them. Dask reschedules the tasks of a worker that dies (and recomputes what it
 held from the same inputs: the same result); a scheduler that goes away is a ClusterError.
@@ -167,11 +168,12 @@ class Cluster:
         (dask/distributed#5704: the scheduler spins and the caller waits for ever). A worker
         that dies while it is sent fails the scatter until the scheduler has removed it:
         then it goes to another."""
-        for attempt in range(REVIVALS + 1):
+        deadline = time.monotonic() + LOST_AFTER
+        while True:
             try:
                 return self.client.scatter(value, hash=False)
             except Exception:
-                if self.client.status != "running" or attempt == REVIVALS:
+                if self.client.status != "running" or time.monotonic() > deadline:
                     raise
                 time.sleep(POLL)
 
