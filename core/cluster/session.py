@@ -7,10 +7,10 @@ While a Cluster is active, common.parallel.run_chunks hands it every chunk run: 
 pickled once per run (pickling.py; its large arrays sent to the cluster once per session
 and fetched by each worker once), each task is one chunk, and the results come back in
 task order while the caller's thread keeps reporting progress and polling cancel, as with
-threads. A run may keep
-one field of its results on the workers (the form factors: RemoteCSR), so that no process
-holds all of them. Dask reschedules the tasks of a worker that dies (and recomputes what it
-held from the same inputs: the same result); a scheduler that goes away is a ClusterError.
+threads. A run may keep one field of its results on the workers (the form factors:
+RemoteCSR), so that no process holds all of them. Dask reschedules the tasks of a worker
+that dies (and recomputes what it held from the same inputs: the same result); a scheduler
+that goes away is a ClusterError.
 """
 import contextlib
 import itertools

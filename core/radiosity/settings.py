@@ -22,8 +22,8 @@ QUALITY_PRESETS = {
     # is left is the patches' own noise: the window room's corners at seeds 0 / 1 are 1.54 /
     # 1.47 % off with 1024 rays a patch, 1.20 / 1.10 with 1536, 0.88 / 0.83 with 2048 (the mean
     # of four seeds' bakes at 1024: 0.73 %; 8192 corner rays or 1024 light samples: no change);
-    # the Cornell box 0.98 / 1.07 -> 0.86 / 0.95, the lamp room 0.72 -> 0.67 (+40-55 % time).
-    # Its lightmaps gather from the solve they had (16000 patches x 1024 rays)
+    # the Cornell box 0.98 / 1.07 -> 0.86 / 0.95, the lamp room 0.72 -> 0.67 (+25-60 % time).
+    # Its lightmaps gather from 16000 patches x 1024 rays: their texels' own gather is their noise
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
     "high": dict(target_patches=16000, rays_per_patch=2048, light_samples=512, tolerance=1e-5, corner_rays=4096,
