@@ -3,9 +3,12 @@ extension at several seeds, each bake's RMS error per corner against the Cycles 
 and the error of the seeds' mean (what more rays of the same kind would leave).
 
     .venv/bin/python -m bench.seeds window_room high 0,1,2,3
-    .venv/bin/python -m bench.seeds cornell_box medium 0,1 use_advanced=1 rays_per_patch=1536
+    .venv/bin/python -m bench.seeds cornell_box medium 0,1 use_advanced=1 rays_per_patch=1536 \
+        light_samples=64 tolerance=0.0001
 
-Extra KEY=VALUE pairs set scene.radiosity properties before each bake."""
+Extra KEY=VALUE pairs set scene.radiosity properties before each bake; use_advanced=1
+bakes with the panel's Rays per Patch, Light Samples and Tolerance together (set all three;
+the crease corners keep the preset's multiple of the rays)."""
 import argparse
 import os
 import sys
@@ -21,31 +24,25 @@ def _coerce(current, text):
     """text as the type of the property's current value."""
     if isinstance(current, bool):
         return text.lower() in ("1", "true", "yes", "on")
-    if isinstance(current, (int, float)):
-        return type(current)(float(text)) if isinstance(current, float) else int(text)
+    if isinstance(current, float):
+        return float(text)
+    if isinstance(current, int):
+        return int(text)
     return text
 
 
 def bake_seeds(name, quality, seeds, settings):
-    """Per seed: (seconds, [(object name, our corners, reference, its noise)])."""
+    """Per seed: (seconds of opening and baking, tests.support.agreement.baked_corners' meshes)."""
     import bpy
 
-    from tests.support.agreement import loop_colours, reference_corners
-    ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
+    from tests.support.agreement import baked_corners
+    props = bpy.context.scene.radiosity
+    typed = {key: _coerce(getattr(props, key), text) for key, text in settings.items()}
     runs = []
     for seed in seeds:
-        bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
-        s = bpy.context.scene.radiosity
-        s.quality, s.seed = quality, seed
-        for key, text in settings.items():
-            setattr(s, key, _coerce(getattr(s, key), text))
         t0 = time.perf_counter()
-        if bpy.ops.radiosity.bake() != {"FINISHED"}:
-            raise SystemExit(f"the bake of {name} at seed {seed} did not finish")
-        seconds = time.perf_counter() - t0
-        meshes = [(ob.name, loop_colours(ob), *reference_corners(ref, "combined", ob.name))
-                  for ob in bpy.context.scene.objects if ob.type == "MESH" and ob.name != "light"]
-        runs.append((seconds, meshes))
+        meshes, _ = baked_corners(name, "COMBINED", "combined", quality, dict(typed, seed=seed))
+        runs.append((time.perf_counter() - t0, meshes))
     return runs
 
 

@@ -39,11 +39,12 @@ def relative_rms(ours, ref, noise=None):
     return float(np.sqrt(max(e2, 0.0)))
 
 
-def baked_corners(name, content, key, quality=None):
-    """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`): per mesh
-    (name, our corners, the Cycles reference in tests/data, its noise: reference_corners),
-    and the level below which a corner counts as dark (2 % of the scene's mean reference:
-    corners under the blocks, where any absolute error is a large relative one)."""
+def baked_corners(name, content, key, quality=None, settings=None):
+    """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`; settings:
+    more scene.radiosity properties by name): per mesh (name, our corners, the Cycles
+    reference in tests/data, its noise: reference_corners), and the level below which a
+    corner counts as dark (2 % of the scene's mean reference: corners under the blocks,
+    where any absolute error is a large relative one)."""
     import bpy
     ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
     bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
@@ -51,6 +52,8 @@ def baked_corners(name, content, key, quality=None):
     scene.radiosity.content = content
     if quality is not None:
         scene.radiosity.quality = quality
+    for prop, value in (settings or {}).items():
+        setattr(scene.radiosity, prop, value)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     meshes = [(ob.name, loop_colours(ob), *reference_corners(ref, key, ob.name))
               for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
