@@ -397,7 +397,7 @@ class TexelGather:
         self.eps32 = np.float32(caster.eps)
         # a row per channel: 1-d look-ups are fast
         self.sentT = np.ascontiguousarray(patch_sends(result, solution).T, np.float64)
-        self.near = nearfield.NearField(scene, self.patches, caster, self.sources, emitters, self.uneven,
+        self.near = nearfield.NearField(scene, self.patches, caster, self.sources, self.uneven,
                                         solution.settings.near_hits)
         self.normal32 = scene.normal.astype(np.float32)
         R_side, self.rho_side = side_light(result, solution)
@@ -569,19 +569,8 @@ class TexelGather:
         us = seq(rays.texel[hs], hs % K, slice(2, 8))
         y = rays.at[sel]
         ny = -np.sign(rays.facing[sel])[:, None] * self.scene.normal[rays.tri[sel]]
-        src, val, extra = self.sources.sample_one(self.caster, y, ny, us[:, 0:4])
-        live = val > 0
-        rows, patch = rays.local[sel], rays.side[sel] >> 1
-        rows_x, src_x, w_x, pat_x = rows[live], src[live], val[live], patch[live]
-        ray_x = hs[live]
-        if len(self.emitters) and len(sel):
-            k_ok, w_ok, t_ok = self.sources.continuation(self.caster, y, ny, us[:, 4:6])
-            extra += len(sel)
-            rows_x = np.concatenate([rows_x, rows[k_ok]])
-            src_x = np.concatenate([src_x, len(self.scene.lights) + t_ok])
-            w_x = np.concatenate([w_x, w_ok])
-            pat_x = np.concatenate([pat_x, patch[k_ok]])
-            ray_x = np.concatenate([ray_x, hs[k_ok]])
+        idx, src_x, w_x, extra = self.sources.next_event(self.caster, y, ny, us)
+        rows_x, pat_x, ray_x = rays.local[sel][idx], (rays.side[sel] >> 1)[idx], hs[idx]
         return FirstBounce(rows_x, src_x, w_x, pat_x, None if slope is None else slope[ray_x]), extra
 
     def emitter_hits(self, rays):

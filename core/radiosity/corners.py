@@ -148,7 +148,7 @@ class _CreaseGather:
         self.face32 = tr.cnormal.astype(np.float32) if scene.shading_normal is not None else None
         self.normal32 = scene.normal.astype(np.float32)
         self.uneven = tr.uneven
-        self.near = nearfield.NearField(scene, patches, caster, sources, emitters, tr.uneven, near_hits)
+        self.near = nearfield.NearField(scene, patches, caster, sources, tr.uneven, near_hits)
 
     def __call__(self, groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
@@ -233,20 +233,9 @@ class _CreaseGather:
         """First-bounce records of the hits at y (normals ny): one light sample each, and
         with emitters one continuation ray that may reach one. Returns rows, sources,
         weights (over one ray), hit patches, albedo (or None) and the rays cast."""
-        scene, sources = self.scene, self.sources
-        src, val, extra = sources.sample_one(self.caster, y, ny, u[hit, 2:6])
-        live = val > 0
-        rows_x, src_x, w_x, pat_x = g_hit[live], src[live], val[live], (dst >> 1)[live]
-        alb_x = alb[live] if alb is not None else None
-        if len(self.emitters) and len(hit):
-            k_ok, w_ok, t_ok = sources.continuation(self.caster, y, ny, u[hit, 6:8])
-            extra += len(hit)
-            rows_x = np.concatenate([rows_x, g_hit[k_ok]])
-            src_x = np.concatenate([src_x, len(scene.lights) + t_ok])
-            w_x = np.concatenate([w_x, w_ok])
-            pat_x = np.concatenate([pat_x, (dst >> 1)[k_ok]])
-            if alb is not None:
-                alb_x = np.concatenate([alb_x, alb[k_ok]])
+        idx, src_x, w_x, extra = self.sources.next_event(self.caster, y, ny, u[hit, 2:8])
+        rows_x, pat_x = g_hit[idx], (dst >> 1)[idx]
+        alb_x = alb[idx] if alb is not None else None
         return rows_x, src_x, w_x, pat_x, alb_x, extra
 
 

@@ -78,10 +78,10 @@ class NearField:
     """Follows close gather hits on (module docstring). One per bake pass; its follow() is
     called from run_chunks' worker threads."""
 
-    def __init__(self, scene, patches, caster, sources, emitters, uneven, near_hits=MAX_NEAR):
+    def __init__(self, scene, patches, caster, sources, uneven, near_hits=MAX_NEAR):
         self.width = int(near_hits)
         self.scene, self.patches, self.caster = scene, patches, caster
-        self.sources, self.emitters, self.uneven = sources, emitters, uneven
+        self.sources, self.uneven = sources, uneven
         self.normal32 = scene.normal.astype(np.float32)
         self.eps = np.float32(caster.eps)
 
@@ -147,17 +147,9 @@ class NearField:
         """The light sample (and with emitters the continuation ray that balances it) at the
         close hits y: (rows, path, source, albedo, weight, rays cast, slope) of the live ones."""
         u = np.stack([hashed_uniform(key, 8 * level + 2 + i) for i in range(6)], 1)
-        src, val, rays = self.sources.sample_one(self.caster, y, ny, u[:, 0:4])
-        idx = np.flatnonzero(val > 0)
-        srcs, ws = [src[idx]], [val[idx]]
-        if len(self.emitters):
-            k_ok, w_ok, t_ok = self.sources.continuation(self.caster, y, ny, u[:, 4:6])
-            rays += len(y)
-            idx = np.concatenate([idx, k_ok])
-            srcs.append(len(self.scene.lights) + t_ok)
-            ws.append(w_ok)
-        return (rows[idx], path[idx], np.concatenate(srcs), None if albedo is None else albedo[idx],
-                np.concatenate(ws), rays, None if slope is None else slope[idx])
+        idx, src, w, rays = self.sources.next_event(self.caster, y, ny, u)
+        return (rows[idx], path[idx], src, None if albedo is None else albedo[idx], w, rays,
+                None if slope is None else slope[idx])
 
 
 def _joined(ends, xs, rays, textured, sloped, W):

@@ -380,18 +380,10 @@ def _gather(ctx, task):
     y_hit += np.take(d, sel, 0) * np.take(dist, sel)[:, None]
     ny = np.take(normal32, tri[sel], 0)
     ny *= -np.sign(facing[sel])[:, None]
-    nee_src, val, extra = sources.sample_one(caster, y_hit, ny, u_sel[:, 0:4])
+    idx, srcs, vals, extra = sources.next_event(caster, y_hit, ny, u_sel[:, 0:6])
     # first-bounce records keyed (local side, hit patch, source), summed per key
     n_src = np.int64(len(scene.lights) + T)
-    rec = local * np.int64(patches.count) + (dst[sel] >> 1)
-    live = val > 0
-    recs, srcs, vals = rec[live], nee_src[live], val[live]
-    if len(emitters) and len(sel):
-        k_ok, w_ok, t_ok = sources.continuation(caster, y_hit, ny, u_sel[:, 4:6])
-        extra += len(sel)
-        recs = np.concatenate([recs, rec[k_ok]])
-        srcs = np.concatenate([srcs, len(scene.lights) + t_ok])
-        vals = np.concatenate([vals, w_ok])
+    recs = (local * np.int64(patches.count) + (dst[sel] >> 1))[idx]
     xk, xinv = np.unique(recs * n_src + srcs, return_inverse=True)
     x_w = (np.bincount(xinv, weights=vals) / N).astype(np.float32)
     x_src = (xk % n_src).astype(np.int32)
