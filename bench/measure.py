@@ -17,16 +17,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path[:0] = [os.path.join(ROOT, "addon"), ROOT]
 
 from bench.refs import reference_path  # noqa: E402
-from tests.support.agreement import reference_corners, relative_rms  # noqa: E402
-
-# objects left out of the colour-attribute error: the light, and surfaces whose look is
-# view-dependent (a mirror, a glass ball), which a radiosity bake does not claim to give;
-# their COMBINED bake in Cycles is what the bake's view from the normal reflects
-NOT_DIFFUSE = {"cornell_spheres": ("mirror_sphere", "glass_sphere")}
+from tests.support.agreement import compared, reference_corners, relative_rms  # noqa: E402
 
 
 def compared_objects(scene, ref):
-    return [n for n in ref if n != "light" and n not in NOT_DIFFUSE.get(scene, ())]
+    return [n for n in ref if compared(scene, n)]
 
 
 def attribute_reference(scene):

@@ -48,7 +48,8 @@ def bake_seeds(name, quality, seeds, settings):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("scene", help="a sample scene with a vertex reference: cornell_box, lamp_room, window_room")
+    ap.add_argument("scene", help="a sample scene with a vertex reference: cornell_box, lamp_room, window_room, "
+                                  "cornell_spheres")
     ap.add_argument("quality", choices=("draft", "medium", "high"))
     ap.add_argument("seeds", help="comma-separated seeds, e.g. 0,1,2,3")
     ap.add_argument("settings", nargs="*", help="KEY=VALUE of scene.radiosity")

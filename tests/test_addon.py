@@ -176,11 +176,14 @@ def test_console_script_runs_the_same_command(tmp_path):
 
 
 # Measured at "medium" (docs/ACCURACY.md): a corner mean error of at most 2.5 % and every
-# object within 2 % of Cycles on all three.
+# object within 2 % of Cycles on the three rooms.
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
     "cornell_box": (0.02, 0.025),   # objects within 0.3 %, corners 1.61 %
     "lamp_room": (0.02, 0.025),     # objects within 0.5 %, corners 0.93 %
     "window_room": (0.02, 0.025),   # objects within 0.3 %, corners 1.88 %
+    # the mirror and the glass left out; objects within 0.7 %, corners 3.53 % (LIGHT 3.92 %),
+    # the reference's own noise (2.4 % RMS) included
+    "cornell_spheres": (0.02, 0.05),
 }
 
 
@@ -204,16 +207,18 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 # 2.77 / 1.29 / 2.19 % with one more ray from each close hit ending on a patch mean), the
 # split of corners by a wall standing on their vertex and the gather beside shadow edges:
 # without the last two and the near field the scenes measure about 5.0 / 3.1 / 3.3 %
+# cornell_spheres (its mirror and glass left out) measures 4.5-5.2 % at medium over seeds
+# 0-3 and 2.9 / 3.1 % at high over seeds 0-1, led by the dark corners where the walls meet
+# the ceiling; it is not bounded at draft, where one seed's bake is 10 % off and another's 29 %
 CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
-              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235},
+              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235, "cornell_spheres": 0.06},
               # 0.86 / 0.67 / 0.88 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %)
-              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095}}
+              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.04}}
 
 
 @pytest.mark.cycles
 @pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
-@pytest.mark.parametrize("quality", sorted(CORNER_RMS))
-@pytest.mark.parametrize("name", sorted(CORNER_RMS["draft"]))
+@pytest.mark.parametrize("quality,name", [(q, n) for q in sorted(CORNER_RMS) for n in sorted(CORNER_RMS[q])])
 def test_corners_have_no_far_outliers(name, quality):
     assert corner_rms(name, quality) <= CORNER_RMS[quality][name]
 

@@ -7,6 +7,17 @@ import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # the repository
 
+# objects left out of the colour-attribute error: surfaces whose look is view-dependent (a
+# mirror, a glass ball), which a radiosity bake does not claim to give; their COMBINED bake
+# in Cycles is what the bake's view from the normal reflects
+NOT_DIFFUSE = {"cornell_spheres": ("mirror_sphere", "glass_sphere")}
+
+
+def compared(scene, name):
+    """Whether object `name` of sample scene `scene` counts in the colour-attribute error
+    (not the light, nor a view-dependent surface: NOT_DIFFUSE)."""
+    return name != "light" and name not in NOT_DIFFUSE.get(scene, ())
+
 
 def loop_colours(ob, name="Radiosity"):
     a = ob.data.color_attributes[name]
@@ -42,9 +53,9 @@ def relative_rms(ours, ref, noise=None):
 def baked_corners(name, content, key, quality=None, settings=None):
     """Bake sample_blends/<name>.blend at medium (the file's setting; or `quality`; settings:
     more scene.radiosity properties by name): per mesh (name, our corners, the Cycles
-    reference in tests/data, its noise: reference_corners), and the level below which a
-    corner counts as dark (2 % of the scene's mean reference: corners under the blocks,
-    where any absolute error is a large relative one)."""
+    reference in tests/data, its noise: reference_corners) of the objects that count
+    (compared), and the level below which a corner counts as dark (2 % of the scene's mean
+    reference: corners under the blocks, where any absolute error is a large relative one)."""
     import bpy
     ref = np.load(os.path.join(ROOT, "tests", "data", f"{name}_vertex.npz"))
     bpy.ops.wm.open_mainfile(filepath=os.path.join(ROOT, "sample_blends", f"{name}.blend"), load_ui=False)
@@ -56,7 +67,7 @@ def baked_corners(name, content, key, quality=None, settings=None):
         setattr(scene.radiosity, prop, value)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     meshes = [(ob.name, loop_colours(ob), *reference_corners(ref, key, ob.name))
-              for ob in scene.objects if ob.type == "MESH" and ob.name != "light"]
+              for ob in scene.objects if ob.type == "MESH" and compared(name, ob.name)]
     dark = 0.02 * np.concatenate([m[2] for m in meshes]).mean()
     return meshes, dark
 

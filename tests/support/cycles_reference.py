@@ -26,6 +26,10 @@ def converged_cycles(scene, samples):
     c.sample_clamp_direct = c.sample_clamp_indirect = 0.0
     c.light_sampling_threshold = 0.0
     c.caustics_reflective = c.caustics_refractive = False
+    # Filter Glossy blurs mirrors and glass seen after a diffuse bounce, and the light it
+    # spreads is partly lost: at its default of 1 cornell_spheres' floor came out 13-15 %
+    # darker than with it off, the walls 3-5 %, while the light with it off matches ours
+    c.blur_glossy = 0.0
     scene.render.threads_mode = "FIXED"
     scene.render.threads = 2
 
