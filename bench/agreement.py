@@ -13,7 +13,7 @@ def main():
     from tests.support.agreement import corner_agreement
     print("| scene | content | corner mean error | object means off by |")
     print("|---|---|---:|---|")
-    for name in ("cornell_box", "lamp_room", "window_room"):
+    for name in ("cornell_box", "lamp_room", "window_room", "cornell_spheres"):
         for content, key in (("COMBINED", "combined"), ("LIGHT", "diffuse")):
             ratios, err = corner_agreement(name, content, key)
             off = ", ".join(f"{k} {100 * abs(v - 1).max():.1f} %" for k, v in sorted(ratios.items()))

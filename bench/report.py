@@ -191,11 +191,17 @@ GOAL_NOTES = {
                   "extension at seeds 0-3); the noise is led by corners by the lamp's 0.8 mm gap and dark corners "
                   "where a rare ray into that bright gap counts many-fold, and the bias by corners that "
                   "interpolate the patches' means beside a block's foot (a floor corner 2.7 cm from the tall block "
-                  "is 13 % dark). In cornell_spheres the "
-                  "gather rays go on off the mirror and through the glass, and most of what is left is the floor's "
-                  "caustic under the glass ball, which both our gather rays and Cycles' paths find by chance "
-                  "(the floor is off by 47 % RMS at medium, the walls by 6-7 %, the ceiling by 20 %; "
-                  "\"high\" is no closer, so the reference's own caustic noise counts too).",
+                  "is 13 % dark). In cornell_spheres, against a reference made with Cycles' Filter Glossy off (at "
+                  "its default it lost 13-15 % of the floor's light and three quarters of the caustic's peak), the "
+                  "objects' means agree within 0.7 % and the caustic's focus within 1.3 %; what is left is noise, "
+                  "led by the dark corners where the walls meet the ceiling: one medium bake is 4.5-5.2 % off over "
+                  "seeds 0-3 and the mean of the four 2.4 % (`python -m bench.seeds cornell_spheres medium 0,1,2,3`). "
+                  "A ray of those corners that slips into the lamp's 0.8 mm gap meets the ceiling there, lit by "
+                  "the lamp's back: in eight draft bakes of the Cornell box (core, seeds 0-7) a wall's top corner "
+                  "is 0.023-0.033 in seven and 0.094 in the eighth, where one such hit's light sample brings 0.061. "
+                  "About one ray in 100,000 goes there (the gap seen edge-on from 25 cm), so the light is worth "
+                  "under 1 % of the corner's, while a corner that catches one comes out 40 % bright at medium. "
+                  "Capping such lone rays, or sampling the gap's ceiling as a source, is the next step to 2 %.",
     "lightmap": "With the near field in the texels' gather, the Cornell lightmap at medium is off by 2.15 %; four "
                 "times the texel rays and light samples reach 1.60 % and eight times 1.58 % (the lightmap solve's "
                 "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias: a band "
@@ -207,7 +213,10 @@ GOAL_NOTES = {
              "the triangles would be the first steps.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
             "holds the GIL and costs about as much as the tracing itself (bench.core_bench).",
-    "first": "",
+    "first": "The first bake's time follows the machine's speed, which drifts from run to run: 1.80 s in a run "
+             "whose raw embreex rate was 12.6 M rays/s, 2.02 s in one at 10.9 M rays/s, the same bake and code (the "
+             "Cornell box's medium bake timed four times in turn with and without the last change to the core: "
+             "1.82-2.47 s and 1.95-2.66 s). Its error, 1.01 %, is well inside the goal.",
 }
 
 
