@@ -15,7 +15,7 @@ bpy = pytest.importorskip("bpy")
 sys.path.insert(0, os.path.join(ROOT, "addon"))
 import standalone  # noqa: E402
 
-from tests.support.agreement import corner_agreement, corner_rms, loop_colours  # noqa: E402
+from tests.support.agreement import baked_corners, corner_agreement, corner_rms, loop_colours  # noqa: E402
 
 LTS = bpy.app.version < (5, 0, 0)
 if LTS:
@@ -221,6 +221,21 @@ CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0
 @pytest.mark.parametrize("quality,name", [(q, n) for q in sorted(CORNER_RMS) for n in sorted(CORNER_RMS[q])])
 def test_corners_have_no_far_outliers(name, quality):
     assert corner_rms(name, quality) <= CORNER_RMS[quality][name]
+
+
+@pytest.mark.cycles
+@pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
+def test_caustic_under_the_glass_ball_is_as_bright_as_in_cycles():
+    """The floor's brightest corner in Cycles is the glass ball's focus, lit by light the
+    ball bends onto it: ours there within 5 % (measured 1.3 %; Cycles' own corners there
+    differ by 2 %), and as far above the rest of the floor."""
+    meshes, _ = baked_corners("cornell_spheres", "COMBINED", "combined", "medium")
+    _, ours, cyc, _ = next(m for m in meshes if m[0] == "floor")
+    lum_o, lum_c = ours.mean(1), cyc.mean(1)
+    focus = np.argmax(lum_c)
+    assert lum_c[focus] > 5 * np.median(lum_c)  # a caustic, not an ordinary bright corner
+    assert lum_o[focus] == pytest.approx(lum_c[focus], rel=0.05)
+    assert np.argmax(lum_o) in np.flatnonzero(lum_c >= 0.95 * lum_c[focus])
 
 
 def plane_scene():
