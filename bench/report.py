@@ -214,9 +214,10 @@ GOAL_NOTES = {
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
             "holds the GIL and costs about as much as the tracing itself (bench.core_bench).",
     "first": "The first bake's time follows the machine's speed, which drifts from run to run: 1.80 s in a run "
-             "whose raw embreex rate was 12.6 M rays/s, 2.02 s in one at 10.9 M rays/s, the same bake and code (the "
-             "Cornell box's medium bake timed four times in turn with and without the last change to the core: "
-             "1.82-2.47 s and 1.95-2.66 s). Its error, 1.01 %, is well inside the goal.",
+             "whose raw embreex rate was 12.6 M rays/s, 2.02 s in one at 10.9 M rays/s, the same bake (the change "
+             "to the core between the two runs makes no difference: the Cornell box's medium bake timed four times "
+             "in turn with and without it, 1.82-2.47 s and 1.95-2.66 s). Its error, 1.01 %, is well inside the "
+             "goal.",
 }
 
 
