@@ -27,7 +27,7 @@ QUALITY_PRESETS = {
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
     "high": dict(target_patches=16000, rays_per_patch=2048, light_samples=512, tolerance=1e-5, corner_rays=4096,
-                 texel_rays=256, texel_light_samples=128, lightmap_patches=16000, lightmap_rays_per_patch=1024),
+                 texel_rays=256, texel_light_samples=128, lightmap_rays_per_patch=1024),
 }
 
 
@@ -48,8 +48,8 @@ class BakeSettings:
     threads: int = field(default_factory=machine_threads)  # worker threads
     hard_edge_degrees: float = 30.0  # corners average indirect light only across smoother edges
     memory_limit: int | None = None  # bytes; default: what the machine has available
-    lightmap_patches: int | None = None  # target_patches of a solve made for lightmaps
-    lightmap_rays_per_patch: int | None = None  # and its rays_per_patch
+    lightmap_patches: int | None = None  # target_patches of a solve made for lightmaps (default: the preset's)
+    lightmap_rays_per_patch: int | None = None  # and its rays_per_patch (default: the preset's)
     refine_gaps: bool = True  # split patches finer where surfaces face each other closer than a patch
 
     @classmethod
@@ -101,8 +101,9 @@ def lightmap_solve(kw: dict) -> dict:
     corners take as many rays as its patches (the lightmap, not the corners, is what it is for)."""
     cfg = BakeSettings.from_quality(kw.get("quality", "medium"))
     out = dict(kw)
-    if cfg.lightmap_patches and not any(k in kw for k in ("patch_size", "target_patches", "rays_per_patch")):
-        out["target_patches"] = cfg.lightmap_patches
+    own = cfg.lightmap_patches or cfg.lightmap_rays_per_patch
+    if own and not any(k in kw for k in ("patch_size", "target_patches", "rays_per_patch")):
+        out["target_patches"] = cfg.lightmap_patches or cfg.target_patches
         out["rays_per_patch"] = cfg.lightmap_rays_per_patch or cfg.rays_per_patch
     out.setdefault("corner_rays", out.get("rays_per_patch", cfg.rays_per_patch))
     return out
