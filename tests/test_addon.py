@@ -200,20 +200,20 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 
 
 # RMS of the corners' relative error, the reference's noise taken out (the mean hides a few
-# corners far off). At "draft" measured 7.5 / 3.1 / 6.9 % (Cornell box, lamp room, window
-# room); the bound catches light samples tied to the gather rays' directions the same way on
-# every side (the Cornell box's corners 29.6 %). At "medium" measured 1.93 / 1.01 / 1.85 %;
-# the bound holds the near field of the crease corners' gather (core/radiosity/nearfield.py:
-# 2.77 / 1.29 / 2.19 % with one more ray from each close hit ending on a patch mean), the
-# split of corners by a wall standing on their vertex and the gather beside shadow edges:
-# without the last two and the near field the scenes measure about 5.0 / 3.1 / 3.3 %
-# cornell_spheres (its mirror and glass left out) measures 4.5-5.2 % at medium over seeds
-# 0-3 and 2.9 / 3.1 % at high over seeds 0-1, led by the dark corners where the walls meet
-# the ceiling; it is not bounded at draft, where one seed's bake is 10 % off and another's 29 %
-CORNER_RMS = {"draft": {"cornell_box": 0.16, "lamp_room": 0.06, "window_room": 0.09},
-              "medium": {"cornell_box": 0.025, "lamp_room": 0.0125, "window_room": 0.0235, "cornell_spheres": 0.06},
-              # 0.86 / 0.67 / 0.88 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %)
-              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.04}}
+# corners far off), Cornell box / lamp room / window room / cornell_spheres (its mirror and
+# glass left out). At "draft" measured 7.1 / 2.9 / 7.0 / 8.9 %; the bound catches light
+# samples tied to the gather rays' directions the same way on every side (the Cornell box's
+# corners 29.6 %) and the spheres' caustics found by the cosine rays alone (28.6 %). At
+# "medium" measured 1.63 / 1.04 / 1.65 / 2.51 %; the bound holds the near field of the
+# crease corners' gather (core/radiosity/nearfield.py: the first three 2.77 / 1.29 / 2.19 %
+# with one more ray from each close hit ending on a patch mean), the gather beside sides
+# with close hits (1.88 / 1.01 / 1.85 % without), the cap on a corner's lone bright ray
+# (the Cornell box at seed 2: 2.92 % without) and the rays aimed at mirrors and glass (the
+# spheres 4.71 % without). At "high" 0.84 / 0.67 / 0.88 / 1.44 % (1024 rays a patch: 0.98 /
+# 0.72 / 1.54 % for the first three; the spheres 3.10 % without the aimed rays)
+CORNER_RMS = {"draft": {"cornell_box": 0.09, "lamp_room": 0.04, "window_room": 0.085, "cornell_spheres": 0.12},
+              "medium": {"cornell_box": 0.02, "lamp_room": 0.0125, "window_room": 0.02, "cornell_spheres": 0.032},
+              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.018}}
 
 
 @pytest.mark.cycles

@@ -17,6 +17,7 @@ from core.common.progress import Tracker
 from core.common.sequences import OffsetLattice, _kronecker_alpha, lattice_points
 from core.common.warps import cosine_directions
 from core.radiosity.patches import Patches
+from core.radiosity.reconstruct import LONE_RATIO, LONE_SHARE, lone_rays_capped
 from core.radiosity.solve import CSR, _krylov
 from core.radiosity.transport import _gather_tables
 from tests.support.shapes import box
@@ -322,3 +323,22 @@ def test_a_side_pressed_in_part_collects_no_more_than_its_rays_bring():
     reach = (tr.F_csr @ tr.active[:, None].astype(float))[:, 0] + tr.sky
     assert np.all(tr.scale * reach <= 1 + 1e-6)
     assert res.patch_irradiance.min() >= 0
+
+
+def test_a_corners_lone_bright_ray_is_capped_and_even_rays_are_not():
+    # corner 0: 100 dim rays and one a thousand times as bright as any of them; corner 1:
+    # five equally bright rays bring all its light (a crevice's opening); corner 2: one
+    # record of 50 rays, the brightest by far, but not a lone ray
+    rows = np.array([0] * 101 + [1] * 5 + [2, 2])
+    unit = np.array([1.0] * 100 + [1000.0] + [10.0] * 5 + [100.0, 1.0])
+    rays = np.array([1] * 101 + [1] * 5 + [50, 1])
+    w = np.full(len(rows), 0.01)
+    others = np.zeros((3, 3))
+    capped = lone_rays_capped(others, rows, w, unit, rays)
+    rest = (w * unit)[:100].sum()
+    assert capped[100] * unit[100] == pytest.approx(max(LONE_SHARE * rest, LONE_RATIO * 0.01), rel=1e-6)
+    np.testing.assert_array_equal(capped[:100], w[:100])
+    np.testing.assert_array_equal(capped[101:], w[101:])
+    # the rest of the corner's light counts: with the corner well lit otherwise, no cap
+    lit = np.array([[1e3, 1e3, 1e3], [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(lone_rays_capped(lit, rows, w, unit, rays), w)

@@ -12,6 +12,7 @@ import pytest
 
 import core
 from core.common import specular
+from core.common.lenses import Lenses
 from core.common.rays import RayCaster
 from tests.support.shapes import merge, quad, solid_box
 
@@ -59,6 +60,61 @@ def test_a_mirror_shows_the_emitters_image(reflectance):
     # the corners gather through the mirror too (open borders: all of them gather)
     assert r.corner_irradiance[:2].mean() == pytest.approx(expected, rel=0.08)
     assert r.stats["specular_triangles"] == 2
+
+
+def small_mirror_scene():
+    """mirror_scene with a 0.45 x 0.5 mirror that holds every reflection from the receiver
+    to the emitter: the receiver sees the whole image through it, in a cone of 0.33 sr
+    that a side's 16 probe rays all miss one time in two."""
+    a, x0, h = EMITTER
+    r = RECEIVER
+    v, t = merge(quad((-r / 2, -r / 2, 1), (0, r, 0), (r, 0, 0)),
+                 quad((0.1, -0.25, 0), (0.45, 0, 0), (0, 0.5, 0)),
+                 quad((x0 - a / 2, -a / 2, h), (a, 0, 0), (0, a, 0)))
+    emission = np.zeros((6, 3))
+    emission[4:] = 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", core.BakeWarning)
+        return core.Scene(v, t, np.zeros((6, 3)), emission, mirror=[0, 0, 1, 1, 0, 0])
+
+
+def test_a_small_mirror_shows_the_whole_image_to_patches_and_corners():
+    # the rays aimed at the mirror (common/lenses.py) and the cosine rays, weighed against
+    # each other, on the image method's value: the patches' mean of 16 seeds with 256 rays a
+    # side (measured 4.3 % off, 0.3 % over 60 seeds; 21 % short when a side whose 16 probes
+    # all miss the mirror casts no more), the corners' of four with 1024 (0.6 %)
+    a, x0, h = EMITTER
+    expected = _rect(x0 - a / 2, x0 + a / 2, -a / 2, a / 2, 1 + h)
+    s = small_mirror_scene()
+    patches = [core.bake(s, "draft", seed=seed, rays_per_patch=256, corner_rays=16).triangle_irradiance[:2].mean()
+               for seed in range(16)]
+    assert np.mean(patches) == pytest.approx(expected, rel=0.08)
+    corners = [core.bake(s, "draft", seed=seed, rays_per_patch=16, corner_rays=1024).corner_irradiance[:2].mean()
+               for seed in range(4)]
+    assert np.mean(corners) == pytest.approx(expected, rel=0.03)
+
+
+def test_rays_aimed_at_a_mirror_find_its_image():
+    # alone, the aimed rays are an estimator of the light the receiver's centre gets off the
+    # mirror: uniform over the cone, so E / pi = solid angle x mean of cos / pi over the
+    # rays that end on the emitter
+    a, x0, h = EMITTER
+    s = small_mirror_scene()
+    lenses = Lenses(s)
+    assert len(lenses) == 1
+    x = np.array([[0.0, 0.0, 1.0 - 1e-4]])
+    n = 200_000
+    d = lenses.aimed(np.repeat(x, n, 0), np.random.default_rng(0).random((n, 1, 2))).reshape(-1, 3)
+    _, cos_a, omega = lenses.cones(x)
+    # all in the cone, and the cone's density there
+    axis = (lenses.centre[0] - x[0]) / np.linalg.norm(lenses.centre[0] - x[0])
+    assert (d @ axis >= cos_a[0, 0] - 1e-9).all()
+    np.testing.assert_allclose(lenses.density(np.repeat(x, 3, 0), d[:3]), 1 / omega[0, 0])
+    assert lenses.density(x, np.array([[0.0, 0.0, 1.0]]))[0] == 0
+    p = specular.trace(RayCaster(s), s, np.repeat(x, n, 0).astype(np.float32), d.astype(np.float32), np.arange(n))
+    on_emitter = p.bent & (p.tri >= 4)
+    got = omega[0, 0] * (on_emitter * np.maximum(-d[:, 2], 0) / np.pi).mean()
+    assert got == pytest.approx(_rect(x0 - a / 2, x0 + a / 2, -a / 2, a / 2, 1 + h), rel=0.02)
 
 
 def test_without_the_mirror_the_receiver_is_dark():

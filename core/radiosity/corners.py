@@ -9,6 +9,7 @@ import numpy as np
 from ..common import specular
 from ..common.arrays import distinct_keys, repeat_rows, row_dot, tile_range
 from ..common.emitters import emit_records, near_points
+from ..common.lenses import AIMED_PER_K, Lenses, balanced
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
 from ..common.warps import cosine_directions
@@ -17,8 +18,19 @@ from . import nearfield
 from .direct import DirectLight, chunks_of
 from .refine import under_a_gap
 
-# corners near an emitter take this many times the corner samples
-NEAR_CORNER_FACTOR = 16
+# corners near an emitter take this many times the corner samples, up to the most: what a
+# ceiling corner 5 mm from the Cornell lamp (0.8 mm below the ceiling) sees of it is a
+# grazing sliver, whose direct light came out 0.091-0.128 over four seeds with 16 x its 128
+# samples at medium, 0.115-0.117 with 128 x
+NEAR_CORNER_FACTOR, NEAR_CORNER_MAX = 128, 32768
+# corners beside a side with more than this share of close hits across from it (a crease's
+# other face or a block's foot within a patch's width) gather too: the light falls off
+# across that side, and its mean is off (the Cornell box's corners at medium: 1.88 / 1.87 /
+# 2.04 / 2.05 % RMS over seeds 0-3 without, 1.63 / 1.59 / 1.85 / 1.91 % with)
+CLOSE_SHARE = 0.05
+# with fewer rays a corner than this (draft's 128), a corner's own gather is noisier than
+# the mean it would replace there (the window room's corners at draft: 7.0 % -> 13.1 %)
+CLOSE_MIN_RAYS = 512
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -68,7 +80,8 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                                       tr.cnormal, emitters) & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
-        found = found.replaced(lighting.sample(near, n_corners, NEAR_CORNER_FACTOR * Mc, close_points, "corners",
+        found = found.replaced(lighting.sample(near, n_corners, min(NEAR_CORNER_FACTOR * Mc, NEAR_CORNER_MAX),
+                                               close_points, "corners",
                                                own_rays=True, plane=True, grow=grow), near)
     tr.light_corner = found.light
     tr.cemit_rows, tr.cemit_tri, tr.cemit_w = found.records
@@ -85,6 +98,10 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
     # block: corner RMS 5.2 % on the floor, 2.9 % gathered)
     beside = np.bincount(tr.interp_rows, weights=tr.shadow_edge[tr.interp_cols], minlength=len(tr.cpoint)) > 0
+    close = getattr(tr, "close_share", None)
+    if close is not None and K >= CLOSE_MIN_RAYS:
+        beside |= np.bincount(tr.interp_rows, weights=close[tr.interp_cols] > CLOSE_SHARE,
+                              minlength=len(tr.cpoint)) > 0
     tr.cedge |= beside & ~tr.cpressed
     edge = np.flatnonzero(tr.cedge)
     gather = _CreaseGather(tr, scene, patches, caster, ShiftedLattice(len(tr.cpoint), 10, rng), emitters, sources,
@@ -105,6 +122,7 @@ class CreaseRecords(NamedTuple):
     sky                    (chunk,) the share of each corner's rays that escape
     x_rows, x_src, x_w, x_patch   first-bounce records: light of source x_src (a light, or
                            L + emitting triangle) reflected off patch x_patch into corner x_rows
+    x_rays                 how many of the corner's rays each first-bounce record sums
     rays                   rays cast besides the K gather rays per corner
     albedo                 (records, 3) float32 mean albedo where the far hits of each
                            form-factor record landed, or None without textures
@@ -123,6 +141,7 @@ class CreaseRecords(NamedTuple):
     x_src: np.ndarray
     x_w: np.ndarray
     x_patch: np.ndarray
+    x_rays: np.ndarray
     rays: int
     albedo: np.ndarray | None
     x_albedo: np.ndarray | None
@@ -149,6 +168,9 @@ class _CreaseGather:
         self.normal32 = scene.normal.astype(np.float32)
         self.uneven = tr.uneven
         self.near = nearfield.NearField(scene, patches, caster, sources, tr.uneven, near_hits)
+        # rays aimed at mirrors and glass, for the emitters seen in them (lenses.py)
+        self.lenses = Lenses(scene if len(emitters) else None)
+        self.aimed = max(1, K // AIMED_PER_K)
 
     def __call__(self, groups):
         # per-ray work in float32, and on (n, 3) arrays only where embree wants them
@@ -156,8 +178,9 @@ class _CreaseGather:
         g = repeat_rows(groups, K)
         u = self.seq(g, tile_range(K, len(groups)))
         n = repeat_rows(self.cshade32[groups], K)
-        d, _ = cosine_directions(n, u[:, 0], u[:, 1])
+        d, cz = cosine_directions(n, u[:, 0], u[:, 1])
         o = repeat_rows(self.lifted32[groups], K)
+        d0 = d
         below = row_dot(d, repeat_rows(self.face32[groups], K)) <= 0 if self.face32 is not None else None
         # off mirrors and through glass to where each ray ends (common/specular.py)
         key = (g.astype(np.int64) * K + tile_range(K, len(groups))) * 2 if self.scene.specular_count else None
@@ -166,7 +189,7 @@ class _CreaseGather:
         tri[lost] = -2
         if below is not None:
             tri[below] = -2
-        caustic = self.caustics(g, tri, bent)
+        caustic, aimed_rays = self.caustics(groups, g, tri, bent, d0, cz)
         hit = np.flatnonzero(tri >= 0)
         th = tri[hit]
         facing = facing[hit]
@@ -213,27 +236,71 @@ class _CreaseGather:
             # untextured, records that differ only in their ray are one: a corner's rays that
             # land on one patch lit by one source weigh as many as they are (nearfield.merged
             # does the same for the close hits' paths)
-            rows_x, src_x, pat_x, w_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
+            rows_x, src_x, pat_x, w_x, n_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
+        else:
+            n_x = np.ones(len(w_x), np.int32)
         return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
-                             _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), extra + near.rays, alb_k,
-                             alb_x, near, (n_far / K).astype(np.float32), caustic)
+                             _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), n_x,
+                             extra + near.rays + aimed_rays, alb_k, alb_x, near, (n_far / K).astype(np.float32),
+                             caustic)
 
-    def caustics(self, g, tri, bent):
-        """(corners, emitter triangles, weights over K) of the rays that reach a sampled
-        emitter off a mirror or through glass: the corner's light samples cannot find it."""
+    def caustics(self, groups, g, tri, bent, d, cz):
+        """Records (corners, emitter triangles, weights) of the rays that reach a sampled
+        emitter off a mirror or through glass, which the corner's light samples cannot find:
+        its cosine rays (g, tri, bent as traced, d their first directions, cz their cosines)
+        and the rays it aims at the mirror and glass pieces (lenses.py), and the rays those
+        cast."""
         ray = np.flatnonzero(bent)
         if len(ray) and len(self.emitters):
             ray = ray[tri[ray] >= 0]
             ray = ray[self.emitters.prob[tri[ray]] > 0]
         else:
             ray = ray[:0]
-        return emit_records(g[ray], tri[ray], np.full(len(ray), 1 / self.K), len(self.lifted32))
+        if not len(self.lenses):
+            return emit_records(g[ray], tri[ray], np.full(len(ray), 1 / self.K), len(self.lifted32)), 0
+        K, N = self.K, self.aimed
+        x = self.lifted32[g[ray]].astype(np.float64)
+        w = balanced(cz[ray], self.lenses.density(x, d[ray]), K, N)
+        rows, tris = [g[ray]], [tri[ray]]
+        # N rays into each piece's cone, numbers K.. of the corner's lattice
+        J = len(self.lenses)
+        G = len(groups)
+        ga = repeat_rows(groups, J * N)
+        u = self.seq(ga, K + tile_range(J * N, G), slice(0, 2)).astype(np.float64)
+        x = self.lifted32[groups].astype(np.float64)
+        # ray r of a corner: the (r // J)-th into piece r % J
+        da = self.lenses.aimed(repeat_rows(x, N), u.reshape(G * N, J, 2)).reshape(-1, 3)
+        n = repeat_rows(self.cshade32[groups], J * N).astype(np.float64)
+        cos = row_dot(da, n)
+        up = cos > 0
+        if self.face32 is not None:
+            up &= row_dot(da, repeat_rows(self.face32[groups], J * N)) > 0
+        live = np.flatnonzero(up)
+        if len(live):
+            key = ((ga[live].astype(np.int64) * (J * N) + live % (J * N)) * 2 + 1).astype(np.int64)
+            o = repeat_rows(self.lifted32[groups], J * N)[live]
+            t_a, _, _, _, _, _, _, bent_a, _ = specular.trace(self.caster, self.scene, o, da[live].astype(np.float32),
+                                                              key)
+            ok = np.flatnonzero(bent_a & (t_a >= 0))
+            ok = ok[self.emitters.prob[t_a[ok]] > 0]
+            hit = live[ok]
+            rows.append(ga[hit])
+            tris.append(t_a[ok])
+            w = np.concatenate([w, balanced(cos[hit], self.lenses.density(repeat_rows(x, J * N)[hit], da[hit]), K, N)])
+        records = emit_records(np.concatenate(rows), np.concatenate(tris), w, len(self.lifted32))
+        return records, len(live)
 
     def first_bounce(self, y, ny, u, hit, g_hit, dst, alb):
         """First-bounce records of the hits at y (normals ny): one light sample each, and
         with emitters one continuation ray that may reach one. Returns rows, sources,
         weights (over one ray), hit patches, albedo (or None) and the rays cast."""
         idx, src_x, w_x, extra = self.sources.next_event(self.caster, y, ny, u[hit, 2:8])
+        if len(idx):
+            # one record per ray and source: a ray's light sample and continuation ray that
+            # reach the same source are one ray to the cap on lone rays (reconstruct.py)
+            n_src = len(self.scene.lights) + len(self.scene.triangles)
+            key, inv = np.unique(idx.astype(np.int64) * n_src + src_x, return_inverse=True)
+            idx, src_x, w_x = key // n_src, key % n_src, np.bincount(inv.reshape(-1), weights=w_x)
         rows_x, pat_x = g_hit[idx], (dst >> 1)[idx]
         alb_x = alb[idx] if alb is not None else None
         return rows_x, src_x, w_x, pat_x, alb_x, extra
@@ -246,16 +313,19 @@ def _small(a):
 
 def _merged(groups, rows, a, a_count, b, b_count, w):
     """Records (rows, a, b) of one chunk of corners (groups, sorted) with equal keys summed:
-    (rows, a, b, summed w). rows are corner indices among groups; a < a_count, b < b_count."""
+    (rows, a, b, summed w, how many records each sums). rows are corner indices among
+    groups; a < a_count, b < b_count."""
     if not len(rows) or float(len(groups)) * a_count * b_count >= 2.0 ** 62:
-        return rows, a, b, w
+        return rows, a, b, w, np.ones(len(rows), np.int32)
     local = np.searchsorted(groups, rows).astype(np.int64)
     key = (local * a_count + a) * b_count + b
     uk, inv = np.unique(key, return_inverse=True)
-    summed = np.bincount(inv.reshape(-1), weights=w, minlength=len(uk)).astype(np.float32)
+    inv = inv.reshape(-1)
+    summed = np.bincount(inv, weights=w, minlength=len(uk)).astype(np.float32)
+    count = np.bincount(inv, minlength=len(uk)).astype(np.int32)
     b_u = uk % b_count
     rest = uk // b_count
-    return groups[rest // a_count], rest % a_count, b_u, summed
+    return groups[rest // a_count], rest % a_count, b_u, summed, count
 
 
 def _store_crease(tr, chunks, res, W):
@@ -280,6 +350,7 @@ def _store_crease(tr, chunks, res, W):
     tr.cX_src = joined("x_src", np.int64)
     tr.cX_w = joined("x_w")
     tr.cX_patch = joined("x_patch", np.int64)
+    tr.cX_rays = joined("x_rays", np.int32)
     # albedo where the gather rays landed, per cg and cX record (None: the patches' albedo)
     tr.cg_albedo = joined("albedo") if textured else None
     tr.cX_albedo = joined("x_albedo") if textured else None

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..common.contact import Contact
+from ..common.lenses import AIMED_PER_K, AIMED_PER_N, Lenses
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
@@ -32,6 +33,7 @@ from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings, lightmap_solve
+from .transport import probe_count
 
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
 PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the lamp room's three: 2 x)
@@ -146,15 +148,19 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     sides = patches + int(per_tri[~interior_backs(scene)].sum())
     corners = 3 * int(np.sum(scene.valid))
     N = cfg.rays_per_patch
-    probe = min(N, max(16, N // 16))  # as transport.form_factors
+    probe = probe_count(N)
     gather = probe + (N - probe) * (1 - sky_share(scene, caster))
+    # the rays aimed at mirrors and glass for the emitters seen in them (lenses.py)
+    pieces = len(Lenses(scene)) if np.any(scene.emission.max(axis=1) > 0) else 0
+    gather += pieces * (N - probe) / AIMED_PER_N
     light = sides * cfg.light_samples + corners * cfg.corner_samples + texels * cfg.texel_light_samples
     # a light probe: its sphere rays, and a shadow ray per sample of each light object and of
     # the emitters
     sources = len(scene.lights) + int(np.any(scene.emission.max(axis=1) > 0))
     light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
     sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
-    crease = crease_corners(scene, cfg.hard_edge_degrees) * cfg.crease_rays * CREASE_RAYS_PER_RAY
+    crease = crease_corners(scene, cfg.hard_edge_degrees) * cfg.crease_rays * (CREASE_RAYS_PER_RAY
+                                                                               + pieces / AIMED_PER_K)
     rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere + crease
     # a light sample's NumPy work grows with the light objects it is weighed against
     work = rays + light * PER_LIGHT * len(scene.lights)

@@ -11,6 +11,10 @@ from .nearfield import NearRecords
 from .nearfield import light as near_light
 from .solve import first_bounce, light_scales, spmv
 
+# a crease corner's lone bright ray brings at most this share of the rest of its light, when
+# it is this many times brighter than the corner's next (lone_rays_capped)
+LONE_SHARE, LONE_RATIO = 0.02, 16
+
 
 def per_triangle(patches, values_side, T):
     """(T, 3) front and back area-weighted means of per-side values (S, 3)."""
@@ -55,9 +59,15 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(getattr(tr, "cc_w", ())):
             gathered += spmv(tr.cc_rows, tr.cc_tri, tr.cc_w, emission, C)
-        if len(tr.cX_w):
-            gathered += first_bounce(tr.cX_rows, tr.cX_src, tr.cX_w, tr.cX_patch, patch_albedo, scene,
-                                     emission, light_scale, C, tr.cX_albedo if hit_albedo else None)
+        x_albedo = tr.cX_albedo if hit_albedo else None
+        cX_w = tr.cX_w
+        # transports stored without the records' ray counts are read as they were made
+        if len(cX_w) and getattr(tr, "cX_rays", None) is not None:
+            unit = _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo)
+            cX_w = lone_rays_capped(Hc + gathered, tr.cX_rows, cX_w, unit, tr.cX_rays)
+        if len(cX_w):
+            gathered += first_bounce(tr.cX_rows, tr.cX_src, cX_w, tr.cX_patch, patch_albedo, scene,
+                                     emission, light_scale, C, x_albedo)
         indirect[tr.cedge] = gathered[tr.cedge]
     Hc += indirect
     # pressed against another surface: no light reaches the corner (see common/contact.py)
@@ -73,6 +83,56 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     L = emission[:, None, :] + corner_albedo * H
     L[~scene.valid] = 0
     return H, L, ind
+
+
+def lone_rays_capped(others, rows, w, unit, rays):
+    """The crease corners' first-bounce weights w with each corner's lone bright ray capped.
+    A ray that lands on a bright spot almost no other ray can reach (the ceiling inside a
+    lamp's sub-millimetre gap, lit by the lamp's back) brings a corner tens of percent, while
+    the spot is worth under one percent of it: about one ray in 100,000 lands there. So a
+    corner's brightest ray, when it is LONE_RATIO times brighter than its next and brings
+    more than LONE_SHARE of the rest of the corner's light, brings that much and no more.
+    Rays of similar brightness are never capped (a crevice whose few escaping rays bring
+    all its light).
+
+    others (C, 3): the corners' light but the first bounce's; per record: rows its corner,
+    w its weight, unit (R,) its light per unit weight, rays the corner's rays it sums."""
+    C = len(others)
+    lum = w * unit
+    per_ray = lum / np.maximum(rays, 1)
+    total = others.sum(1) + np.bincount(rows, weights=lum, minlength=C)
+    first = np.zeros(C)
+    np.maximum.at(first, rows, per_ray)
+    top = per_ray >= first[rows]
+    # the next brightest ray: the best record below the first, or a second as bright
+    second = np.zeros(C)
+    np.maximum.at(second, rows[~top], per_ray[~top])
+    tied = np.bincount(rows[top], weights=rays[top], minlength=C) > 1
+    second[tied] = first[tied]
+    r = np.flatnonzero(top & (rays == 1))
+    c = rows[r]
+    allowed = np.maximum(LONE_SHARE * (total[c] - lum[r]), LONE_RATIO * second[c])
+    capped = lum[r] > allowed
+    if not capped.any():
+        return w
+    w = w.copy()
+    r, allowed = r[capped], allowed[capped]
+    w[r] *= (allowed / lum[r]).astype(w.dtype)
+    return w
+
+
+def _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo):
+    """(R,) light per unit weight of each crease first-bounce record (summed over colours)."""
+    R = len(tr.cX_w)
+    unit = np.empty(R, np.float32)
+    step = 1 << 21
+    ones = np.ones(min(R, step), np.float32)
+    for a in range(0, R, step):
+        b = min(a + step, R)
+        unit[a:b] = first_bounce(np.arange(b - a), tr.cX_src[a:b], ones[:b - a], tr.cX_patch[a:b], patch_albedo,
+                                 scene, emission, light_scale, b - a,
+                                 x_albedo[a:b] if x_albedo is not None else None).sum(1)
+    return unit
 
 
 def per_vertex(scene, corner_values):

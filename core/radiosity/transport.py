@@ -17,13 +17,15 @@ from ..cluster.remote_csr import pieces_matrix
 from ..common import specular
 from ..common.arrays import distinct_per_row, repeat_rows, row_dot
 from ..common.emitters import Emitters, Sources, emit_records, near_patches, power_heuristic
+from ..common.lenses import AIMED_PER_N, Lenses, balanced
 from ..common.memory import release_free
 from ..common.parallel import run_chunks
-from ..common.sequences import OffsetLattice, ShiftedLattice, lattice_points
+from ..common.sequences import OffsetLattice, ShiftedLattice, hashed_uniform, lattice_points
 from ..common.topology import interior_backs
 from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
+from .nearfield import FACING
 from .pressed import capped_scale, pressed_patches, side_scale
 from .solve import CSR
 
@@ -41,6 +43,8 @@ class Transport:
                           gather is merged by what its rays reach (pressed.capped_scale)
     uneven                (S,) sides whose hit points get their own direct-light samples
     shadow_edge           (S,) the uneven sides something casts a shadow edge over
+    close_share           (S,) the share of each side's gather rays that hit a surface across
+                          from it within a patch's width
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     caustic_rows, caustic_tri, caustic_w   H at side rows per unit emission of triangle
@@ -107,8 +111,9 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker):
     ctx = _GatherContext(patches, scene, caster, caster.eps, side_n32, side_t.astype(np.float32),
                          side_b.astype(np.float32), gather_seq, np.append(tr.uneven, [False, False]), sources, emitters,
                          N, int(settings.light_samples), S, len(scene.triangles), scene.normal.astype(np.float32),
-                         gather_rows, _gather_tables(OffsetLattice.length(N)), np.append(emitters.prob > 0, False))
-    results, tr.sky, gather_rays = form_factors(ctx, sides_all, settings.threads, tracker)
+                         gather_rows, _gather_tables(OffsetLattice.length(N)), np.append(emitters.prob > 0, False),
+                         Lenses(scene if len(emitters) else None), probe_count(N))
+    results, tr.sky, tr.close_share, gather_rays = form_factors(ctx, sides_all, settings.threads, tracker)
     tr.ray_count = direct_rays + gather_rays
     merge = functools.partial(merge_gather, tr, results, direct_records, settings.threads)
 
@@ -150,13 +155,18 @@ def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, 
     return records, rays
 
 
+def probe_count(N):
+    """The first gather rays of each side, cast by all (form_factors)."""
+    return min(N, max(16, N // 16))
+
+
 def form_factors(ctx, sides, threads, tracker):
     """Cosine-weighted gather rays from every one of `sides`, in two passes: `probe` rays
     from each, then the rest of its N only from the sides whose probes hit something (the
     others see (almost) only the sky: their probes are their estimate). Returns the chunks'
-    _GatherChunks (probe pass first), each side's sky fraction (S,) and the rays cast."""
-    N, S = ctx.N, ctx.S
-    probe = min(N, max(16, N // 16))
+    _GatherChunks (probe pass first), each side's sky fraction and close share (S,) each
+    (_GatherChunk.close over the side's rays), and the rays cast."""
+    N, S, probe = ctx.N, ctx.S, ctx.probe
     gather = functools.partial(_gather, ctx)
 
     def weight(task):
@@ -172,6 +182,10 @@ def form_factors(ctx, sides, threads, tracker):
         # lies beyond is seen through a small opening, which the probes alone would miss
         hits_probe[chunk] += probe - r.sky + (0 if r.turned is None else r.turned)
         sky_count[chunk] += r.sky
+    if len(ctx.lenses):
+        # a side with a mirror or glass piece in front casts all its rays: its aimed rays are
+        # among them, and its probes may well all miss a small piece
+        hits_probe[sides] += ctx.lenses.in_front(ctx.patches.corners.mean(1)[sides >> 1], ctx.side_n[sides])
     rest = sides[hits_probe[sides] > 0] if N > probe else np.zeros(0, np.int64)
     rays_used = np.zeros(S)
     rays_used[sides] = probe
@@ -182,9 +196,13 @@ def form_factors(ctx, sides, threads, tracker):
     for (chunk, _, _), r in zip(tasks2, res_rest):
         sky_count[chunk] += r.sky
     results = res_probe + res_rest
+    close = np.zeros(S)
+    for (chunk, _, _), r in zip(tasks + tasks2, results):
+        close[chunk] += r.close
+        r.close = None
     rays = len(sides) * probe + len(rest) * (N - probe) + sum(r.rays for r in results)
     sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    return results, sky, rays
+    return results, sky, close / np.maximum(rays_used, 1), rays
 
 
 def merge_gather(tr, results, direct_records, threads, flag):
@@ -263,6 +281,8 @@ class _GatherContext(NamedTuple):
     gather_rows: tuple
     gather_tables: tuple
     emitting: np.ndarray
+    lenses: Lenses
+    probe: int
 
 
 @dataclass(slots=True)
@@ -274,7 +294,9 @@ class _GatherChunk:
     x_rows, x_src, x_w, x_patch   first-bounce records (side, source, weight, hit patch)
     rays        rays cast besides the gather rays (light samples, continuation rays)
     c_rows, c_tri, c_w   emitter hits off mirrors or through glass (caustics), or None
-    turned      (sides,) rays of each side that turned at a mirror or glass, or None"""
+    turned      (sides,) rays of each side that turned at a mirror or glass, or None
+    close       (sides,) rays of each side that hit a surface across from it within a
+                patch's width (a crease's other face, a block on the floor)"""
     piece: object
     sky: np.ndarray
     e_rows: np.ndarray | None
@@ -289,6 +311,7 @@ class _GatherChunk:
     c_tri: np.ndarray | None = None
     c_w: np.ndarray | None = None
     turned: np.ndarray | None = None
+    close: np.ndarray | None = None
 
 
 @functools.lru_cache(maxsize=4)
@@ -341,6 +364,46 @@ def _gather_rays(ctx, sides, m0, m1):
     return origin.reshape(-1, 3), d.reshape(-1, 3), local.reshape(-1, 3)
 
 
+def aimed_count(ctx):
+    """Rays a side aims at each mirror or glass piece (lenses.py): one from every
+    AIMED_PER_N-th of the gather rays after the probes (sides whose probes find nothing cast
+    no more rays, and no probe that turned is among them)."""
+    return len(range(ctx.probe, ctx.N, AIMED_PER_N))
+
+
+def _aimed(ctx, sides, m0, m1, start):
+    """The rays the chunk's sides aim at the mirror and glass pieces, from the start points
+    (side, ray) of every AIMED_PER_N-th gather ray m0..m1-1: (local side, emitter triangle,
+    weight) of those that reach an emitter after a turn, and the rays cast."""
+    scene, lenses, k = ctx.scene, ctx.lenses, m1 - m0
+    J = len(lenses)
+    cols = np.arange(0, k, AIMED_PER_N)
+    local = np.repeat(np.arange(len(sides)), len(cols))
+    ray = local * k + np.tile(cols, len(sides))
+    m = m0 + ray % k
+    x = start[ray].astype(np.float64)
+    # the side's lattice numbers of the ray, turned by a fixed amount per piece
+    u = ctx.gather_seq(sides[local], m, slice(4, 6)).astype(np.float64)
+    u = (u[:, None, :] + hashed_uniform(np.arange(2 * J), 7).reshape(1, J, 2)) % 1.0
+    d = lenses.aimed(x, u).reshape(-1, 3)
+    n = ctx.side_n[sides[local]].astype(np.float64)
+    cos = row_dot(d, np.repeat(n, J, 0))
+    live = np.flatnonzero(cos > 0)
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0))
+    if not len(live):
+        return (*empty, 0)
+    r = live // J
+    key = (np.int64(1) << 48) + (sides[local[r]].astype(np.int64) * ctx.N + m[r]) * J + live % J
+    tri, _, _, _, _, _, _, bent, _ = specular.trace(ctx.caster, scene, x[r].astype(np.float32),
+                                                    d[live].astype(np.float32), key)
+    ok = np.flatnonzero(bent & (tri >= 0))
+    ok = ok[ctx.emitting[tri[ok]]]
+    if not len(ok):
+        return (*empty, len(live))
+    w = balanced(cos[live[ok]], lenses.density(x[r[ok]], d[live[ok]]), ctx.N, aimed_count(ctx))
+    return local[r[ok]], tri[ok], w, len(live)
+
+
 def _gather(ctx, task):
     """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
     emitter hits (MIS records) and first-bounce records for one chunk, a _GatherChunk."""
@@ -350,6 +413,7 @@ def _gather(ctx, task):
     sides, m0, m1 = task
     k = m1 - m0
     origin, d, local_d = _gather_rays(ctx, sides, m0, m1)
+    start, way = origin, d  # specular.trace leaves them as they are
     ns = len(sides)
     # off mirrors and through glass to where each ray ends (common/specular.py)
     key = (np.repeat(sides.astype(np.int64), k) * N + np.tile(np.arange(m0, m1), ns)) if scene.specular_count else None
@@ -399,7 +463,9 @@ def _gather(ctx, task):
         if bent.any():
             lens = ray[bent[ray]]
             ray = ray[~bent[ray]]
-            c_rows, c_tri, c_w = emit_records(sides[lens // k], tri[lens], np.full(len(lens), 1 / N), S)
+            c_rows, c_tri, c_w = lens // k, tri[lens], np.full(len(lens), 1 / N)
+            if len(ctx.lenses):
+                c_w = balanced(local_d[lens, 2], ctx.lenses.density(start[lens], way[lens]), N, aimed_count(ctx))
         if len(ray):
             t2 = tri[ray]
             dd = dist[ray].astype(np.float64)
@@ -408,6 +474,19 @@ def _gather(ctx, task):
             pb = local_d[ray, 2].astype(np.float64) / np.pi
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(sides[ray // k], t2, w, S)
+        if len(ctx.lenses) and m0 == ctx.probe:
+            a_rows, a_tri, a_w, a_rays = _aimed(ctx, sides, m0, m1, start)
+            extra += a_rays
+            if c_rows is None:
+                c_rows, c_tri, c_w = a_rows, a_tri, a_w
+            else:
+                c_rows, c_tri, c_w = (np.concatenate(x) for x in ((c_rows, a_rows), (c_tri, a_tri), (c_w, a_w)))
+        if c_rows is not None:
+            c_rows, c_tri, c_w = emit_records(sides[c_rows], c_tri, c_w, S)
     turned = np.bincount(np.flatnonzero(bent) // k, minlength=ns) if bent.any() else None
+    near = np.flatnonzero((tri >= 0) & (dist < patches.patch_size) & ~bent)
+    side_normal = ctx.side_n[np.repeat(sides, k)[near]]
+    near = near[np.abs(row_dot(np.take(normal32, tri[near], 0), side_normal)) < FACING]
+    close = np.bincount(near // k, minlength=ns)
     return _GatherChunk(piece, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch, c_rows, c_tri, c_w,
-                        turned)
+                        turned, close)
