@@ -22,14 +22,15 @@ from .refine import under_a_gap
 # ceiling corner 5 mm from the Cornell lamp (0.8 mm below the ceiling) sees of it is a
 # grazing sliver, whose direct light came out 0.091-0.128 over four seeds with 16 x its 128
 # samples at medium, 0.115-0.117 with 128 x
-NEAR_CORNER_FACTOR, NEAR_CORNER_MAX = 128, 32768
+NEAR_CORNER_FACTOR, NEAR_CORNER_MAX = 64, 32768
 # corners beside a side with more than this share of close hits across from it (a crease's
 # other face or a block's foot within a patch's width) gather too: the light falls off
 # across that side, and its mean is off (the Cornell box's corners at medium: 1.88 / 1.87 /
 # 2.04 / 2.05 % RMS over seeds 0-3 without, 1.63 / 1.59 / 1.85 / 1.91 % with)
 CLOSE_SHARE = 0.05
-# with fewer rays a corner than this (draft's 128), a corner's own gather is noisier than
-# the mean it would replace there (the window room's corners at draft: 7.0 % -> 13.1 %)
+# with fewer rays a corner than this (draft's 128), a corner's own gather there is noisier
+# than the mean it would replace (the window room's corners at draft: 7.0 % -> 13.1 %; at
+# medium a quarter of the 1536 rays gives 3.7 %)
 CLOSE_MIN_RAYS = 512
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
