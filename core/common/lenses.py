@@ -21,9 +21,11 @@ from .topology import components
 # mirror and glass pieces with a cone of their own; a scene with more has one cone around them all
 MAX_PIECES = 8
 # a crease corner aims one ray at each piece for every AIMED_PER_K of its cosine rays, a patch
-# side for every AIMED_PER_N of its gather rays
+# side for every AIMED_PER_N of its gather rays: the mirror-and-glass Cornell box's corners at
+# medium over seeds 0-3 are 2.03-2.47 % off Cycles with 2 and 4 (4.5-5.2 % with none), 2.23-2.59
+# with 2 and 8, 2.41-3.23 with 4 and 4, at 5.4 s against 2.2 s without
 AIMED_PER_K = 2
-AIMED_PER_N = 8
+AIMED_PER_N = 4
 
 
 class Lenses:
@@ -84,12 +86,17 @@ class Lenses:
         ct = 1 - u[..., 0] * (1 - cos_a)
         st = np.sqrt(np.maximum(1 - ct * ct, 0))
         phi = 2 * np.pi * u[..., 1]
-        # a frame round each axis (the helper switches from x to y near x)
-        helper = np.where(np.abs(axis[..., :1]) > 0.9, [0.0, 1.0, 0.0], [1.0, 0.0, 0.0])
-        t = np.cross(axis, helper)
-        t /= np.linalg.norm(t, axis=-1, keepdims=True)
-        b = np.cross(axis, t)
-        return (st * np.cos(phi))[..., None] * t + (st * np.sin(phi))[..., None] * b + ct[..., None] * axis
+        cx, cy = st * np.cos(phi), st * np.sin(phi)
+        # Duff et al.'s branch-free frame round each axis, a component at a time
+        ax, ay, az = axis[..., 0], axis[..., 1], axis[..., 2]
+        sign = np.copysign(1.0, az)
+        a = -1 / (sign + az)
+        b = ax * ay * a
+        d = np.empty(axis.shape)
+        d[..., 0] = cx * (1 + sign * ax * ax * a) + cy * b + ct * ax
+        d[..., 1] = cx * (sign * b) + cy * (sign + ay * ay * a) + ct * ay
+        d[..., 2] = ct * az - cx * (sign * ax) - cy * ay
+        return d
 
 
 def balanced(cos, density, K, N):

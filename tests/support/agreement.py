@@ -91,15 +91,16 @@ def corner_rms(name, quality):
     return relative_rms(*(np.concatenate([m[i] for m in meshes]) for i in (1, 2, 3)))
 
 
-def lightmap_agreement(quality="medium", scene="cornell_box"):
+def lightmap_agreement(quality="medium", scene="cornell_box", settings=None):
     """Bake a sample scene's lightmap (light only; the Cornell box by default) onto the UVs
     stored with its Cycles reference (tests/data/cornell_lightmap.npz, or
     <scene>_lightmap.npz) and compare texel by texel where Cycles
     wrote a value. The reference is the mean of two independent Cycles bakes a and b; its
     own noise, ((a - b) / 2)^2 per texel, is taken out of the mean squared error, so what is
     left estimates our error against the converged limit. Texels darker than 2 % of the
-    reference's mean are left out. Returns dict(rms, raw_rms, reference_noise, texels,
-    ours (H, W, 3), reference (H, W, 3), compared (H, W))."""
+    reference's mean are left out; settings: more scene.radiosity properties by name.
+    Returns dict(rms, raw_rms, reference_noise, texels, ours (H, W, 3), reference (H, W, 3),
+    compared (H, W))."""
     import bpy
     name = "cornell_lightmap.npz" if scene == "cornell_box" else f"{scene}_lightmap.npz"
     ref = np.load(os.path.join(ROOT, "tests", "data", name))
@@ -113,6 +114,8 @@ def lightmap_agreement(quality="medium", scene="cornell_box"):
     s = bpy.context.scene.radiosity
     s.target, s.lightmap_size, s.lightmap_resolution, s.quality = "LIGHTMAP", "RESOLUTION", size, quality
     s.lightmap_content, s.reuse_uv, s.reunwrap_invalid = "LIGHT", True, False
+    for prop, value in (settings or {}).items():
+        setattr(s, prop, value)
     assert bpy.ops.radiosity.bake() == {"FINISHED"}
     image = bpy.data.images["Radiosity_lightmap"]
     px = np.empty(size * size * 4, np.float32)
