@@ -170,19 +170,32 @@ class Sources:
             val[live[~vis]] = 0
         return src, val, len(live)
 
-    def next_event(self, caster, x, n, u):
+    def next_event(self, caster, x, n, u, merged=False):
         """Next-event estimation at points x (normals n), from u (m, 6): one light sample
         (sample_one, u[:, 0:4]) and, with emitters, one continuation ray balanced against it
         (continuation, u[:, 4:6]). Returns (index of the point, source, weight) of each
         record that carries light, the light samples' first and the continuation rays' after
-        them, and the rays cast."""
+        them, and the rays cast. merged: a continuation ray that reaches the source its
+        point's light sample took adds to that record instead (one record per point and
+        source)."""
         src, val, rays = self.sample_one(caster, x, n, u[:, 0:4])
         idx = np.flatnonzero(val > 0)
         if not len(self.emitters) or not len(x):
             return idx, src[idx], val[idx], rays
         k_ok, w_ok, t_ok = self.continuation(caster, x, n, u[:, 4:6])
-        return (np.concatenate([idx, k_ok]), np.concatenate([src[idx], self.L + t_ok]),
-                np.concatenate([val[idx], w_ok]), rays + len(x))
+        t_ok = self.L + t_ok
+        val = val[idx]
+        if merged and len(k_ok):
+            took = np.full(len(x), -1, np.int64)
+            took[idx] = src[idx]
+            same = took[k_ok] == t_ok
+            if same.any():
+                at = np.full(len(x), -1, np.int64)
+                at[idx] = np.arange(len(idx))
+                val = val + np.bincount(at[k_ok[same]], weights=w_ok[same], minlength=len(idx))
+                k_ok, w_ok, t_ok = k_ok[~same], w_ok[~same], t_ok[~same]
+        return (np.concatenate([idx, k_ok]), np.concatenate([src[idx], t_ok]),
+                np.concatenate([val, w_ok]), rays + len(x))
 
     def continuation(self, caster, x, n, u):
         """One cosine-sampled ray per point: for the rays that reach an emitter, (index of

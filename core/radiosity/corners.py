@@ -295,13 +295,9 @@ class _CreaseGather:
         """First-bounce records of the hits at y (normals ny): one light sample each, and
         with emitters one continuation ray that may reach one. Returns rows, sources,
         weights (over one ray), hit patches, albedo (or None) and the rays cast."""
-        idx, src_x, w_x, extra = self.sources.next_event(self.caster, y, ny, u[hit, 2:8])
-        if len(idx):
-            # one record per ray and source: a ray's light sample and continuation ray that
-            # reach the same source are one ray to the cap on lone rays (reconstruct.py)
-            n_src = len(self.scene.lights) + len(self.scene.triangles)
-            key, inv = np.unique(idx.astype(np.int64) * n_src + src_x, return_inverse=True)
-            idx, src_x, w_x = key // n_src, key % n_src, np.bincount(inv.reshape(-1), weights=w_x)
+        # one record per ray and source: a ray's light sample and continuation ray that reach
+        # the same source are one ray to the cap on lone rays (reconstruct.py)
+        idx, src_x, w_x, extra = self.sources.next_event(self.caster, y, ny, u[hit, 2:8], merged=True)
         rows_x, pat_x = g_hit[idx], (dst >> 1)[idx]
         alb_x = alb[idx] if alb is not None else None
         return rows_x, src_x, w_x, pat_x, alb_x, extra

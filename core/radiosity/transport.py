@@ -366,8 +366,8 @@ def _gather_rays(ctx, sides, m0, m1):
 
 def aimed_count(ctx):
     """Rays a side aims at each mirror or glass piece (lenses.py): one from every
-    AIMED_PER_N-th of the gather rays after the probes (sides whose probes find nothing cast
-    no more rays, and no probe that turned is among them)."""
+    AIMED_PER_N-th of the gather rays after the probes (a side whose probes find nothing
+    casts no more rays, and none with a piece in front of it is among those)."""
     return len(range(ctx.probe, ctx.N, AIMED_PER_N))
 
 
