@@ -183,41 +183,40 @@ def fmt_s(x):
 # what stops a goal the run does not meet, and what would meet it (measured outside the
 # report: the commands are named)
 GOAL_NOTES = {
-    "attributes": "At \"high\" the corners' error is mostly the patches' own noise (`python -m bench.seeds "
-                  "window_room high 0,1,2,3`): with 1024 rays a patch the window room's four bakes were 1.46-1.54 % "
-                  "off and their mean 0.73 %; the preset's 2048 rays a patch take one bake to 0.88 %. "
-                  "In the Cornell box what is left at \"medium\" is about as much noise as bias: the mean of four "
-                  "seeds' bakes is 1.58 % off the reference where one seed's is 1.93-2.92 % (bakes through the "
-                  "extension at seeds 0-3); the noise is led by corners by the lamp's 0.8 mm gap and dark corners "
-                  "where a rare ray into that bright gap counts many-fold, and the bias by corners that "
-                  "interpolate the patches' means beside a block's foot (a floor corner 2.7 cm from the tall block "
-                  "is 13 % dark). In cornell_spheres, against a reference made with Cycles' Filter Glossy off (at "
-                  "its default it lost 13-15 % of the floor's light and three quarters of the caustic's peak), the "
-                  "objects' means agree within 0.7 % and the caustic's focus within 1.3 %; what is left is noise, "
-                  "led by the dark corners where the walls meet the ceiling: one medium bake is 4.5-5.2 % off over "
-                  "seeds 0-3 and the mean of the four 2.4 % (`python -m bench.seeds cornell_spheres medium 0,1,2,3`). "
-                  "A ray of those corners that slips into the lamp's 0.8 mm gap meets the ceiling there, lit by "
-                  "the lamp's back: in eight draft bakes of the Cornell box (core, seeds 0-7) a wall's top corner "
-                  "is 0.023-0.033 in seven and 0.094 in the eighth, where one such hit's light sample brings 0.061. "
-                  "About one ray in 100,000 goes there (the gap seen edge-on from 25 cm), so the light is worth "
-                  "under 1 % of the corner's, while a corner that catches one comes out 40 % bright at medium. "
-                  "Capping such lone rays, or sampling the gap's ceiling as a source, is the next step to 2 %.",
+    "attributes": "In cornell_spheres, against a reference made with Cycles' Filter Glossy off (at its default it "
+                  "lost 13-15 % of the floor's light and three quarters of the caustic's peak), the objects' means "
+                  "agree within 0.7 % and the caustic's focus within 1.3 %. The lamp seen in the mirror ball led "
+                  "its corners' error: the cosine rays alone find it about once in a corner's 1536, and one that "
+                  "does brings a fifth of the corner's light (4.71 % at medium, 3.10 % at high in the run before). "
+                  "With rays aimed at the mirror and the glass (core/common/lenses.py) one medium bake is 2.03-2.47 % "
+                  "off over seeds 0-3 and the mean of the four 1.23 % (`python -m bench.seeds cornell_spheres medium "
+                  "0,1,2,3`), so what is left is still mostly noise, at 5.3 s a bake against 3.3 s without "
+                  "them; one aimed ray for every 2 of the sides' gather rays instead of every 4 takes seed 0 to "
+                  "2.42 % and the mean to 1.41 % at 7.3 s (the aimed rays' turns at the balls cost more than their "
+                  "tracing). What would reach 1 % (not tried): the patches' caustics found from the lamp's side, "
+                  "light traced from the lamp through the balls onto the patches, instead of by rays from every "
+                  "side.",
     "lightmap": "With the near field in the texels' gather, the Cornell lightmap at medium is off by 2.15 %; four "
                 "times the texel rays and light samples reach 1.60 % and eight times 1.58 % (the lightmap solve's "
                 "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias: a band "
                 "along the foot of the short block on the floor, ours about 10 % bright, and the lamp's rim on the "
-                "ceiling. Those texels, not more rays, are what would reach 1.5 %.",
+                "ceiling. Those texels, not more rays, are what would reach 1.5 %; capping a texel's lone bright "
+                "ray as the crease corners' are (reconstruct.lone_rays_capped) takes it only to 2.11 %.",
     "scale": "The level's draft bake splits patches by its gaps (props against walls: about twice the patches, "
              "bench.refine_bench) and the form-factor pass runs at about half of raw embreex's rate on the 1M "
              "level, whose BVH outgrows the caches; `--no-refine-gaps` and a patch count that grows slower than "
              "the triangles would be the first steps.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
-            "holds the GIL and costs about as much as the tracing itself (bench.core_bench).",
-    "first": "The first bake's time follows the machine's speed, which drifts from run to run: 1.80 s in a run "
-             "whose raw embreex rate was 12.6 M rays/s, 2.02 s in one at 10.9 M rays/s, the same bake (the change "
-             "to the core between the two runs makes no difference: the Cornell box's medium bake timed four times "
-             "in turn with and without it, 1.82-2.47 s and 1.95-2.66 s). Its error, 1.01 %, is well inside the "
-             "goal.",
+            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). 41 % here against "
+            "45 % in the run before: more corners gather (those beside sides with close hits), and a corner's "
+            "gather does more NumPy work per ray than a patch's.",
+    "first": "2.31 s in this run, 0.3 s of it the corners that gather beside a side with close hits (684 "
+             "gathering corners in the lamp room against 406), which take the Cornell box at medium from 1.88 to "
+             "1.62 % and the window room from 1.85 to 1.65 %, the lamp room from 1.01 to 1.04 %. With 1024 rays a "
+             "crease corner at medium instead of 1536 the lamp room's core bake takes 1.41-1.58 s against "
+             "1.73-2.0 s (1.15 % off), but the window room's corners come to 1.85-1.97 % over seeds 0-1 "
+             "(`python -m bench.seeds`, the preset edited). Gathering only the corners whose patches' mean is off "
+             "would meet both; telling them apart before the solve is the open question.",
 }
 
 
