@@ -178,12 +178,12 @@ def test_console_script_runs_the_same_command(tmp_path):
 # Measured at "medium" (docs/ACCURACY.md): a corner mean error of at most 2.5 % and every
 # object within 2 % of Cycles on the three rooms.
 AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured in comments
-    "cornell_box": (0.02, 0.025),   # objects within 0.3 %, corners 1.61 %
-    "lamp_room": (0.02, 0.025),     # objects within 0.5 %, corners 0.93 %
-    "window_room": (0.02, 0.025),   # objects within 0.3 %, corners 1.88 %
-    # the mirror and the glass left out; objects within 0.7 %, corners 3.53 % (LIGHT 3.92 %),
+    "cornell_box": (0.02, 0.025),   # objects within 0.4 %, corners 1.29 % (LIGHT 1.41 %)
+    "lamp_room": (0.02, 0.025),     # objects within 0.3 %, corners 0.80 %
+    "window_room": (0.02, 0.025),   # objects within 0.2 %, corners 1.60 % (LIGHT 1.87 %)
+    # the mirror and the glass left out; objects within 0.5 %, corners 2.36 % (LIGHT 2.79 %),
     # the reference's own noise (2.4 % RMS) included
-    "cornell_spheres": (0.02, 0.05),
+    "cornell_spheres": (0.02, 0.035),
 }
 
 
