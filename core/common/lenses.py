@@ -23,7 +23,7 @@ MAX_PIECES = 8
 # a crease corner aims one ray at each piece for every AIMED_PER_K of its cosine rays, a patch
 # side for every AIMED_PER_N of its gather rays: the mirror-and-glass Cornell box's corners at
 # medium over seeds 0-3 are 2.03-2.47 % off Cycles with 2 and 4 (4.5-5.2 % with none), 2.23-2.59
-# with 2 and 8, 2.41-3.23 with 4 and 4, at 5.4 s against 2.2 s without
+# with 2 and 8, 2.41-3.23 with 4 and 4; a core bake (two threads) takes 5.4 s against 2.2 s without
 AIMED_PER_K = 2
 AIMED_PER_N = 4
 
