@@ -111,6 +111,10 @@ def test_rays_aimed_at_a_mirror_find_its_image():
     assert (d @ axis >= cos_a[0, 0] - 1e-9).all()
     np.testing.assert_allclose(lenses.density(np.repeat(x, 3, 0), d[:3]), 1 / omega[0, 0])
     assert lenses.density(x, np.array([[0.0, 0.0, 1.0]]))[0] == 0
+    # from inside the sphere (on the mirror itself) no ray is aimed and none is weighed
+    on = lenses.centre[:1]
+    assert not lenses.aimed(on, np.full((1, 1, 2), 0.5)).any()
+    assert lenses.density(on, np.array([[0.0, 0.0, 1.0]]))[0] == 0
     p = specular.trace(RayCaster(s), s, np.repeat(x, n, 0).astype(np.float32), d.astype(np.float32), np.arange(n))
     on_emitter = p.bent & (p.tri >= 4)
     got = omega[0, 0] * (on_emitter * np.maximum(-d[:, 2], 0) / np.pi).mean()

@@ -51,15 +51,16 @@ class Lenses:
 
     def cones(self, x):
         """Unit axes (m, J, 3), cosines of the half-angles (m, J) and solid angles (m, J) of
-        the cones from points x (m, 3) round each sphere; from inside one, the whole sphere
-        of directions."""
+        the cones from points x (m, 3) round each sphere. From inside a sphere (a floor
+        under a ball or a large mirror) the cone is empty, cosine 2 and solid angle 0:
+        rays spread over every direction would do no better than the cosine rays."""
         to = self.centre[None, :, :] - np.asarray(x, np.float64)[:, None, :]
         dist = np.linalg.norm(to, axis=2)
         axis = to / np.maximum(dist, 1e-300)[..., None]
         inside = dist <= self.radius[None, :]
-        sin2 = np.minimum((self.radius[None, :] / np.maximum(dist, 1e-300)) ** 2, 1.0)
-        cos_a = np.where(inside, -1.0, np.sqrt(1.0 - sin2))
-        return axis, cos_a, 2 * np.pi * (1 - cos_a)
+        sin2 = np.minimum(self.radius[None, :] ** 2 / np.maximum(dist * dist, 1e-300), 1.0)
+        cos_a = np.where(inside, 2.0, np.sqrt(1.0 - sin2))
+        return axis, cos_a, np.where(inside, 0.0, 2 * np.pi * (1 - cos_a))
 
     def in_front(self, x, n):
         """(m,) bool: any piece's sphere reaches into the half-space in front of points x
@@ -77,13 +78,13 @@ class Lenses:
         d = np.asarray(d, np.float64)
         d = d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
         inside = np.einsum("mjk,mk->mj", axis, d) >= cos_a
-        return (inside / omega).sum(1)
+        return (inside / np.where(inside, omega, 1.0)).sum(1)
 
     def aimed(self, x, u):
         """Directions (m, J, 3) float64 spread evenly over each cone from points x (m, 3),
-        from uniform numbers u (m, J, 2)."""
-        axis, cos_a, _ = self.cones(x)
-        ct = 1 - u[..., 0] * (1 - cos_a)
+        from uniform numbers u (m, J, 2); zero for an empty cone (from inside the sphere)."""
+        axis, cos_a, omega = self.cones(x)
+        ct = np.where(omega > 0, 1 - u[..., 0] * (1 - cos_a), 1.0)
         st = np.sqrt(np.maximum(1 - ct * ct, 0))
         phi = 2 * np.pi * u[..., 1]
         cx, cy = st * np.cos(phi), st * np.sin(phi)
@@ -96,6 +97,7 @@ class Lenses:
         d[..., 0] = cx * (1 + sign * ax * ax * a) + cy * b + ct * ax
         d[..., 1] = cx * (sign * b) + cy * (sign + ay * ay * a) + ct * ay
         d[..., 2] = ct * az - cx * (sign * ax) - cy * ay
+        d[omega == 0] = 0
         return d
 
 
