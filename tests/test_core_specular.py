@@ -36,11 +36,12 @@ RECEIVER = 0.05   # a small square at height 1 facing down onto the mirror
 EMITTER = (0.6, 0.8, 1.5)  # side, centre's offset in x, height: beside and above the receiver
 
 
-def mirror_scene(reflectance):
+def mirror_scene(reflectance, mirror=((-50, -50, 0), (100, 0, 0), (0, 100, 0))):
+    """The receiver, a mirror (corner, two edges: 100 m square by default) and the emitter."""
     a, x0, h = EMITTER
     r = RECEIVER
     v, t = merge(quad((-r / 2, -r / 2, 1), (0, r, 0), (r, 0, 0)),       # faces -z
-                 quad((-50, -50, 0), (100, 0, 0), (0, 100, 0)),          # the mirror, faces +z
+                 quad(*mirror),                                        # the mirror, faces +z
                  quad((x0 - a / 2, -a / 2, h), (a, 0, 0), (0, a, 0)))   # emits both ways
     emission = np.zeros((6, 3))
     emission[4:] = 1.0
@@ -66,16 +67,7 @@ def small_mirror_scene():
     """mirror_scene with a 0.45 x 0.5 mirror that holds every reflection from the receiver
     to the emitter: the receiver sees the whole image through it, in a cone of 0.33 sr
     that a side's 16 probe rays all miss one time in two."""
-    a, x0, h = EMITTER
-    r = RECEIVER
-    v, t = merge(quad((-r / 2, -r / 2, 1), (0, r, 0), (r, 0, 0)),
-                 quad((0.1, -0.25, 0), (0.45, 0, 0), (0, 0.5, 0)),
-                 quad((x0 - a / 2, -a / 2, h), (a, 0, 0), (0, a, 0)))
-    emission = np.zeros((6, 3))
-    emission[4:] = 1.0
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", core.BakeWarning)
-        return core.Scene(v, t, np.zeros((6, 3)), emission, mirror=[0, 0, 1, 1, 0, 0])
+    return mirror_scene(1.0, ((0.1, -0.25, 0), (0.45, 0, 0), (0, 0.5, 0)))
 
 
 def test_a_small_mirror_shows_the_whole_image_to_patches_and_corners():

@@ -9,7 +9,7 @@ import numpy as np
 from ..common import specular
 from ..common.arrays import distinct_keys, repeat_rows, row_dot, tile_range
 from ..common.emitters import emit_records, near_points
-from ..common.lenses import AIMED_PER_K, Lenses, balanced
+from ..common.lenses import AIMED_PER_K, balanced
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
 from ..common.warps import cosine_directions
@@ -36,14 +36,14 @@ CLOSE_MIN_RAYS = 512
 OPEN_BORDER_GATHER = True
 
 
-def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow=None):
+def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow=None):
     """Fill tr's corner arrays; returns the number of rays cast. grow: run_chunks' (one
     thread fewer until it is set). The corners' geometry first (corner_geometry), then the
     direct light at every corner (corner_direct) and the final gather at the crease and
     border corners (crease_gather); the two draw their sample shifts from rng in that order."""
     rays = corner_geometry(tr, scene, patches, settings, caster)
     rays += corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, grow)
-    return rays + crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow)
+    return rays + crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
 
 
 def _lifted32(tr, eps):
@@ -89,7 +89,7 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     return found.rays
 
 
-def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow=None):
+def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow=None):
     """Final gather at the corners on creases and open borders (tr.cedge): interpolating
     patches there is off by the patch's size on the steep fall-off where two faces meet, so
     each such corner casts settings.crease_rays cosine rays of its own. Fills tr's cg_*,
@@ -106,7 +106,7 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     tr.cedge |= beside & ~tr.cpressed
     edge = np.flatnonzero(tr.cedge)
     gather = _CreaseGather(tr, scene, patches, caster, ShiftedLattice(len(tr.cpoint), 10, rng), emitters, sources,
-                           K, settings.near_hits)
+                           lenses, K, settings.near_hits)
     chunks = chunks_of(edge, K)
     res = run_chunks(chunks, gather, settings.threads, tracker, "corners",
                      span=(0.5, 1.0), grow=grow) if len(edge) else []
@@ -158,7 +158,7 @@ class _CreaseGather:
     6-7 the continuation ray towards emitters, 8-9 the next ray from a close hit (the near
     field's, nearfield.py)."""
 
-    def __init__(self, tr, scene, patches, caster, seq, emitters, sources, K, near_hits):
+    def __init__(self, tr, scene, patches, caster, seq, emitters, sources, lenses, K, near_hits):
         self.scene, self.patches, self.caster, self.seq = scene, patches, caster, seq
         self.emitters, self.sources, self.K = emitters, sources, K
         self.eps = caster.eps
@@ -170,7 +170,7 @@ class _CreaseGather:
         self.uneven = tr.uneven
         self.near = nearfield.NearField(scene, patches, caster, sources, tr.uneven, near_hits)
         # rays aimed at mirrors and glass, for the emitters seen in them (lenses.py)
-        self.lenses = Lenses(scene if len(emitters) else None)
+        self.lenses = lenses
         self.aimed = max(1, K // AIMED_PER_K)
 
     def __call__(self, groups):
@@ -271,6 +271,7 @@ class _CreaseGather:
         x = self.lifted32[groups].astype(np.float64)
         # ray r of a corner: the (r // J)-th into piece r % J
         da = self.lenses.aimed(repeat_rows(x, N), u.reshape(G * N, J, 2)).reshape(-1, 3)
+        corner = np.arange(len(da)) // (J * N)  # each aimed ray's corner among groups
         n = repeat_rows(self.cshade32[groups], J * N).astype(np.float64)
         cos = row_dot(da, n)
         up = cos > 0
@@ -279,7 +280,7 @@ class _CreaseGather:
         live = np.flatnonzero(up)
         if len(live):
             key = ((ga[live].astype(np.int64) * (J * N) + live % (J * N)) * 2 + 1).astype(np.int64)
-            o = repeat_rows(self.lifted32[groups], J * N)[live]
+            o = self.lifted32[groups[corner[live]]]
             t_a, _, _, _, _, _, _, bent_a, _ = specular.trace(self.caster, self.scene, o, da[live].astype(np.float32),
                                                               key)
             ok = np.flatnonzero(bent_a & (t_a >= 0))
@@ -287,7 +288,7 @@ class _CreaseGather:
             hit = live[ok]
             rows.append(ga[hit])
             tris.append(t_a[ok])
-            w = np.concatenate([w, balanced(cos[hit], self.lenses.density(repeat_rows(x, J * N)[hit], da[hit]), K, N)])
+            w = np.concatenate([w, balanced(cos[hit], self.lenses.density(x[corner[hit]], da[hit]), K, N)])
         records = emit_records(np.concatenate(rows), np.concatenate(tris), w, len(self.lifted32))
         return records, len(live)
 

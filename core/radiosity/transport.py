@@ -120,7 +120,7 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker):
     def corners(grow=None):
         """Adds the corners' arrays to tr; returns the rays they cast. With grow (an Event),
         they trace on one thread fewer until it is set."""
-        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, grow)
+        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, ctx.lenses, grow)
     return tr, merge, corners
 
 
@@ -485,7 +485,7 @@ def _gather(ctx, task):
             c_rows, c_tri, c_w = emit_records(sides[c_rows], c_tri, c_w, S)
     turned = np.bincount(np.flatnonzero(bent) // k, minlength=ns) if bent.any() else None
     near = np.flatnonzero((tri >= 0) & (dist < patches.patch_size) & ~bent)
-    side_normal = ctx.side_n[np.repeat(sides, k)[near]]
+    side_normal = ctx.side_n[sides[near // k]]
     near = near[np.abs(row_dot(np.take(normal32, tri[near], 0), side_normal)) < FACING]
     close = np.bincount(near // k, minlength=ns)
     return _GatherChunk(piece, sky, e_rows, e_tri, e_w, x_rows, x_src, x_w, extra, x_patch, c_rows, c_tri, c_w,
