@@ -24,6 +24,9 @@ from sample_blends.scenes import cornell_box  # noqa: E402
 pytestmark = pytest.mark.slow
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
+# how long a killed worker's nanny may take to start its replacement
+RESTART_SECONDS = 180
+
 
 def _cornell():
     v, t, a, e, _, _ = cornell_box()
@@ -85,7 +88,8 @@ def test_a_worker_killed_mid_bake_changes_nothing(cluster, when):
         remote = core.bake(scene, "medium", seed=2, progress=progress)
     assert killed.is_set()
     _same(remote.corner_radiance, core.bake(scene, "medium", seed=2).corner_radiance)
-    cluster.client.wait_for_workers(2, timeout=60)  # the nanny started a new one
+    # the nanny starts a new one; on a loaded machine that has taken over a minute
+    cluster.client.wait_for_workers(2, timeout=RESTART_SECONDS)
 
 
 def test_data_sent_as_a_worker_dies_reaches_another(cluster):
@@ -98,7 +102,7 @@ def test_data_sent_as_a_worker_dies_reaches_another(cluster):
     futures = [cluster.scatter(a) for a in sent]
     for a, f in zip(sent, futures):
         np.testing.assert_array_equal(np.asarray(f.result(timeout=60)), a)
-    cluster.client.wait_for_workers(2, timeout=60)
+    cluster.client.wait_for_workers(2, timeout=RESTART_SECONDS)
 
 
 def test_the_only_worker_killed_mid_bake_changes_nothing():
