@@ -46,9 +46,17 @@ web: $(WEB)
 # the whole suite on Blender 5.0, then the extension, lightmap and package tests on 4.2 LTS
 # and 4.5 LTS
 test: venv build $(LTS)/.installed $(LTS45)/.installed $(WEB)
-	$(VPY) -m pytest -q --durations=15
-	$(LTS)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
-	$(LTS45)/bin/python -m pytest -q -p no:cacheprovider $(LTS_TESTS)
+	$(call pytest_run,$(VPY),-q --durations=15)
+	$(call pytest_run,$(LTS)/bin/python,-q -p no:cacheprovider $(LTS_TESTS))
+	$(call pytest_run,$(LTS45)/bin/python,-q -p no:cacheprovider $(LTS_TESTS))
+
+# a run that crashes (a signal in native code) names no test: conftest.py writes each test's
+# name to $(LAST_TEST) as it starts, and a failed run prints the last one
+LAST_TEST := out/.last-test
+define pytest_run
+mkdir -p out && RADIOSITY_LAST_TEST=$(LAST_TEST) $(1) -m pytest $(2) || \
+	{ rc=$$?; echo "pytest ended with status $$rc; the last test it started: $$(cat $(LAST_TEST) 2>/dev/null)"; exit $$rc; }
+endef
 
 # the edit-test loop: everything but the slow, Cycles and browser tests, on Blender 5.0
 test-fast: venv build

@@ -7,6 +7,14 @@ ROOT = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, ROOT)
 
 
+def pytest_runtest_logstart(nodeid, location):
+    # a crash in native code kills pytest before it reports the test: make test prints this
+    path = os.environ.get("RADIOSITY_LAST_TEST")
+    if path:
+        with open(path, "w") as f:
+            f.write(nodeid + "\n")
+
+
 def pytest_sessionfinish(session, exitstatus):
     session.config._radiosity_exit = int(exitstatus)
 

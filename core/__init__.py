@@ -1,6 +1,6 @@
 """Radiosity core: NumPy arrays in, NumPy arrays out. Never imports bpy."""
 from .common.errors import Cancelled, MemoryEstimateError
-from .lightmap.atlas import unwrap, unwrap_isolated
+from .lightmap.atlas import unwrap
 from .lightmap.gather import bake_lightmap
 from .lightmap.relight import relight_lightmap
 from .preview.camera import Camera
@@ -22,7 +22,7 @@ from .scene.textures import Texture
 __all__ = [
     "AreaLight", "PointLight", "SpotLight", "SunLight", "Scene", "Texture", "BakeWarning", "QUALITY_PRESETS",
     "BakeSettings", "Cancelled", "BakeResult", "MemoryEstimateError", "bake", "estimate", "estimate_bytes",
-    "unwrap", "unwrap_isolated", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport",
+    "unwrap", "bake_lightmap", "relight_lightmap", "SceneChanged", "save_transport",
     "load_transport", "load_lightmaps", "Camera", "Surfaces", "BakedLight", "PreviewSettings",
     "render_preview", "Probes", "bake_probes",
 ]

@@ -80,15 +80,15 @@ def test_fixed_resolution_fills_exactly_that_image():
     assert uv_area(u.uv[0], 256, 256).sum() > 0.4 * 256 * 256
 
 
-def test_isolated_unwrap_matches_in_process_and_can_be_cancelled():
+def test_unwrap_is_repeatable_and_can_be_cancelled():
     meshes = mixed_meshes()
     a = core.unwrap(meshes, texels_per_metre=64, padding=2)
-    b = core.unwrap_isolated(meshes, texels_per_metre=64, padding=2)
+    b = core.unwrap(meshes, texels_per_metre=64, padding=2)
     assert (a.width, a.height) == (b.width, b.height)
     for x, y in zip(a.uv, b.uv):
-        np.testing.assert_allclose(x, y, atol=1e-6)
+        np.testing.assert_array_equal(x, y)
     with pytest.raises(InterruptedError):
-        core.unwrap_isolated(meshes, texels_per_metre=64, cancel=lambda: True)
+        core.unwrap(meshes, texels_per_metre=64, cancel=lambda: True)
 
 
 def test_an_unwrap_child_killed_by_a_signal_is_run_again(monkeypatch):
@@ -102,12 +102,12 @@ def test_an_unwrap_child_killed_by_a_signal_is_run_again(monkeypatch):
         return (-11, "") if len(calls) == 1 else real(*args)
 
     monkeypatch.setattr(atlas, "_run_child", crashing_once)
-    u = core.unwrap_isolated(mixed_meshes(), texels_per_metre=64, padding=2)
+    u = core.unwrap(mixed_meshes(), texels_per_metre=64, padding=2)
     assert len(calls) == 2 and u.width > 0
     calls.clear()
     monkeypatch.setattr(atlas, "_run_child", lambda *args: calls.append(1) or (-11, ""))
     with pytest.raises(ValueError, match="xatlas failed: exit code -11"):
-        core.unwrap_isolated(mixed_meshes(), texels_per_metre=64, padding=2)
+        core.unwrap(mixed_meshes(), texels_per_metre=64, padding=2)
     assert len(calls) == atlas.CRASH_TRIES
 
 
@@ -364,7 +364,7 @@ def test_image_files_hold_the_values(tmp_path):
 
 @pytest.mark.slow
 def test_unwrapping_leaves_the_caller_free():
-    """xatlas holds the GIL for its whole run: unwrap_isolated keeps it in a child process,
+    """xatlas holds the GIL for its whole run: unwrap keeps it in a child process,
     so the caller's other threads (Blender's UI) never wait more than half a second."""
     import threading
     import time
@@ -375,7 +375,7 @@ def test_unwrapping_leaves_the_caller_free():
     a, b, c, d = i[:-1, :-1].ravel(), i[1:, :-1].ravel(), i[1:, 1:].ravel(), i[:-1, 1:].ravel()
     t = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
     done = []
-    worker = threading.Thread(target=lambda: done.append(core.unwrap_isolated([(v, t)], texels_per_metre=30)))
+    worker = threading.Thread(target=lambda: done.append(core.unwrap([(v, t)], texels_per_metre=30)))
     worker.start()
     gaps, last = [], time.perf_counter()
     while worker.is_alive():

@@ -119,7 +119,7 @@ def make_uvs(scene, targets, atlas, opts, messages, cancel=None):
         missing = [targets[k].object_name for k in atlas.targets if targets[k].lightmap_uv is None]
         messages.append(("INFO", f"no Lightmap UV map on {', '.join(missing[:5])}: {atlas.image_name} unwrapped anew"))
     meshes = [target_mesh(scene, targets[k], opts["metres_per_unit"]) for k in atlas.targets]
-    un = core.unwrap_isolated(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"], cancel=cancel)
+    un = core.unwrap(meshes, opts["texels_per_metre"], opts["resolution"], opts["padding"], cancel=cancel)
     atlas.width, atlas.height, atlas.texels_per_metre = un.width, un.height, un.texels_per_metre
     conflicts = 0
     for k, uv, chart in zip(atlas.targets, un.uv, un.chart):

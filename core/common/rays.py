@@ -55,9 +55,9 @@ class RayCaster:
         facing=True also (n,) dirs . (unnormalised front normal of the hit): negative where
         the ray met the front side. far (n,) limits each ray's reach (hits beyond it are
         misses)."""
-        dirs = np.ascontiguousarray(dirs, np.float32)
-        kw = {} if far is None else dict(dists=np.ascontiguousarray(np.minimum(far, 1e30), np.float32))
-        out = self._embree.run(np.ascontiguousarray(origins, np.float32), dirs, output=1, **kw)
+        origins, dirs = _batch(origins, dirs)
+        kw = {} if far is None else dict(dists=_per_ray(np.minimum(far, 1e30), len(dirs)))
+        out = self._embree.run(origins, dirs, output=1, **kw)
         prim = out["primID"]
         if self._tri_of_prim is None:
             tri = prim.astype(np.int64)
@@ -73,10 +73,28 @@ class RayCaster:
     def visible(self, origins, dirs, dists):
         """(n,) bool: True where nothing blocks the ray origins, dirs (n, 3) within dists
         (n,) (infinite: unbounded)."""
-        d = np.where(np.isfinite(dists), dists, 1e30).astype(np.float32)
-        occ = self._embree.run(np.ascontiguousarray(origins, np.float32),
-                               np.ascontiguousarray(dirs, np.float32), dists=d, query="OCCLUDED")
+        origins, dirs = _batch(origins, dirs)
+        d = _per_ray(np.where(np.isfinite(dists), dists, 1e30), len(dirs))
+        occ = self._embree.run(origins, dirs, dists=d, query="OCCLUDED")
         return occ == -1
+
+
+def _batch(origins, dirs):
+    """origins, dirs as contiguous float32 (n, 3). embreex reads them unchecked (no bounds
+    checks, a one-row dirs broadcast): a mismatch would read past an array, so it is refused."""
+    origins = np.ascontiguousarray(origins, np.float32)
+    dirs = np.ascontiguousarray(dirs, np.float32)
+    if origins.ndim != 2 or origins.shape[1] != 3 or dirs.shape != origins.shape:
+        raise ValueError(f"rays need origins and directions of one shape (n, 3), got {origins.shape} and {dirs.shape}")
+    return origins, dirs
+
+
+def _per_ray(values, n):
+    """values as a fresh contiguous float32 (n,): embreex writes each ray's distance into it."""
+    values = np.array(values, np.float32).reshape(-1)
+    if len(values) != n:
+        raise ValueError(f"rays need one distance each: {len(values)} for {n} rays")
+    return values
 
 
 _casters = collections.OrderedDict()  # token -> RayCaster built in this process from a pickled one

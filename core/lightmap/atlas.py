@@ -1,8 +1,13 @@
 """Lightmap UVs from xatlas: charts cut and packed so that every texel belongs to one chart.
 
-xatlas holds the GIL for the whole unwrap (seconds on a big scene), so front ends with a UI
-run it through unwrap_isolated(), which runs this file as a script in a child process. That
-is why this module imports nothing but numpy and xatlas.
+unwrap() runs xatlas in a child process (this file as a script; that is why this module
+imports nothing but numpy and xatlas), for three reasons, each seen on this project's
+machines: xatlas holds the GIL for the whole unwrap (seconds on a big scene), so a front end's
+threads would stop; its task scheduler races (a worker keeps a pointer into a task queue
+that another thread grows), so now and then a worker calls through a freed task and the
+process dies by SIGSEGV (about once in 200 unwraps of the Cornell box's ten walls as separate
+meshes): a child that dies so is run again; and destroying an atlas can hang for ever,
+joining a worker that missed its wake-up: the child leaves without destroying it.
 
 Lengths are the meshes' own units, taken as metres: "texels per metre" is texels per unit
 of the vertices. A front end whose unit is another length hands over vertices in metres
@@ -76,18 +81,43 @@ def check_request(meshes: Sequence[Mesh], texels_per_metre: float | None = None,
 
 
 def unwrap(meshes: Sequence[Mesh], texels_per_metre: float | None = None, resolution: int | None = None,
-           padding: int = 2) -> Unwrapped:
+           padding: int = 2, cancel: Callable[[], bool] | None = None, poll: float = 0.05) -> Unwrapped:
     """meshes: list of (vertices (V, 3), triangles (T, 3)) in world units, all packed into one
     atlas. Give texels_per_metre (the atlas grows to fit) or resolution (the density is what
-    fits in resolution x resolution)."""
-    import xatlas
+    fits in resolution x resolution). xatlas runs in a child process, so the caller's threads
+    keep running; cancel() returning True kills it (raises InterruptedError)."""
     check_request(meshes, texels_per_metre, resolution, padding)
+    with tempfile.TemporaryDirectory(prefix="radiosity-atlas-") as tmp:
+        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+        arrays = {f"v{k}": np.asarray(v, np.float32) for k, (v, _) in enumerate(meshes)}
+        arrays.update({f"t{k}": np.asarray(t, np.int64) for k, (_, t) in enumerate(meshes)})
+        np.savez(src, n=len(meshes), tpm=float(texels_per_metre or 0), res=int(resolution or 0),
+                 pad=int(padding), **arrays)
+        # a child killed by a signal (xatlas's race, module docstring) is run again
+        for _ in range(CRASH_TRIES):
+            returncode, err = _run_child(src, dst, cancel, poll)
+            if returncode >= 0 or os.path.exists(dst):
+                break
+        if not os.path.exists(dst):
+            last = err.splitlines()[-1] if err else f"exit code {returncode}"
+            raise ValueError(last.split(": ", 1)[-1] if last.startswith("ValueError") else f"xatlas failed: {last}")
+        with np.load(dst) as out:
+            n = len(meshes)
+            return Unwrapped([out[f"uv{k}"] for k in range(n)], [out[f"chart{k}"] for k in range(n)],
+                             int(out["w"]), int(out["h"]), float(out["tpu"]))
+
+
+def _unwrap_here(meshes, texels_per_metre, resolution, padding):
+    """The unwrap in this process: (Unwrapped, the xatlas.Atlas, which the caller must keep
+    alive: destroying it can hang)."""
+    import xatlas
     res = int(resolution or 0)
+    atlas = xatlas.Atlas()
+    for v, t in meshes:
+        atlas.add_mesh(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(t, np.uint32))
 
     def pack(tpu, size):
-        atlas = xatlas.Atlas()
-        for v, t in meshes:
-            atlas.add_mesh(np.ascontiguousarray(v, np.float32), np.ascontiguousarray(t, np.uint32))
+        # xatlas recomputes the charts on each call: one atlas serves every attempt
         opts = xatlas.PackOptions()
         opts.padding = int(padding)
         opts.bilinear = True
@@ -95,16 +125,15 @@ def unwrap(meshes: Sequence[Mesh], texels_per_metre: float | None = None, resolu
         opts.texels_per_unit = float(tpu)
         opts.resolution = int(size)
         atlas.generate(pack_options=opts)
-        return atlas
 
     if res:
         # xatlas's own estimate of the density for this size can overflow it: shrink to fit
-        first = pack(0.0, res)
-        tpu = first.texels_per_unit * min(1.0, 0.98 * res / max(first.width, first.height))
+        pack(0.0, res)
+        tpu = atlas.texels_per_unit * min(1.0, 0.98 * res / max(atlas.width, atlas.height))
     else:
         tpu = float(texels_per_metre)
     for _ in range(20):
-        atlas = pack(tpu, res)
+        pack(tpu, res)
         if atlas.atlas_count <= 1 and (not res or max(atlas.width, atlas.height) <= res):
             break
         tpu *= 0.95  # the charts spill into a second page: pack a little smaller
@@ -126,34 +155,7 @@ def unwrap(meshes: Sequence[Mesh], texels_per_metre: float | None = None, resolu
             chart[np.asarray(atlas.get_mesh_chart(k, c).faces, np.int64)] = first_chart + c
         first_chart += count
         charts.append(chart)
-    return Unwrapped(uvs, charts, width, height, atlas.texels_per_unit)
-
-
-def unwrap_isolated(meshes: Sequence[Mesh], texels_per_metre: float | None = None, resolution: int | None = None,
-                    padding: int = 2, cancel: Callable[[], bool] | None = None, poll: float = 0.05) -> Unwrapped:
-    """unwrap() in a child process, so the caller's threads keep running; cancel() returning
-    True kills it (raises InterruptedError)."""
-    check_request(meshes, texels_per_metre, resolution, padding)
-    with tempfile.TemporaryDirectory(prefix="radiosity-atlas-") as tmp:
-        src, dst = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
-        arrays = {f"v{k}": np.asarray(v, np.float32) for k, (v, _) in enumerate(meshes)}
-        arrays.update({f"t{k}": np.asarray(t, np.int64) for k, (_, t) in enumerate(meshes)})
-        np.savez(src, n=len(meshes), tpm=float(texels_per_metre or 0), res=int(resolution or 0),
-                 pad=int(padding), **arrays)
-        # the child can die by a signal on an input it unwraps fine when run again (seen once,
-        # in CI, on the Cornell box at 32 x 32; xatlas packs on threads of its own): such a
-        # run is tried again
-        for _ in range(CRASH_TRIES):
-            returncode, err = _run_child(src, dst, cancel, poll)
-            if returncode >= 0:
-                break
-        if returncode != 0 or not os.path.exists(dst):
-            last = err.splitlines()[-1] if err else f"exit code {returncode}"
-            raise ValueError(last.split(": ", 1)[-1] if last.startswith("ValueError") else f"xatlas failed: {last}")
-        with np.load(dst) as out:
-            n = len(meshes)
-            return Unwrapped([out[f"uv{k}"] for k in range(n)], [out[f"chart{k}"] for k in range(n)],
-                             int(out["w"]), int(out["h"]), float(out["tpu"]))
+    return Unwrapped(uvs, charts, width, height, atlas.texels_per_unit), atlas
 
 
 CRASH_TRIES = 3
@@ -198,12 +200,21 @@ def _main(src, dst):
         n = int(d["n"])
         meshes = [(d[f"v{k}"], d[f"t{k}"]) for k in range(n)]
         tpm, res, pad = float(d["tpm"]), int(d["res"]), int(d["pad"])
-    u = unwrap(meshes, tpm or None, res or None, pad)
+    u, atlas = _unwrap_here(meshes, tpm or None, res or None, pad)
     out = {f"uv{k}": u.uv[k] for k in range(n)}
     out.update({f"chart{k}": u.chart[k] for k in range(n)})
     np.savez(dst + ".tmp.npz", w=u.width, h=u.height, tpu=u.texels_per_metre, **out)
     os.replace(dst + ".tmp.npz", dst)
+    return atlas
 
 
 if __name__ == "__main__":
-    _main(sys.argv[1], sys.argv[2])
+    try:
+        kept = _main(sys.argv[1], sys.argv[2])
+    except Exception as exc:  # the parent reads the last line of stderr
+        print(f"{type(exc).__name__}: {exc}", file=sys.stderr)
+        sys.stderr.flush()
+        os._exit(1)
+    # leave without destroying the atlas (its destructor can hang) or any other teardown
+    sys.stdout.flush()
+    os._exit(0)
