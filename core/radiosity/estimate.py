@@ -9,8 +9,10 @@ refinement, made as the bake makes it; the rays are the sides' gather rays and l
 samples (sides that see only the sky casting the probes alone, sky_share), the corners'
 light samples and the gather of the corners on hard edges and open borders (crease_corners;
 CREASE_RAYS_PER_RAY rays for each of their gather rays: the light sample at its hit and the
-near field's). Corners beside shadow edges and unevenly lit sides cast rays of their own, so
-the count is off by up to about 2 x either way (bench.estimate_bench).
+near field's). The corners beside shadow edges and beside sides with close hits gather too;
+which they are is known only once the patches have cast their rays, so they are counted as
+BESIDE times the crease corners. The count is off by up to about 2 x either way
+(bench.estimate_bench).
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from ..common.warps import cosine_directions, fold_into_triangle
 from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
 from .bake import estimate_bytes
+from .corners import CLOSE_MIN_RAYS
 from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
@@ -40,6 +43,11 @@ PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the 
 SETUP_SECONDS = 0.15  # what any bake spends besides its rays (the BVHs, the patches, the solve's start)
 # rays a crease corner casts per gather ray (at medium the Cornell box 3.4, the lamp and window rooms 2.7)
 CREASE_RAYS_PER_RAY = 3.0
+# corners that gather per crease corner, those beside shadow edges and (with as many rays as
+# corners.CLOSE_MIN_RAYS) beside sides with close hits among them: in the Cornell box, the
+# lamp and the window rooms at medium 1.32, 1.10 and 1.12 with the shadow edges alone, 1.70,
+# 1.86 and 2.58 with both
+BESIDE = {False: 1.2, True: 1.9}
 CALIBRATION_RAYS = 1 << 16  # per thread
 CALIBRATION_ROUNDS = 4
 
@@ -159,8 +167,8 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     sources = len(scene.lights) + int(np.any(scene.emission.max(axis=1) > 0))
     light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
     sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
-    crease = crease_corners(scene, cfg.hard_edge_degrees) * cfg.crease_rays * (CREASE_RAYS_PER_RAY
-                                                                               + pieces / AIMED_PER_K)
+    gathering = crease_corners(scene, cfg.hard_edge_degrees) * BESIDE[cfg.crease_rays >= CLOSE_MIN_RAYS]
+    crease = gathering * cfg.crease_rays * (CREASE_RAYS_PER_RAY + pieces / AIMED_PER_K)
     rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere + crease
     # a light sample's NumPy work grows with the light objects it is weighed against
     work = rays + light * PER_LIGHT * len(scene.lights)
