@@ -201,19 +201,20 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 
 # RMS of the corners' relative error, the reference's noise taken out (the mean hides a few
 # corners far off), Cornell box / lamp room / window room / cornell_spheres (its mirror and
-# glass left out). At "draft" measured 7.1 / 2.9 / 7.0 / 8.9 %; the bound catches light
+# glass left out). At "draft" measured 7.1 / 2.9 / 7.0 / 6.5 %; the bound catches light
 # samples tied to the gather rays' directions the same way on every side (the Cornell box's
 # corners 29.6 %) and the spheres' caustics found by the cosine rays alone (28.6 %). At
-# "medium" measured 1.63 / 1.04 / 1.65 / 2.51 %; the bound holds the near field of the
+# "medium" measured 1.62 / 1.04 / 1.65 / 1.80 %; the bound holds the near field of the
 # crease corners' gather (core/radiosity/nearfield.py: the first three 2.77 / 1.29 / 2.19 %
 # with one more ray from each close hit ending on a patch mean), the gather beside sides
 # with close hits (1.88 / 1.01 / 1.85 % without), the cap on a corner's lone bright ray
-# (the Cornell box at seed 2: 2.92 % without) and the rays aimed at mirrors and glass (the
-# spheres 4.71 % without). At "high" 0.84 / 0.67 / 0.88 / 1.44 % (1024 rays a patch: 0.98 /
-# 0.72 / 1.54 % for the first three; the spheres 3.10 % without the aimed rays)
-CORNER_RMS = {"draft": {"cornell_box": 0.09, "lamp_room": 0.04, "window_room": 0.085, "cornell_spheres": 0.12},
-              "medium": {"cornell_box": 0.02, "lamp_room": 0.0125, "window_room": 0.02, "cornell_spheres": 0.032},
-              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.018}}
+# (the Cornell box at seed 2: 2.92 % without), the rays aimed at mirrors and glass (the
+# spheres 4.71 % without) and the spheres' corners' extra rays (corners.LENS_RAYS: 2.35 %
+# without). At "high" 0.84 / 0.67 / 0.88 / 1.19 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %
+# for the first three; the spheres 3.10 % without the aimed rays, 1.31 % without LENS_RAYS)
+CORNER_RMS = {"draft": {"cornell_box": 0.09, "lamp_room": 0.04, "window_room": 0.085, "cornell_spheres": 0.075},
+              "medium": {"cornell_box": 0.02, "lamp_room": 0.0125, "window_room": 0.02, "cornell_spheres": 0.02},
+              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.0135}}
 
 
 @pytest.mark.cycles

@@ -32,6 +32,13 @@ CLOSE_SHARE = 0.05
 # than the mean it would replace (the window room's corners at draft: 7.0 % -> 13.1 %; at
 # medium a quarter of the 1536 rays gives 3.7 %)
 CLOSE_MIN_RAYS = 512
+# a crease corner with a mirror or glass piece in front casts this many times the rays: its
+# cosine rays that meet the piece see the lamp's image or the light through the glass, bright
+# and rare (the mirror-and-glass Cornell box's corners at medium over seeds 0-3: 2.03-2.47 %
+# RMS with the rays of the other corners, 1.76-2.03 % with 2 x, 1.50-1.80 % with 8 / 3 x in
+# 9 s against 5.2 s; twice the aimed rays alone 2.02-2.31 %, twice the patches' rays
+# 1.84-2.42 %)
+LENS_RAYS = 8 / 3
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -104,13 +111,25 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         beside |= np.bincount(tr.interp_rows, weights=close[tr.interp_cols] > CLOSE_SHARE,
                               minlength=len(tr.cpoint)) > 0
     tr.cedge |= beside & ~tr.cpressed
-    edge = np.flatnonzero(tr.cedge)
-    gather = _CreaseGather(tr, scene, patches, caster, ShiftedLattice(len(tr.cpoint), 10, rng), emitters, sources,
-                           lenses, K, settings.near_hits)
-    chunks = chunks_of(edge, K)
-    res = run_chunks(chunks, gather, settings.threads, tracker, "corners",
-                     span=(0.5, 1.0), grow=grow) if len(edge) else []
-    rays = len(edge) * K + sum(r.rays for r in res)
+    seq = ShiftedLattice(len(tr.cpoint), 10, rng)
+    # corners with a mirror or glass piece in front cast LENS_RAYS x the rays (each gather's
+    # records are weighted over its own ray count, so the two sets join as one)
+    lensed = lenses.in_front(tr.cpoint, tr.cshade) if len(lenses) and len(emitters) else np.zeros(len(tr.cpoint), bool)
+    sets = [(np.flatnonzero(tr.cedge & ~lensed), K), (np.flatnonzero(tr.cedge & lensed), int(round(LENS_RAYS * K)))]
+    total = max(sum(len(e) * k for e, k in sets), 1)
+    chunks, res, rays, done = [], [], 0, 0.0
+    for edge, k in sets:
+        if not len(edge):
+            continue
+        gather = _CreaseGather(tr, scene, patches, caster, seq, emitters, sources, lenses, k, settings.near_hits)
+        part = chunks_of(edge, k)
+        share = len(edge) * k / total
+        res += run_chunks(part, gather, settings.threads, tracker, "corners",
+                          span=(0.5 + 0.5 * done, 0.5 + 0.5 * (done + share)), grow=grow)
+        chunks += part
+        rays += len(edge) * k
+        done += share
+    rays += sum(r.rays for r in res)
     _store_crease(tr, chunks, res, settings.near_hits)
     return rays
 
