@@ -277,6 +277,25 @@ def test_ray_hits_report_the_side_they_land_on():
     assert np.all(np.sign(facing[hit]) == np.sign(expect))
 
 
+def test_rays_of_unequal_shapes_are_refused_before_embree_reads_them():
+    """embreex reads origins, directions and distances without bounds checks: a batch whose
+    arrays disagree in length is refused instead of read past its end."""
+    from core.common.rays import RayCaster
+    v, t = box((0, 0, 0), (1, 1, 1), n=1)
+    caster = RayCaster(core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0))
+    o, d = np.full((8, 3), 0.5), np.tile([[0.0, 0.0, 1.0]], (8, 1))
+    tri, _, _, dist = caster.intersect(o, d)
+    assert np.all(tri >= 0) and np.allclose(dist, 0.5, atol=1e-5)
+    with pytest.raises(ValueError, match="one shape"):
+        caster.intersect(o, d[:5])
+    with pytest.raises(ValueError, match="one shape"):
+        caster.visible(o[:, :2], d, np.ones(8))
+    with pytest.raises(ValueError, match="one distance each"):
+        caster.intersect(o, d, far=np.ones(3))
+    with pytest.raises(ValueError, match="one distance each"):
+        caster.visible(o, d, np.ones(9))
+
+
 def test_estimate_counts_the_bakes_rays_within_a_factor_of_two(room):
     from sample_blends.scenes import cornell_box
     v, t, a, e, _, _ = cornell_box()
