@@ -185,17 +185,16 @@ def fmt_s(x):
 GOAL_NOTES = {
     "attributes": "In cornell_spheres, against a reference made with Cycles' Filter Glossy off (at its default it "
                   "lost 13-15 % of the floor's light and three quarters of the caustic's peak), the objects' means "
-                  "agree within 0.7 % and the caustic's focus within 1.3 %. The lamp seen in the mirror ball led "
-                  "its corners' error: the cosine rays alone find it about once in a corner's 1536, and one that "
-                  "does brings a fifth of the corner's light (4.71 % at medium, 3.10 % at high in the run before). "
-                  "With rays aimed at the mirror and the glass (core/common/lenses.py) one medium bake is 2.03-2.47 % "
-                  "off over seeds 0-3 and the mean of the four 1.23 % (`python -m bench.seeds cornell_spheres medium "
-                  "0,1,2,3`), so what is left is still mostly noise, at 5.3 s a bake against 3.3 s without "
-                  "them; one aimed ray for every 2 of the sides' gather rays instead of every 4 takes seed 0 to "
-                  "2.42 % and the mean to 1.41 % at 7.3 s (the aimed rays' turns at the balls cost more than their "
-                  "tracing). What would reach 1 % (not tried): the patches' caustics found from the lamp's side, "
-                  "light traced from the lamp through the balls onto the patches, instead of by rays from every "
-                  "side.",
+                  "agree within 0.7 % and the caustic's focus within 0.8 %. Its corners' error is the crease "
+                  "corners' noise: what their cosine rays see in the mirror and through the glass is bright and "
+                  "rare. Rays aimed at the balls (core/common/lenses.py) and 8/3 x the rays at the corners with a "
+                  "ball in front (corners.LENS_RAYS) take one medium bake to 1.50-1.80 % over seeds 0-3 "
+                  "(`python -m bench.seeds cornell_spheres medium 0,1,2,3`), high to 1.19 / 1.07 % over seeds 0-1; "
+                  "twice the rays instead of 8/3 x gave 1.04 / 1.00 % at high, so the high bake is at the edge of "
+                  "1 %: its corners' noise is about 1.1 % with 4096 rays and what is left with any number of them "
+                  "about 0.7 % (the patches' own noise and bias). What would reach 1 % (not tried): more rays at "
+                  "high for those corners, or the patches' caustics found from the lamp's side, light traced from "
+                  "the lamp through the balls onto the patches.",
     "lightmap": "With the near field in the texels' gather, the Cornell lightmap at medium is off by 2.15 %; four "
                 "times the texel rays and light samples reach 1.60 % and eight times 1.58 % (the lightmap solve's "
                 "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias: a band "
@@ -207,16 +206,15 @@ GOAL_NOTES = {
              "level, whose BVH outgrows the caches; `--no-refine-gaps` and a patch count that grows slower than "
              "the triangles would be the first steps.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
-            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). 41 % here against "
-            "45 % in the run before: more corners gather (those beside sides with close hits), and a corner's "
-            "gather does more NumPy work per ray than a patch's.",
-    "first": "2.31 s in this run, 0.3 s of it the corners that gather beside a side with close hits (684 "
-             "gathering corners in the lamp room against 406), which take the Cornell box at medium from 1.88 to "
-             "1.62 % and the window room from 1.85 to 1.65 %, the lamp room from 1.01 to 1.04 %. With 1024 rays a "
-             "crease corner at medium instead of 1536 the lamp room's core bake takes 1.41-1.58 s against "
-             "1.73-2.0 s (1.15 % off), but the window room's corners come to 1.85-1.97 % over seeds 0-1 "
-             "(`python -m bench.seeds`, the preset edited). Gathering only the corners whose patches' mean is off "
-             "would meet both; telling them apart before the solve is the open question.",
+            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). 45 % here against "
+            "41 % in the run before: the lights' samples are worked out a component at a time (2.7 x faster for "
+            "a point light with a radius); a crease corner's gather still does more NumPy work per ray than a "
+            "patch's.",
+    "first": "The lamp room's medium bake takes 1.7-2.2 s from run to run on this machine; more than half of it "
+             "is the crease corners' gather (684 corners x 1536 rays, 278 of them beside sides with close hits). "
+             "Fewer rays there cost accuracy: half the rays at the corners beside close sides take the lamp room "
+             "from 1.04 to 1.13 % and the window room from 1.65 to 2.06 % (`python -m bench.seeds`, the constant "
+             "edited); its light samples' NumPy work is about as large as their tracing (bench.core_bench).",
 }
 
 

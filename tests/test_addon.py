@@ -181,9 +181,9 @@ AGREEMENT = {  # scene: (object mean bound, corner mean error bound); measured i
     "cornell_box": (0.02, 0.025),   # objects within 0.4 %, corners 1.29 % (LIGHT 1.41 %)
     "lamp_room": (0.02, 0.025),     # objects within 0.3 %, corners 0.80 %
     "window_room": (0.02, 0.025),   # objects within 0.2 %, corners 1.60 % (LIGHT 1.87 %)
-    # the mirror and the glass left out; objects within 0.5 %, corners 2.36 % (LIGHT 2.79 %),
+    # the mirror and the glass left out; objects within 0.4 %, corners 2.08 % (LIGHT 2.61 %),
     # the reference's own noise (2.4 % RMS) included
-    "cornell_spheres": (0.02, 0.035),
+    "cornell_spheres": (0.02, 0.03),
 }
 
 
@@ -228,7 +228,7 @@ def test_corners_have_no_far_outliers(name, quality):
 @pytest.mark.skipif(LTS, reason="the Cycles references are Blender 5.0's")
 def test_caustic_under_the_glass_ball_is_as_bright_as_in_cycles():
     """The floor's brightest corner in Cycles is the glass ball's focus, lit by light the
-    ball bends onto it: ours there within 5 % (measured 1.3 %; Cycles' own corners there
+    ball bends onto it: ours there within 5 % (measured 0.8 %; Cycles' own corners there
     differ by 2 %), and as far above the rest of the floor."""
     meshes, _ = baked_corners("cornell_spheres", "COMBINED", "combined", "medium")
     _, ours, cyc, _ = next(m for m in meshes if m[0] == "floor")
