@@ -52,7 +52,8 @@ def _unit(v, name):
 
 
 def _towards(x, n, p, r, u):
-    """Direction, distance and cosine at x towards p, jittered over a disc of radius r facing x.
+    """Distance to p, and direction, distance, target and cosine at x towards p jittered over a
+    disc of radius r facing x.
     Worked a component at a time (on (m, 3) arrays NumPy's inner loops would run 3 long): the
     same frame as warps.tangents, in a third of the time."""
     x = np.asarray(x, np.float64)
@@ -83,7 +84,7 @@ def _towards(x, n, p, r, u):
         dist, ex, ey, ez = dist0, wx, wy, wz
     n = np.asarray(n)
     cos = n[:, 0] * ex + n[:, 1] * ey + n[:, 2] * ez
-    return (np.stack([wx, wy, wz], 1), dist0, np.stack([ex, ey, ez], 1), dist, np.stack([tx, ty, tz], 1), cos)
+    return dist0, np.stack([ex, ey, ez], 1), dist, np.stack([tx, ty, tz], 1), cos
 
 
 def _point_fields(light, position, power, color, radius, soft_falloff):
@@ -114,7 +115,7 @@ class PointLight:
         return self.power * self.color
 
     def sample(self, x: np.ndarray, n: np.ndarray, u: np.ndarray) -> Sample:
-        w, d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
+        d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
         r2 = self.radius ** 2 if self.soft_falloff else 0.0
         g = np.maximum(cos, 0) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
         return g, tgt, dirs, dist
@@ -161,7 +162,7 @@ class SpotLight:
         return f * f * (3 - 2 * f)
 
     def sample(self, x: np.ndarray, n: np.ndarray, u: np.ndarray) -> Sample:
-        w, d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
+        d0, dirs, dist, tgt, cos = _towards(x, n, self.position, self.radius, u)
         r2 = self.radius ** 2 if self.soft_falloff else 0.0
         g = np.maximum(cos, 0) * self.mask(-dirs) / (4 * np.pi * np.pi * (d0 ** 2 + r2))
         return g, tgt, dirs, dist
