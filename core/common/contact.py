@@ -14,15 +14,21 @@ from the point finds it.
 import numpy as np
 from embreex import mesh_construction, rtcore_scene
 
+from .parallel import machine_threads, run_chunks
+from .progress import Tracker
+
 # a surface within this many ray lifts (RayCaster.eps) of a point, facing it, touches the point
 CONTACT_LIFTS = 4
+CHUNK = 1 << 17  # points one thread tests at a time
 
 
 class Contact:
-    """pressed(tri, points) for points on triangles of `scene`; eps is the rays' lift."""
+    """pressed(tri, points) for points on triangles of `scene`; eps is the rays' lift; the
+    points are tested on `threads` threads (default: the machine's)."""
 
-    def __init__(self, scene, eps):
+    def __init__(self, scene, eps, threads=None):
         self.scene = scene
+        self.threads = threads or machine_threads()
         self.reach = CONTACT_LIFTS * float(eps)
         self._tris = np.flatnonzero(scene.valid)
         self._embree = None
@@ -44,14 +50,17 @@ class Contact:
         ask = np.flatnonzero(self.scene.valid[tri])
         if not len(ask):
             return out
-        n = self.scene.normal[tri[ask]]
-        res = self._embree.run(np.ascontiguousarray(points[ask], np.float32), np.ascontiguousarray(-n, np.float32),
-                               dists=np.full(len(ask), 2 * self.reach, np.float32), output=1)
-        prim = res["primID"]
-        hit = prim >= 0
-        other = self._tris[np.maximum(prim, 0)]
-        # any side that faces the point: a point of a hoof's steep face at the contact, or at
-        # the bottom of a groove folded tighter than 90 degrees, starts its rays behind it too
-        facing = np.einsum("ij,ij->i", self.scene.normal[other], n) < 0
-        out[ask] = hit & facing
+
+        def work(rows):
+            n = self.scene.normal[tri[rows]]
+            res = self._embree.run(np.ascontiguousarray(points[rows], np.float32), np.ascontiguousarray(-n, np.float32),
+                                   dists=np.full(len(rows), 2 * self.reach, np.float32), output=1)
+            prim = res["primID"]
+            other = self._tris[np.maximum(prim, 0)]
+            # any side that faces the point: a point of a hoof's steep face at the contact, or
+            # at the bottom of a groove folded tighter than 90 degrees, starts its rays behind it too
+            return (prim >= 0) & (np.einsum("ij,ij->i", self.scene.normal[other], n) < 0)
+
+        parts = [ask[a:a + CHUNK] for a in range(0, len(ask), CHUNK)]
+        out[ask] = np.concatenate(run_chunks(parts, work, self.threads, Tracker(), "contact", local=True))
         return out

@@ -262,11 +262,14 @@ def near_points(scene, centre, radius, normal, emitters):
         top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
         V, T = scene.vertices, scene.triangles
         reach = NEAR_RADII * float(np.max(radius)) if len(radius) else 0.0
-        for t in top:
+        p = V[T[top]]
+        lows, highs = p.min(1) - reach, p.max(1) + reach
+        cells = _Cells(centre, float(np.max(highs - lows)) if len(top) else 1.0)
+        for t, lo, hi in zip(top, lows, highs):
             a, b, c = V[T[t]]
             # only points inside the triangle's box grown by the largest reach can be near
-            lo, hi = np.minimum(np.minimum(a, b), c) - reach, np.maximum(np.maximum(a, b), c) + reach
-            k = np.flatnonzero(np.all((centre >= lo) & (centre <= hi), axis=1))
+            box = cells.within(lo, hi)
+            k = box[np.all((centre[box] >= lo) & (centre[box] <= hi), axis=1)]
             if not len(k):
                 continue
             x = centre[k]
@@ -277,6 +280,37 @@ def near_points(scene, centre, radius, normal, emitters):
             off_plane = np.abs((x - a) @ scene.normal[t]) > 1e-3 * radius[k]
             near[k] |= (d < NEAR_RADII * radius[k]) & facing & off_plane
     return near
+
+
+class _Cells:
+    """Points binned in a grid of cubes at least as wide as any box asked about, so that a box
+    overlaps at most 2 x 2 x 2 cells: a level's hundreds of lamps each look at the points
+    around them, not at all of a million."""
+
+    def __init__(self, points, size):
+        self.points = points
+        self.size = max(size, 1e-12)
+        self.lo = points.min(0) if len(points) else np.zeros(3)
+        ijk = np.floor((points - self.lo) / self.size).astype(np.int64)
+        self.dims = ijk.max(0) + 1 if len(points) else np.ones(3, np.int64)
+        key = (ijk[:, 0] * self.dims[1] + ijk[:, 1]) * self.dims[2] + ijk[:, 2]
+        self.order = np.argsort(key, kind="stable")
+        self.keys = key[self.order]
+
+    def within(self, lo, hi):
+        """Indices (ascending) of the points in the cells that the box lo..hi overlaps."""
+        a = np.maximum(np.floor((lo - self.lo) / self.size).astype(np.int64), 0)
+        b = np.minimum(np.floor((hi - self.lo) / self.size).astype(np.int64), self.dims - 1)
+        if np.any(b < a):
+            return np.zeros(0, np.int64)
+        parts = []
+        for i in range(a[0], b[0] + 1):
+            for j in range(a[1], b[1] + 1):
+                first = (i * self.dims[1] + j) * self.dims[2]
+                lo_k, hi_k = first + a[2], first + b[2]
+                parts.append(self.order[np.searchsorted(self.keys, lo_k, "left"):
+                                        np.searchsorted(self.keys, hi_k, "right")])
+        return np.sort(np.concatenate(parts))
 
 
 def power_heuristic(a, b):

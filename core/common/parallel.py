@@ -30,10 +30,12 @@ def machine_threads():
         return max(1, os.cpu_count() or 1)
 
 
-def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None, keep=None):
+def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None, keep=None,
+               local=False):
     """Run work(task) for each task on `threads` worker threads; results in task order.
     While a cluster is set (set_cluster), the tasks run on its workers instead (core.cluster),
-    and keep names a field of the results the workers hold on to (replaced by a reference).
+    and keep names a field of the results the workers hold on to (replaced by a reference);
+    with local they stay on this machine's threads (work that costs less than shipping it).
     With grow (a threading.Event), one thread fewer until grow is set (another thread
     has a core busy until then).
 
@@ -47,7 +49,7 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 
     if n == 0:
         return results
     weights = [1.0] * n if weight_of is None else [weight_of(t) for t in tasks]
-    if _cluster is not None:
+    if _cluster is not None and not local:
         return _cluster.run(tasks, work, tracker, stage, weights, span, keep)
     total = float(sum(weights)) or 1.0
     stop = threading.Event()

@@ -260,7 +260,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                 "use a lower quality, a larger patch size or fewer rays per patch")
         tracker.check("patches")
         caster = RayCaster(scene)
-        contact = Contact(scene, caster.eps)
+        contact = Contact(scene, caster.eps, cfg.threads)
         patches = Patches(scene, size, n)
         free = free_fraction(contact, patches)
         refined = probe_rays = 0
@@ -268,7 +268,8 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
             # probes of their own, so the bake's sample sequence is the same with or without
             probe_rng = np.random.default_rng(seed + 0x6A9)
             sub, probe_rays = gap_splits(scene, caster, patches, ~interior_backs(scene), probe_rng,
-                                         partly_pressed=(free > 0) & (free < 1))
+                                         partly_pressed=(free > 0) & (free < 1), threads=cfg.threads,
+                                         tracker=tracker)
             refined = int(np.sum(sub > 1))
             if refined:
                 n_refined = int(np.sum(sub * sub))

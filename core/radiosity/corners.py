@@ -84,7 +84,7 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                             "corners", own_rays=True, plane=True, grow=grow)
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver
-    near = np.flatnonzero(near_points(scene, tr.cpoint, np.full(n_corners, patches.patch_size),
+    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.cwidth,
                                       tr.cnormal, emitters) & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
@@ -425,7 +425,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     pressed = tr.contact.pressed(ct, point)
     # at a vertex on the rim of a gap narrower than a patch (a ceiling above a lamp's edge),
     # the corners whose face runs into the gap see it and the others the room: apart
-    gap = under_a_gap(scene, caster, point, cn, np.full(len(ct), patches.patch_size))
+    gap = under_a_gap(scene, caster, point, cn, patches.width[ct].astype(np.float64))
     # corners at one vertex on one plane with one shading normal, pressed or not, in a gap or
     # not, share one sample point
     q = np.round(cn * 1e4).astype(np.int64)
@@ -445,6 +445,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     tr.cnormal = cn[first]
     tr.cshade = cs[first]
     tr.cvertex = cv[first]
+    tr.cwidth = patches.width[ct[first]].astype(np.float64)
     # pairs (unique corner, triangle corner) at the same vertex
     order = np.argsort(cv, kind="stable")
     sv = cv[order]

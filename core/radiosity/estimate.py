@@ -143,10 +143,10 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
         # the gaps' refinement, as the bake makes it (its probes cost about a fifth of a draft
         # bake's rays, a twentieth of a medium one's): it can add more patches than there were
         patches_ = Patches(scene, size, n)
-        contact = Contact(scene, caster.eps)
+        contact = Contact(scene, caster.eps, cfg.threads)
         free = free_fraction(contact, patches_)
         sub, probes = gap_splits(scene, caster, patches_, ~interior_backs(scene), np.random.default_rng(0x6A9),
-                                 partly_pressed=(free > 0) & (free < 1))
+                                 partly_pressed=(free > 0) & (free < 1), threads=cfg.threads)
         cells_of_tri = np.repeat(np.arange(len(n)), n * n)
         per_tri = np.bincount(cells_of_tri, weights=sub * sub, minlength=len(n))
     else:

@@ -40,7 +40,7 @@ def close_hits(patches, uneven, dist, side, n_from, n_hit, bent):
     patch's width, across from the normal n_from they left (or on an unevenly lit side),
     and not reached off a mirror or through glass."""
     across = np.abs(row_dot(n_hit, n_from)) < FACING
-    return (dist < patches.patch_size) & (uneven[side] | across) & ~bent
+    return (dist < np.take(patches.patch_width, side >> 1)) & (uneven[side] | across) & ~bent
 
 
 class NearRecords(NamedTuple):

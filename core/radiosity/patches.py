@@ -8,6 +8,14 @@ Within a triangle with split n, cell (i, j) has a lower patch with corners
 """
 import numpy as np
 
+# a triangle smaller than the patch size is one patch; the near field around it (the lengths
+# in Patches.width) reaches this many times its longest edge, up to the patch size: the
+# window room's 0.35 m triangles under its 0.46 m patch size came out 1.65 % RMS per corner
+# at medium with the patch size there, 1.72 % with their own edge; a level of 4 m rooms made
+# of 0.3 m triangles, whose patch size from the preset's count is 124 m, took everything in a
+# room for near (every corner a gap's, every hit across the room followed)
+WIDTH_EDGES = 2.0
+
 
 def split_counts(scene, patch_size):
     """Sub-division n per triangle: edges no longer than patch_size, but slivers are not
@@ -60,7 +68,10 @@ class Patches:
     area, normal (front-side normal, the triangle's)
     cell     - (P,) the cell of the triangle's n x n split each patch lies in
     and per triangle: n (split), offset (first cell), corner_patch (T, 3) the patch at each
-    triangle corner.
+    triangle corner, width (T,) float32 the length within which a patch's mean light does not
+    stand for a point's (patch_size, or WIDTH_EDGES x the triangle's longest edge where that
+    is shorter: a fine mesh's triangles are each a patch, far narrower than patch_size);
+    patch_width (P,) the same per patch. float32, as the hit distances they are held against.
 
     With sub (one split m per cell of the n x n splits, cells numbered as without it), each
     cell is split again into m x m congruent patches the same way, in its own barycentric
@@ -108,6 +119,11 @@ class Patches:
         self.area = scene.area[tri] / split
         self.normal = scene.normal[tri]
         self.corner_patch = cp
+        q = scene.vertices[scene.triangles]
+        longest = np.max(np.linalg.norm(q - np.roll(q, 1, axis=1), axis=2), axis=1)
+        self.width = np.where(scene.valid, np.minimum(self.patch_size, WIDTH_EDGES * longest),
+                              self.patch_size).astype(np.float32)
+        self.patch_width = self.width[tri]
         self._edges = {}
 
     def locate(self, tri, u, v):

@@ -12,8 +12,12 @@ budget of added patches (Patches' sub). Patches pressed in part against another 
 a footprint) are split MAX_REFINE times too: a strip left free between two footprints (the
 floor at the bottom of a slot) is then not averaged with the open floor beside it.
 """
+import copy
+
 import numpy as np
 
+from ..common.parallel import machine_threads, run_chunks
+from ..common.progress import Tracker
 from ..common.warps import cosine_directions, fold_into_triangle
 
 PROBES = 32         # probe rays per patch side: a patch that holds only a sliver of a gap (the
@@ -28,13 +32,19 @@ PRESSED_BUDGET = 0.25  # the footprints' at most this many times (a 100k-triangl
 BUDGET_MIN = 6000   # ... or this many patches each, if more: a small scene's are all split
 FACING = -0.5       # a hit surface faces back when its normal . the probe side's normal < this
 WIDTHS = 2.0        # refined patches are about this many times the probes' near distance wide
+CHUNK_CELLS = 4096  # cells whose probes one chunk traces (128k rays: a million cells' probes at
+#                     once held gigabytes)
 
 
-def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None):
+def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None, threads=None, tracker=None):
     """(cells,) the sub-split of each of patches' cells (Patches' sub): 1, or more where the
     cell's probes meet a surface facing back within its width, MAX_REFINE where
     partly_pressed (cells,) bool says so; and the probe rays cast. active_back (T,) says
-    which triangles' back sides take part (the inside of a closed solid does not)."""
+    which triangles' back sides take part (the inside of a closed solid does not). The
+    probes run on `threads` threads (default: the machine's), reporting to tracker's
+    "patches" stage."""
+    threads = threads or machine_threads()
+    tracker = tracker or Tracker()
     P = patches.count
     c = patches.corners
     width = np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
@@ -44,7 +54,7 @@ def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None):
     for back in (False, True):
         cells = np.flatnonzero(active_back[patches.tri]) if back else np.arange(P)
         if len(cells):
-            d, count = _probe(scene, caster, patches, cells, width[cells], back, rng)
+            d, count = _probe(scene, caster, patches, cells, width[cells], back, rng, threads, tracker)
             closer = d < near[cells]
             near[cells[closer]] = d[closer]
             rim[cells[closer]] = count[closer] < PROBES
@@ -82,27 +92,49 @@ def under_a_gap(scene, caster, points, normals, reach):
     return out
 
 
-def _probe(scene, caster, patches, cells, width, back, rng):
+def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
     """For the sides of patches cells: the median distance of the probes that met a surface
-    facing back within the patch's width (inf where none did), and how many did."""
-    k = len(cells)
-    t = np.repeat(cells, PROBES)
-    r1, r2 = rng.random(len(t)), rng.random(len(t))
-    fold_into_triangle(r1, r2)
-    o, e1, e2 = patches.edges()
-    x = o[t] + r1[:, None] * e1[t] + r2[:, None] * e2[t]
-    nrm = -patches.normal[t] if back else patches.normal[t]
-    d, _ = cosine_directions(nrm, rng.random(len(t)), rng.random(len(t)))
-    far = np.repeat(width, PROBES)
-    hit_tri, _, _, dist = caster.intersect(x + caster.eps * nrm, d, far=far)
-    ok = np.flatnonzero((hit_tri >= 0) & (dist < far))
-    n_hit = scene.normal[hit_tri[ok]]
-    # the side of the hit surface that faces the probe, against the probe side's normal
-    seen = n_hit * -np.sign(np.einsum("ij,ij->i", n_hit, d[ok]))[:, None]
-    ok = ok[np.einsum("ij,ij->i", seen, nrm[ok]) < FACING]
-    hits = np.zeros(len(t), bool)
-    hits[ok] = True
-    dd = np.sort(np.where(hits, dist, np.inf).reshape(k, PROBES), axis=1)
-    count = hits.reshape(k, PROBES).sum(1)
-    med = dd[np.arange(k), np.maximum(count - 1, 0) // 2]
-    return np.where(count > 0, med, np.inf), count
+    facing back within the patch's width (inf where none did), and how many did. Traced in
+    chunks of cells on `threads` threads; each chunk draws its numbers from rng's stream at
+    its own place (the probes' four uniform numbers, each a run over all probes), so the
+    result is the same with any chunking and rng ends past all of them."""
+    n = len(cells) * PROBES
+    start = copy.deepcopy(rng.bit_generator)
+
+    def draws(stream, first, count):
+        bits = copy.deepcopy(start)
+        bits.advance(stream * n + first)
+        return np.random.Generator(bits).random(count)
+
+    def work(span):
+        a, b = span
+        t = np.repeat(cells[a:b], PROBES)
+        first, m = a * PROBES, len(t)
+        r1, r2 = draws(0, first, m), draws(1, first, m)
+        fold_into_triangle(r1, r2)
+        o, e1, e2 = patches.edges()
+        x = o[t] + r1[:, None] * e1[t] + r2[:, None] * e2[t]
+        nrm = -patches.normal[t] if back else patches.normal[t]
+        d, _ = cosine_directions(nrm, draws(2, first, m), draws(3, first, m))
+        far = np.repeat(width[a:b], PROBES)
+        hit_tri, _, _, dist = caster.intersect(x + caster.eps * nrm, d, far=far)
+        ok = np.flatnonzero((hit_tri >= 0) & (dist < far))
+        n_hit = scene.normal[hit_tri[ok]]
+        # the side of the hit surface that faces the probe, against the probe side's normal
+        seen = n_hit * -np.sign(np.einsum("ij,ij->i", n_hit, d[ok]))[:, None]
+        ok = ok[np.einsum("ij,ij->i", seen, nrm[ok]) < FACING]
+        hits = np.zeros(m, bool)
+        hits[ok] = True
+        k = b - a
+        dd = np.sort(np.where(hits, dist, np.inf).reshape(k, PROBES), axis=1)
+        count = hits.reshape(k, PROBES).sum(1)
+        med = dd[np.arange(k), np.maximum(count - 1, 0) // 2]
+        return np.where(count > 0, med, np.inf), count
+
+    patches.edges()  # made once here, not by the first chunks at once
+    spans = [(a, min(a + CHUNK_CELLS, len(cells))) for a in range(0, len(cells), CHUNK_CELLS)]
+    res = run_chunks(spans, work, threads, tracker, "patches", local=True)
+    rng.bit_generator.advance(4 * n)
+    if not res:
+        return np.zeros(0), np.zeros(0, np.int64)
+    return np.concatenate([r[0] for r in res]), np.concatenate([r[1] for r in res])

@@ -484,7 +484,7 @@ def _gather(ctx, task):
         if c_rows is not None:
             c_rows, c_tri, c_w = emit_records(sides[c_rows], c_tri, c_w, S)
     turned = np.bincount(np.flatnonzero(bent) // k, minlength=ns) if bent.any() else None
-    near = np.flatnonzero((tri >= 0) & (dist < patches.patch_size) & ~bent)
+    near = np.flatnonzero((tri >= 0) & (dist < np.take(patches.width, tri)) & ~bent)
     side_normal = ctx.side_n[sides[near // k]]
     near = near[np.abs(row_dot(np.take(normal32, tri[near], 0), side_normal)) < FACING]
     close = np.bincount(near // k, minlength=ns)

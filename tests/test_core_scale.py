@@ -1,0 +1,110 @@
+"""Large and finely meshed scenes: a fine mesh's near field follows its own triangles, not
+the preset's patch size, and the passes split into chunks and threads give the same answer
+as one pass."""
+import numpy as np
+
+import core
+from core.common import contact as contact_mod
+from core.common.emitters import Emitters, near_points, point_triangle_distance, NEAR_RADII
+from core.common.rays import RayCaster
+from core.common.topology import interior_backs
+from core.radiosity import refine
+from core.radiosity.patches import WIDTH_EDGES, Patches
+from tests.support.shapes import box, merge, quad
+
+
+def _fine_room(n=16):
+    """A 4 x 4 x 3 m room of n x n quads a face, lit by a panel 1 cm under its ceiling, with
+    a block on its floor (so it has shadow edges and a footprint)."""
+    room = box((0, 0, 0), (4, 4, 3), n, inward=True)
+    lamp = quad((1.6, 1.6, 2.99), (0, 0.8, 0), (0.8, 0, 0), 4, 4)  # faces down
+    block = box((0.8, 0.8, 0), (1.6, 1.6, 0.9), 4, inward=False)
+    v, t = merge(room, lamp, block)
+    emission = np.zeros((len(t), 3))
+    emission[len(room[1]):len(room[1]) + len(lamp[1])] = 8.0
+    return core.Scene(v, t, np.full((len(t), 3), 0.6), emission)
+
+
+def test_a_fine_mesh_under_a_large_patch_size_bakes_as_under_its_own():
+    """A mesh finer than the patch size is one patch a triangle whatever the size; the
+    lengths the near field and the corners' gap test go by are then the triangles' own
+    (WIDTH_EDGES x their longest edge), so
+    a patch size of 100 m (what a preset's patch count gives over a whole level of such
+    rooms) bakes like one of the triangles' size: before, every corner of the room took a
+    gap's gather and every gather hit across it was followed."""
+    scene = _fine_room()
+    # the largest patch size under which these triangles' near field is their own
+    own_size = WIDTH_EDGES * np.sqrt(2) * 4 / 16 * 1.01
+    own = core.bake(scene, "draft", patch_size=own_size)
+    large = core.bake(scene, "draft", patch_size=100.0)
+    assert large.stats["patches"] == own.stats["patches"]
+    gathering = [int(r._transport.cedge.sum()) for r in (own, large)]
+    corners = len(large._transport.cpoint)
+    assert gathering[1] < 0.5 * corners, gathering
+    assert gathering[1] <= 1.25 * gathering[0], gathering
+    assert large.stats["rays"] <= 1.25 * own.stats["rays"], (own.stats["rays"], large.stats["rays"])
+    # and the light is the same to within the draft's noise
+    a, b = own.corner_radiance.mean(0), large.corner_radiance.mean(0)
+    np.testing.assert_allclose(b, a, rtol=0.03)
+
+
+def test_points_near_emitters_are_found_as_by_testing_every_pair():
+    """near_points bins the points in a grid; what it finds is what testing every point
+    against every emitter triangle finds."""
+    rng = np.random.default_rng(4)
+    panels = [quad((x, y, 2.9), (0, 0.5, 0), (0.5, 0, 0)) for x in (0.5, 3.0, 7.5) for y in (1.0, 6.0)]
+    floor = quad((0, 0, 0), (9, 0, 0), (0, 8, 0), 4, 4)
+    v, t = merge(floor, *panels)
+    emission = np.zeros((len(t), 3))
+    emission[len(floor[1]):] = 5.0
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), emission)
+    emitters = Emitters(scene)
+    x = rng.uniform([0, 0, 2.0], [9, 8, 3.2], (4000, 3))
+    normal = np.tile([0.0, 0.0, 1.0], (len(x), 1))
+    normal[::3] = [1.0, 0.0, 0.0]
+    radius = rng.uniform(0.02, 0.3, len(x))
+    found = near_points(scene, x, radius, normal, emitters)
+    want = np.zeros(len(x), bool)
+    for e in emitters.tris:
+        a, b, c = scene.vertices[scene.triangles[e]]
+        d = point_triangle_distance(x, a, b, c)
+        facing = np.abs(normal @ scene.normal[e]) > 0.5
+        off_plane = np.abs((x - a) @ scene.normal[e]) > 1e-3 * radius
+        want |= (d < NEAR_RADII * radius) & facing & off_plane
+    assert want.sum() > 100
+    np.testing.assert_array_equal(found, want)
+
+
+def test_contact_and_gap_probes_give_one_answer_in_any_chunks(monkeypatch):
+    """The contact test and the gaps' probes run in chunks on threads; the chunks' size and
+    the threads change nothing (each chunk of probes draws its numbers where one pass would)."""
+    scene = _fine_room()
+    caster = RayCaster(scene)
+    patches = Patches(scene, 0.4)
+    points = patches.corners.mean(1)
+    whole = contact_mod.Contact(scene, caster.eps, threads=1).pressed(patches.tri, points)
+    monkeypatch.setattr(contact_mod, "CHUNK", 97)
+    parts = contact_mod.Contact(scene, caster.eps, threads=2).pressed(patches.tri, points)
+    assert whole.sum() > 0
+    np.testing.assert_array_equal(parts, whole)
+
+    back = ~interior_backs(scene)
+    rng_a, rng_b = np.random.default_rng(9), np.random.default_rng(9)
+    one = refine.gap_splits(scene, caster, patches, back, rng_a, threads=1)
+    monkeypatch.setattr(refine, "CHUNK_CELLS", 50)
+    many = refine.gap_splits(scene, caster, patches, back, rng_b, threads=2)
+    assert np.any(one[0] > 1)
+    np.testing.assert_array_equal(many[0], one[0])
+    assert many[1] == one[1]
+    # both generators end in the same place
+    assert rng_a.random() == rng_b.random()
+
+
+def test_near_points_with_no_points_or_one():
+    """The grid copes with the degenerate inputs: no points, and a single point."""
+    v, t = quad((0, 0, 1), (0, 1, 0), (1, 0, 0))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), np.full((len(t), 3), 3.0))
+    emitters = Emitters(scene)
+    assert near_points(scene, np.zeros((0, 3)), np.zeros(0), np.zeros((0, 3)), emitters).shape == (0,)
+    one = near_points(scene, np.array([[0.5, 0.5, 0.9]]), np.array([0.1]), np.array([[0, 0, 1.0]]), emitters)
+    assert one.tolist() == [True]
