@@ -5,7 +5,7 @@ import numpy as np
 
 import core
 from core.common import contact as contact_mod
-from core.common.emitters import Emitters, near_points, point_triangle_distance, NEAR_RADII
+from core.common.emitters import NEAR_RADII, Emitters, near_points, point_triangle_distance
 from core.common.rays import RayCaster
 from core.common.topology import interior_backs
 from core.radiosity import refine
