@@ -386,8 +386,9 @@ def main():
     ap.add_argument("--rates", action="store_true", help="measure the ray-rate rows again, into latest.json")
     ap.add_argument("--geometry", action="store_true",
                     help="measure the contact-and-gap scenes again, into latest.json")
+    ap.add_argument("--scaling", action="store_true", help="measure the scaling series again, into latest.json")
     args = ap.parse_args()
-    if args.from_json or args.add_lightmaps or args.rates or args.geometry:
+    if args.from_json or args.add_lightmaps or args.rates or args.geometry or args.scaling:
         with open(os.path.join(HERE, "results", "latest.json")) as f:
             res = json.load(f)
         args.quick = res["plan"]["scenes"] == list(QUICK["scenes"])
@@ -408,6 +409,10 @@ def main():
         if args.geometry:
             res["geometry"] = geometry()
             _added_later(res, "contact and gaps")
+            save_json("latest", res)
+        if args.scaling:
+            res["scaling"] = scaling(res["plan"]["scaling"])
+            _added_later(res, "scaling series")
             save_json("latest", res)
         write_report(res, args, res["seconds"])
         print(f"wrote {os.path.join(HERE, 'report.md')} from bench/results/latest.json")
