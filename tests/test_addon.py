@@ -209,12 +209,13 @@ def test_sample_scenes_match_cycles_vertex_bakes(name, content, key):
 # with one more ray from each close hit ending on a patch mean), the gather beside sides
 # with close hits (1.88 / 1.01 / 1.85 % without), the cap on a corner's lone bright ray
 # (the Cornell box at seed 2: 2.92 % without), the rays aimed at mirrors and glass (the
-# spheres 4.71 % without) and the spheres' corners' extra rays (corners.LENS_RAYS: 2.35 %
-# without). At "high" 0.84 / 0.67 / 0.88 / 1.19 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %
-# for the first three; the spheres 3.10 % without the aimed rays, 1.31 % without LENS_RAYS)
+# spheres 4.71 % without) and the spheres' corners' extra rays (lens_corner_rays: 2.35 %
+# without). At "high" 0.84 / 0.67 / 0.88 / 0.95 % (1024 rays a patch: 0.98 / 0.72 / 1.54 %
+# for the first three; the spheres 3.10 % without the aimed rays, 1.31 % without the extra
+# corner rays, 1.19 % with medium's 8 / 3 x of them)
 CORNER_RMS = {"draft": {"cornell_box": 0.09, "lamp_room": 0.04, "window_room": 0.085, "cornell_spheres": 0.075},
               "medium": {"cornell_box": 0.02, "lamp_room": 0.0125, "window_room": 0.02, "cornell_spheres": 0.02},
-              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.0135}}
+              "high": {"cornell_box": 0.0095, "lamp_room": 0.0075, "window_room": 0.0095, "cornell_spheres": 0.011}}
 
 
 @pytest.mark.cycles

@@ -985,7 +985,7 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
 
     # texels with an emitter or light close by see it at a steep, grazing angle: their
     # direct light takes many more samples (as corners do)
-    near = near_points(scene, points.x, solution.patches.width[points.tri].astype(np.float64), points.n, emitters)
+    near = near_points(scene, points.x, solution.patches.edge[points.tri].astype(np.float64), points.n, emitters)
     lighting = DirectLight(scene, caster, emitters, settings.threads, tracker)
     found, m_of = direct_light(lighting, points, tex, ok, near, M, gathered.rays_of, rng)
     idx = np.flatnonzero(ok)

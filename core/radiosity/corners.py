@@ -32,13 +32,12 @@ CLOSE_SHARE = 0.05
 # than the mean it would replace (the window room's corners at draft: 7.0 % -> 13.1 %; at
 # medium a quarter of the 1536 rays gives 3.7 %)
 CLOSE_MIN_RAYS = 512
-# a crease corner with a mirror or glass piece in front casts this many times the rays: its
-# cosine rays that meet the piece see the lamp's image or the light through the glass, bright
-# and rare (the mirror-and-glass Cornell box's corners at medium over seeds 0-3: 2.03-2.47 %
-# RMS with the rays of the other corners, 1.76-2.03 % with 2 x, 1.50-1.80 % with 8 / 3 x in
-# 9 s against 5.2 s; twice the aimed rays alone 2.02-2.31 %, twice the patches' rays
-# 1.84-2.42 %)
-LENS_RAYS = 8 / 3
+# a crease corner with a mirror or glass piece in front casts settings.lens_corner_rays times
+# the rays (8 / 3, 8 at high): its cosine rays that meet the piece see the lamp's image or the
+# light through the glass, bright and rare (the mirror-and-glass Cornell box's corners at
+# medium over seeds 0-3: 2.03-2.47 % RMS with the rays of the other corners, 1.76-2.03 % with
+# 2 x, 1.50-1.80 % with 8 / 3 x in 9 s against 5.2 s; twice the aimed rays alone 2.02-2.31 %,
+# twice the patches' rays 1.84-2.42 %)
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -83,8 +82,9 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     found = lighting.sample(free, n_corners, Mc, points_of(ShiftedLattice(n_corners, 5, rng)),
                             "corners", own_rays=True, plane=True, grow=grow)
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
-    # need many more samples: what they see of it is a thin, grazing sliver
-    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.cwidth,
+    # need many more samples: what they see of it is a thin, grazing sliver. Near is within
+    # a few patches' own size (Patches.edge), as the patches' test of their own is
+    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.cedge_size,
                                       tr.cnormal, emitters) & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
@@ -112,10 +112,11 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                               minlength=len(tr.cpoint)) > 0
     tr.cedge |= beside & ~tr.cpressed
     seq = ShiftedLattice(len(tr.cpoint), 10, rng)
-    # corners with a mirror or glass piece in front cast LENS_RAYS x the rays (each gather's
-    # records are weighted over its own ray count, so the two sets join as one)
+    # corners with a mirror or glass piece in front cast lens_corner_rays x the rays (each
+    # gather's records are weighted over its own ray count, so the two sets join as one)
     lensed = lenses.in_front(tr.cpoint, tr.cshade) if len(lenses) and len(emitters) else np.zeros(len(tr.cpoint), bool)
-    sets = [(np.flatnonzero(tr.cedge & ~lensed), K), (np.flatnonzero(tr.cedge & lensed), int(round(LENS_RAYS * K)))]
+    K_lens = int(round(settings.lens_corner_rays * K))
+    sets = [(np.flatnonzero(tr.cedge & ~lensed), K), (np.flatnonzero(tr.cedge & lensed), K_lens)]
     total = max(sum(len(e) * k for e, k in sets), 1)
     chunks, res, rays, done = [], [], 0, 0.0
     for edge, k in sets:
@@ -445,7 +446,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     tr.cnormal = cn[first]
     tr.cshade = cs[first]
     tr.cvertex = cv[first]
-    tr.cwidth = patches.width[ct[first]].astype(np.float64)
+    tr.cedge_size = patches.edge[ct[first]].astype(np.float64)
     # pairs (unique corner, triangle corner) at the same vertex
     order = np.argsort(cv, kind="stable")
     sv = cv[order]

@@ -31,7 +31,7 @@ from ..common.warps import cosine_directions, fold_into_triangle
 from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
 from .bake import estimate_bytes
-from .corners import CLOSE_MIN_RAYS, LENS_RAYS
+from .corners import CLOSE_MIN_RAYS
 from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
@@ -168,8 +168,9 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     light += light_probes * SAMPLES_PER_TEXEL_SAMPLE * cfg.texel_light_samples * sources
     sphere = light_probes * RAYS_PER_TEXEL_RAY * cfg.texel_rays
     gathering = crease_corners(scene, cfg.hard_edge_degrees) * BESIDE[cfg.crease_rays >= CLOSE_MIN_RAYS]
-    # with mirrors or glass, taken as in front of every such corner (corners.LENS_RAYS)
-    crease = gathering * cfg.crease_rays * (LENS_RAYS if pieces else 1) * (CREASE_RAYS_PER_RAY + pieces / AIMED_PER_K)
+    # with mirrors or glass, taken as in front of every such corner (lens_corner_rays)
+    lens = cfg.lens_corner_rays if pieces else 1
+    crease = gathering * cfg.crease_rays * lens * (CREASE_RAYS_PER_RAY + pieces / AIMED_PER_K)
     rays = probes + sides * gather + texels * cfg.texel_rays + light + sphere + crease
     # a light sample's NumPy work grows with the light objects it is weighed against
     work = rays + light * PER_LIGHT * len(scene.lights)

@@ -68,10 +68,12 @@ class Patches:
     area, normal (front-side normal, the triangle's)
     cell     - (P,) the cell of the triangle's n x n split each patch lies in
     and per triangle: n (split), offset (first cell), corner_patch (T, 3) the patch at each
-    triangle corner, width (T,) float32 the length within which a patch's mean light does not
-    stand for a point's (patch_size, or WIDTH_EDGES x the triangle's longest edge where that
-    is shorter: a fine mesh's triangles are each a patch, far narrower than patch_size);
-    patch_width (P,) the same per patch. float32, as the hit distances they are held against.
+    triangle corner; edge (T,) float32 the patches' own size on each triangle (patch_size, or
+    the triangle's longest edge where that is shorter: a fine mesh's triangles are each a
+    patch, far narrower than patch_size), width (T,) float32 the length within which a
+    patch's mean light does not stand for a point's (patch_size, or WIDTH_EDGES x the
+    triangle's longest edge where that is shorter), patch_width (P,) it per patch. float32,
+    as the hit distances they are held against.
 
     With sub (one split m per cell of the n x n splits, cells numbered as without it), each
     cell is split again into m x m congruent patches the same way, in its own barycentric
@@ -121,8 +123,9 @@ class Patches:
         self.corner_patch = cp
         q = scene.vertices[scene.triangles]
         longest = np.max(np.linalg.norm(q - np.roll(q, 1, axis=1), axis=2), axis=1)
-        self.width = np.where(scene.valid, np.minimum(self.patch_size, WIDTH_EDGES * longest),
-                              self.patch_size).astype(np.float32)
+        longest = np.where(scene.valid, longest, np.inf)
+        self.edge = np.minimum(self.patch_size, longest).astype(np.float32)
+        self.width = np.minimum(self.patch_size, WIDTH_EDGES * longest).astype(np.float32)
         self.patch_width = self.width[tri]
         self._edges = {}
 

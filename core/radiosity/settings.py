@@ -26,8 +26,12 @@ QUALITY_PRESETS = {
     # Its lightmaps gather from 16000 patches x 1024 rays: their texels' own gather is their noise
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
+    # (and its crease corners with a mirror or glass piece in front cast 8 x corner_rays: the
+    # mirror-and-glass Cornell box's corners come out 0.95 / 0.93 / 0.94 / 1.02 % RMS over
+    # seeds 0-3 in 56 s a bake, against 1.19 / 1.07 % at seeds 0 / 1 in 48 s with medium's
+    # 8 / 3 x; 12 x gave 1.03 / 1.06 % at seeds 0 / 3: what is left is not their noise)
     "high": dict(target_patches=16000, rays_per_patch=2048, light_samples=512, tolerance=1e-5, corner_rays=4096,
-                 texel_rays=256, texel_light_samples=128, lightmap_rays_per_patch=1024),
+                 texel_rays=256, texel_light_samples=128, lightmap_rays_per_patch=1024, lens_corner_rays=8.0),
 }
 
 
@@ -40,6 +44,8 @@ class BakeSettings:
     light_samples: int = 64
     corner_light_samples: int | None = None  # per corner; default 2 x light_samples
     corner_rays: int | None = None  # gather rays per crease or border corner; default rays_per_patch
+    # ... times this at those with a mirror or glass piece in front (corners.py says why)
+    lens_corner_rays: float = 8 / 3
     near_hits: int = 6  # close hits a crease corner's or texel's ray follows (nearfield.py)
     tolerance: float = 1e-4
     texel_rays: int = 64
@@ -83,6 +89,8 @@ class BakeSettings:
             value = getattr(self, name)
             if value is not None and int(value) < 1:
                 raise ValueError(f"{name} must be at least 1 (or None for its default)")
+        if not self.lens_corner_rays >= 1:
+            raise ValueError("lens_corner_rays must be at least 1 (a multiple of the corners' rays)")
         if not (0 < self.tolerance < 1):
             raise ValueError("tolerance must lie between 0 and 1 (a relative residual)")
 
