@@ -288,7 +288,6 @@ class _Cells:
     around them, not at all of a million."""
 
     def __init__(self, points, size):
-        self.points = points
         self.size = max(size, 1e-12)
         self.lo = points.min(0) if len(points) else np.zeros(3)
         ijk = np.floor((points - self.lo) / self.size).astype(np.int64)

@@ -83,8 +83,8 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
                             "corners", own_rays=True, plane=True, grow=grow)
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver. Near is within
-    # a few patches' own size (Patches.edge), as the patches' test of their own is
-    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.cedge_size,
+    # a few times the patches' own size there (Patches.edge), tr.csize
+    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.csize,
                                       tr.cnormal, emitters) & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
@@ -446,7 +446,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     tr.cnormal = cn[first]
     tr.cshade = cs[first]
     tr.cvertex = cv[first]
-    tr.cedge_size = patches.edge[ct[first]].astype(np.float64)
+    tr.csize = patches.edge[ct[first]].astype(np.float64)
     # pairs (unique corner, triangle corner) at the same vertex
     order = np.argsort(cv, kind="stable")
     sv = cv[order]
