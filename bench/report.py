@@ -213,15 +213,19 @@ GOAL_NOTES = {
              "take fewer form-factor entries than one per gather ray: light gathered from clusters of a fine "
              "mesh's patches instead of from each (hierarchical radiosity), not tried.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
-            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). 45 % here against "
-            "41 % in the run before: the lights' samples are worked out a component at a time (2.7 x faster for "
-            "a point light with a radius); a crease corner's gather still does more NumPy work per ray than a "
-            "patch's.",
-    "first": "The lamp room's medium bake takes 1.7-2.2 s from run to run on this machine; more than half of it "
-             "is the crease corners' gather (684 corners x 1536 rays, 278 of them beside sides with close hits). "
-             "Fewer rays there cost accuracy: half the rays at the corners beside close sides take the lamp room "
-             "from 1.04 to 1.13 % and the window room from 1.65 to 2.06 % (`python -m bench.seeds`, the constant "
-             "edited); its light samples' NumPy work is about as large as their tracing (bench.core_bench).",
+            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). The Cornell box's "
+            "bake casts the same rays as in the run before, which gave 45 %; this run's machine was slower "
+            "throughout (Cycles' own bakes took 1.3-2 x as long as in that run), and the bake's NumPy work "
+            "slowed more than embree's tracing. A crease corner's gather still does more NumPy work per ray "
+            "than a patch's.",
+    "first": "The lamp room's medium bake is the same bake as in the run before (the same rays, the same "
+             "1.04 %), which took 1.93 s; on this run's slower machine 2.63 s, and interleaved with the commit "
+             "before afterwards 1.98-2.31 s against its 2.18-2.36 s (`python -m bench.measure ours attribute "
+             "lamp_room medium`, three rounds). More than half of it is the crease corners' gather (684 corners "
+             "x 1536 rays, 278 of them beside sides with close hits). Fewer rays there cost accuracy: half the "
+             "rays at the corners beside close sides take the lamp room from 1.04 to 1.13 % and the window room "
+             "from 1.65 to 2.06 % (`python -m bench.seeds`, the constant edited); its light samples' NumPy work "
+             "is about as large as their tracing (bench.core_bench).",
 }
 
 
