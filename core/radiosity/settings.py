@@ -26,10 +26,11 @@ QUALITY_PRESETS = {
     # Its lightmaps gather from 16000 patches x 1024 rays: their texels' own gather is their noise
     "medium": dict(target_patches=4000, rays_per_patch=768, light_samples=64, tolerance=1e-4, corner_rays=1536,
                    texel_rays=80, texel_light_samples=48, lightmap_patches=16000, lightmap_rays_per_patch=128),
-    # (and its crease corners with a mirror or glass piece in front cast 8 x corner_rays: the
-    # mirror-and-glass Cornell box's corners come out 0.95 / 0.93 / 0.94 / 1.02 % RMS over
-    # seeds 0-3 in 56 s a bake, against 1.19 / 1.07 % at seeds 0 / 1 in 48 s with medium's
-    # 8 / 3 x; 12 x gave 1.03 / 1.06 % at seeds 0 / 3: what is left is not their noise)
+    # at high, crease corners with a mirror or glass piece in front cast 8 x corner_rays (the
+    # others' 8 / 3 x, lens_corner_rays): the mirror-and-glass Cornell box's corners come out
+    # 0.95 / 0.93 / 0.94 / 1.02 % RMS over seeds 0-3 in 56 s a bake, against 1.19 / 1.07 % at
+    # seeds 0 / 1 in 48 s with 8 / 3 x; 12 x gave 1.03 / 1.06 % at seeds 0 / 3: what is left
+    # is not their noise
     "high": dict(target_patches=16000, rays_per_patch=2048, light_samples=512, tolerance=1e-5, corner_rays=4096,
                  texel_rays=256, texel_light_samples=128, lightmap_rays_per_patch=1024, lens_corner_rays=8.0),
 }
