@@ -28,12 +28,13 @@ def _fine_room(n=16):
 def test_a_fine_mesh_under_a_large_patch_size_bakes_as_under_its_own():
     """A mesh finer than the patch size is one patch a triangle whatever the size; the
     lengths the near field and the corners' gap test go by are then the triangles' own
-    (WIDTH_EDGES x their longest edge), so
-    a patch size of 100 m (what a preset's patch count gives over a whole level of such
-    rooms) bakes like one of the triangles' size: before, every corner of the room took a
-    gap's gather and every gather hit across it was followed."""
+    (WIDTH_EDGES x their longest edge), so a patch size of 100 m (what a preset's patch
+    count gives over a whole level of such rooms) bakes like one just over that length. With
+    the patch size itself as the length, every corner of the room (1875 of 1909) would take
+    a gap's gather and every gather hit across it would be followed."""
     scene = _fine_room()
-    # the largest patch size under which these triangles' near field is their own
+    # a patch size just over WIDTH_EDGES x the longest edge: still one patch a triangle, and
+    # the same near-field length as under 100 m
     own_size = WIDTH_EDGES * np.sqrt(2) * 4 / 16 * 1.01
     own = core.bake(scene, "draft", patch_size=own_size)
     large = core.bake(scene, "draft", patch_size=100.0)
