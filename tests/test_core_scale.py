@@ -8,7 +8,7 @@ from core.common import contact as contact_mod
 from core.common.emitters import NEAR_RADII, Emitters, near_points, point_triangle_distance
 from core.common.rays import RayCaster
 from core.common.topology import interior_backs
-from core.radiosity import refine
+from core.radiosity import direct, refine
 from core.radiosity.patches import WIDTH_EDGES, Patches
 from tests.support.shapes import box, merge, quad
 
@@ -92,7 +92,7 @@ def test_contact_and_gap_probes_give_one_answer_in_any_chunks(monkeypatch):
     back = ~interior_backs(scene)
     rng_a, rng_b = np.random.default_rng(9), np.random.default_rng(9)
     one = refine.gap_splits(scene, caster, patches, back, rng_a, threads=1)
-    monkeypatch.setattr(refine, "CHUNK_CELLS", 50)
+    monkeypatch.setattr(direct, "CHUNK_RAYS", 50 * refine.PROBES)
     many = refine.gap_splits(scene, caster, patches, back, rng_b, threads=2)
     assert np.any(one[0] > 1)
     np.testing.assert_array_equal(many[0], one[0])

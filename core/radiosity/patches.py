@@ -17,11 +17,15 @@ import numpy as np
 WIDTH_EDGES = 2.0
 
 
+def longest_edges(corners):
+    """(n,) the longest edge of each of n triangles given by their corners (n, 3, 3)."""
+    return np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
+
+
 def split_counts(scene, patch_size):
     """Sub-division n per triangle: edges no longer than patch_size, but slivers are not
     cut into more patches than their area needs."""
-    p = scene.vertices[scene.triangles]
-    longest = np.max(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2), axis=1)
+    longest = longest_edges(scene.vertices[scene.triangles])
     by_edge = np.ceil(longest / patch_size)
     by_area = np.ceil(2 * np.sqrt(2 * scene.area) / patch_size)
     n = np.maximum(1, np.minimum(by_edge, by_area)).astype(np.int64)
@@ -121,9 +125,7 @@ class Patches:
         self.area = scene.area[tri] / split
         self.normal = scene.normal[tri]
         self.corner_patch = cp
-        q = scene.vertices[scene.triangles]
-        longest = np.max(np.linalg.norm(q - np.roll(q, 1, axis=1), axis=2), axis=1)
-        longest = np.where(scene.valid, longest, np.inf)
+        longest = np.where(scene.valid, longest_edges(scene.vertices[scene.triangles]), np.inf)
         self.edge = np.minimum(self.patch_size, longest).astype(np.float32)
         self.width = np.minimum(self.patch_size, WIDTH_EDGES * longest).astype(np.float32)
         self.patch_width = self.width[tri]

@@ -19,6 +19,8 @@ import numpy as np
 from ..common.parallel import machine_threads, run_chunks
 from ..common.progress import Tracker
 from ..common.warps import cosine_directions, fold_into_triangle
+from .direct import chunks_of
+from .patches import longest_edges
 
 PROBES = 32         # probe rays per patch side: a patch that holds only a sliver of a gap (the
 #                     ceiling a centimetre beside a lamp's rim) is missed by fewer (panel_gap's
@@ -32,8 +34,6 @@ PRESSED_BUDGET = 0.25  # the footprints' at most this many times (a 100k-triangl
 BUDGET_MIN = 6000   # ... or this many patches each, if more: a small scene's are all split
 FACING = -0.5       # a hit surface faces back when its normal . the probe side's normal < this
 WIDTHS = 2.0        # refined patches are about this many times the probes' near distance wide
-CHUNK_CELLS = 4096  # cells whose probes one chunk traces (128k rays: a million cells' probes at
-#                     once held gigabytes)
 
 
 def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None, threads=None, tracker=None):
@@ -47,7 +47,7 @@ def gap_splits(scene, caster, patches, active_back, rng, partly_pressed=None, th
     tracker = tracker or Tracker()
     P = patches.count
     c = patches.corners
-    width = np.max(np.linalg.norm(c - np.roll(c, 1, axis=1), axis=2), axis=1)
+    width = longest_edges(c)
     near = np.full(P, np.inf)
     rim = np.zeros(P, bool)
     rays = 0
@@ -106,17 +106,16 @@ def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
         bits.advance(stream * n + first)
         return np.random.Generator(bits).random(count)
 
-    def work(span):
-        a, b = span
-        t = np.repeat(cells[a:b], PROBES)
-        first, m = a * PROBES, len(t)
+    def work(rows):
+        t = np.repeat(cells[rows], PROBES)
+        first, m = int(rows[0]) * PROBES, len(t)
         r1, r2 = draws(0, first, m), draws(1, first, m)
         fold_into_triangle(r1, r2)
         o, e1, e2 = patches.edges()
         x = o[t] + r1[:, None] * e1[t] + r2[:, None] * e2[t]
         nrm = -patches.normal[t] if back else patches.normal[t]
         d, _ = cosine_directions(nrm, draws(2, first, m), draws(3, first, m))
-        far = np.repeat(width[a:b], PROBES)
+        far = np.repeat(width[rows], PROBES)
         hit_tri, _, _, dist = caster.intersect(x + caster.eps * nrm, d, far=far)
         ok = np.flatnonzero((hit_tri >= 0) & (dist < far))
         n_hit = scene.normal[hit_tri[ok]]
@@ -125,16 +124,14 @@ def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
         ok = ok[np.einsum("ij,ij->i", seen, nrm[ok]) < FACING]
         hits = np.zeros(m, bool)
         hits[ok] = True
-        k = b - a
+        k = len(rows)
         dd = np.sort(np.where(hits, dist, np.inf).reshape(k, PROBES), axis=1)
         count = hits.reshape(k, PROBES).sum(1)
         med = dd[np.arange(k), np.maximum(count - 1, 0) // 2]
         return np.where(count > 0, med, np.inf), count
 
     patches.edges()  # made once here, not by the first chunks at once
-    spans = [(a, min(a + CHUNK_CELLS, len(cells))) for a in range(0, len(cells), CHUNK_CELLS)]
-    res = run_chunks(spans, work, threads, tracker, "patches", local=True)
+    # chunks of direct.CHUNK_RAYS probes: a million cells' probes at once held gigabytes
+    res = run_chunks(chunks_of(np.arange(len(cells)), PROBES), work, threads, tracker, "patches", local=True)
     rng.bit_generator.advance(4 * n)
-    if not res:
-        return np.zeros(0), np.zeros(0, np.int64)
     return np.concatenate([r[0] for r in res]), np.concatenate([r[1] for r in res])
