@@ -269,9 +269,12 @@ def test_stats_count_every_ray_embree_traces(monkeypatch):
 
 
 @pytest.mark.parametrize("parallel", [False, True])
-def test_pieces_product_matches_a_dense_product(parallel, monkeypatch):
+@pytest.mark.parametrize("counts", [None, 200, 700])
+def test_pieces_product_matches_a_dense_product(parallel, counts, monkeypatch):
     # the gather's chunks stay separate pieces, sorted by row, whose rows repeat across them
-    # (the probe pass and the rest); the product adds them up, on two threads when large
+    # (the probe pass and the rest); the product adds them up, on two threads when large.
+    # counts: the entries are whole hit counts of rays worth 1 / counts each, as the gather
+    # makes them, kept in one byte up to 255 and two above
     from core.radiosity.solve import PiecesCSR
     monkeypatch.setattr(CSR, "BLOCK", 1000)  # several blocks per piece
     monkeypatch.setattr(PiecesCSR, "PARALLEL_MIN", 0 if parallel else 1 << 40)
@@ -282,13 +285,35 @@ def test_pieces_product_matches_a_dense_product(parallel, monkeypatch):
     for _ in range(7):
         rows = np.sort(rng.integers(0, n, 4000))
         cols = rng.integers(0, n, 4000)
-        w = rng.random(4000).astype(np.float32)
-        np.add.at(dense, (rows, cols), w.astype(np.float64))
-        pieces.append(CSR([rows.astype(np.int32), cols.astype(np.int32), w], n))
+        if counts is None:
+            w = rng.random(4000).astype(np.float32)
+            np.add.at(dense, (rows, cols), w.astype(np.float64))
+            pieces.append(CSR([rows.astype(np.int32), cols.astype(np.int32), w], n))
+        else:
+            hits = rng.integers(1, counts + 1, 4000)
+            np.add.at(dense, (rows, cols), hits / counts)
+            pieces.append(CSR([rows.astype(np.int32), cols.astype(np.int32), hits], n, unit=1 / counts))
+            assert pieces[-1].w.dtype == (np.uint8 if counts < 256 else np.uint16)
     F = PiecesCSR(pieces, n)
     assert len(F.blocks) > len(pieces)
     x = rng.random((n, 3))
     np.testing.assert_allclose(F @ x, dense @ x.astype(np.float32).astype(np.float64), rtol=2e-5)
+
+
+def test_form_factors_are_hit_counts_whose_rows_add_up_to_the_rays():
+    """A draft bake keeps its form factors as one-byte hit counts over the rays a side casts:
+    with no mirror every ray lands on a patch or escapes, so each active side's row of F and
+    its sky share add up to exactly 1 (to float32 rounding)."""
+    from tests.support.shapes import merge, solid_box
+    v, t = merge(box((0, 0, 0), (2, 2, 2), n=3), solid_box((0.5, 0.5, 0), (1.0, 1.0, 0.7)))
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.6), np.zeros((len(t), 3)),
+                       lights=[core.PointLight((1.4, 1.4, 1.6), 50.0)])
+    res = core.bake(scene, "draft", seed=0)
+    tr = res.gather_inputs().transport
+    assert all(p.w.dtype == np.uint8 for p in tr.F_csr.pieces)
+    active = np.flatnonzero(tr.active)
+    rows = (tr.F_csr @ np.ones((len(tr.active), 1)))[:, 0] + tr.sky
+    np.testing.assert_allclose(rows[active], 1.0, atol=1e-5)
 
 
 def test_peak_memory_by_sampling_sees_a_held_allocation():

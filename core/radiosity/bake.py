@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike
 
 from ..common.contact import Contact
 from ..common.errors import MemoryEstimateError
-from ..common.memory import PeakMemory, available_memory
+from ..common.memory import PeakMemory, available_memory, release_free
 from ..common.parallel import cluster_active
 from ..common.progress import Beside, Tracker
 from ..common.rays import RayCaster
@@ -25,7 +25,7 @@ from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings
-from .solve import solve
+from .solve import count_type, solve
 from .transport import Transport
 
 # progress(fraction, stage): the whole run's fraction done (0 to 1) and the stage's name
@@ -40,7 +40,10 @@ def estimate_bytes(n_patches: int, n_triangles: int, n_lights: int, settings: Ba
     caller's, on a cluster, whose workers keep the form factors (what comes back of the
     gather is its first-bounce and emitter records)."""
     S = 2 * n_patches
-    gather = S * settings.rays_per_patch * (2 if distributed else 20)  # form-factor triples, before merging
+    # form factors: at most an entry a gather ray (a column and a count, solve.CSR) and its
+    # share of the records kept beside them
+    entry = 4 + np.dtype(count_type(settings.rays_per_patch)).itemsize + 1
+    gather = S * settings.rays_per_patch * (2 if distributed else entry)
     per_side = S * (n_lights + 12) * 8 * 3          # side arrays, direct light, solve vectors
     chunk = CHUNK_RAYS * 400 * max(1, settings.threads)
     corners = 3 * n_triangles * (n_lights + 40) * 8
@@ -236,6 +239,11 @@ STAGES = (("patches", 1), ("direct light", 15), ("form factors", 60), ("corners"
           ("solve", 10), ("reconstruct", 4))
 
 
+# about what a bake's stages leave freed per patch: small bakes skip handing it back (faulting
+# the pages in again would cost them more than it saves, release_free)
+TEMPORARY_BYTES = 200
+
+
 def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progress | None = None,
          cancel: Cancel | None = None, **settings: Any) -> BakeResult:
     """Bake a core.Scene. Settings override the preset: patch_size, target_patches,
@@ -283,6 +291,10 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                 free = free_fraction(contact, patches)
         rng = np.random.default_rng(seed)
         tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker)
+        # each stage's temporaries, freed on the worker threads, stay with those threads' heaps
+        # unless handed back: the scaling level of 258k triangles peaks at 1.37 GiB so, 1.43
+        # GiB without
+        release_free(TEMPORARY_BYTES * patches.count)
         tr.ray_count += probe_rays
         pa, ca = patch_and_corner_albedo(scene, patches)
         lights_on = np.ones(len(scene.lights))
@@ -303,6 +315,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
             solved = beside.result(tracker, "solve")
         finally:
             beside.stop()
+        release_free(TEMPORARY_BYTES * patches.count)
         stats = dict(
             patches=patches.count,
             patch_size=size,

@@ -421,6 +421,8 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # it at its vertex, where light from past the face's edge still reaches it
     shift = np.where(np.einsum("ij,ij->i", cs, cn) < np.cos(np.radians(1.0)), caster.eps, inset)
     point = p + towards / np.maximum(length, 1e-300) * np.minimum(shift, 0.25 * length[:, 0])[:, None]
+    # one (corners, 3) array is 70 MB at a million triangles, and the solve runs beside this
+    del p, towards, length, shift
     # pressed against another surface (under a box standing on the floor), that point takes no
     # light; at a vertex on the box's rim the floor's corners outside it still do
     pressed = tr.contact.pressed(ct, point)
@@ -436,6 +438,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # ... and, where a wall stands on the vertex (an open box on a floor's grid line), on one
     # side of it: the floor's corners inside the box and outside it see different rooms
     group = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    del q, key
     walled, side, wall_rays = _walls_between(group, point + caster.eps * cn, caster)
     _, first, inv = np.unique(group * (len(group) + WALL_ROUNDS + 2) + side, return_index=True, return_inverse=True)
     inv = inv.reshape(-1)

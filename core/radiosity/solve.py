@@ -22,20 +22,34 @@ def spmv(rows, cols, w, x, n):
     return np.stack([np.bincount(rows, weights=w * x[cols, c], minlength=n) for c in range(x.shape[1])], 1)
 
 
+def count_type(largest):
+    """The smallest unsigned integer type that holds counts up to largest."""
+    for t in (np.uint8, np.uint16, np.uint32):
+        if largest <= np.iinfo(t).max:
+            return t
+    return np.uint64
+
+
 class CSR:
     """Sparse rows, sorted by row once, for the many products of the solve, which run over
     blocks of rows (each block a few NumPy calls on its entries)."""
 
     BLOCK = 1 << 20  # entries per block (the gather's pieces are smaller still)
 
-    def __init__(self, triples, n):
+    def __init__(self, triples, n, unit=None):
         """triples: a list [rows, cols, w], rows sorted (as the gather's chunks come out);
-        emptied as the arrays are consumed."""
+        emptied as the arrays are consumed. unit: w holds whole counts of it (the gather's
+        hits, each worth 1 / its rays), kept in the smallest unsigned type that holds them:
+        a million-patch bake's form factors are 1.5 GB in float32, 0.9 GB so."""
         rows = triples.pop(0)
         if len(rows) > 1 and np.any(rows[1:] < rows[:-1]):
             raise ValueError("CSR wants its rows sorted")
         self.cols = triples.pop(0).astype(np.int32, copy=False)
-        self.w = triples.pop(0).astype(np.float32, copy=False)
+        w = triples.pop(0)
+        if unit is None:
+            self.w, self.unit = w.astype(np.float32, copy=False), np.float32(1)
+        else:
+            self.w, self.unit = w.astype(count_type(w.max(initial=0)), copy=False), np.float32(unit)
         # each run of equal rows starts where the row changes
         self.starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]]) if len(rows) else np.zeros(0, np.int64)
         self.rows_present = rows[self.starts]
@@ -44,10 +58,11 @@ class CSR:
         self._split()
 
     @classmethod
-    def from_arrays(cls, cols, w, starts, rows_present, n):
-        """A CSR from the four arrays another one holds (core.radiosity.stored reads them back)."""
+    def from_arrays(cls, cols, w, starts, rows_present, unit, n):
+        """A CSR from the arrays another one holds (core.radiosity.stored reads them back)."""
         out = cls.__new__(cls)
         out.cols, out.w, out.starts, out.rows_present, out.n = cols, w, starts, rows_present, n
+        out.unit = np.float32(unit)
         out._split()
         return out
 
@@ -68,7 +83,10 @@ class CSR:
         # relative error
         prod = np.take(x, self.cols[lo:hi], axis=1)
         prod *= self.w[lo:hi]
-        return np.add.reduceat(prod, self.starts[a:b] - lo, axis=1).T
+        sums = np.add.reduceat(prod, self.starts[a:b] - lo, axis=1)
+        if self.unit != 1:
+            sums *= self.unit
+        return sums.T
 
     def add_block(self, x, a, b, y):
         """y += rows a..b-1 of self @ x (block_sums)."""
@@ -182,10 +200,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     of products with F, and the residual reached."""
     S = 2 * patches.count
     F = tr.F_csr
-    tri_of_side = np.repeat(patches.tri, 2)
-    area_side = np.repeat(patches.area, 2) * tr.active
-    side_albedo = np.repeat(patch_albedo, 2, axis=0)
-    rho = side_albedo * tr.active[:, None]
+    active = tr.active
     # direct light at the sides; every row of the transport scaled by tr.scale (a side
     # pressed in part against another surface takes its free part's mean)
     scale = tr.scale
@@ -194,40 +209,65 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     D *= scale[:, None]
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
+    tri_of_side = np.repeat(patches.tri, 2)
     Le_g = emission[tri_of_side] * (~in_nee[tri_of_side])[:, None]
+    del tri_of_side
     # c: indirect light every side receives before any further bounce: the sky, emitters
     # outside the sampled set, and the first bounce off the gather rays' hit points, each hit
     # with its own direct light (a patch half over a lamp would otherwise leak its mean)
     c = tr.sky[:, None] * scene.sky[None, :]
     if len(getattr(tr, "caustic_w", ())):
         # emitters seen off mirrors and through glass
-        c = c + spmv(tr.caustic_rows, tr.caustic_tri, tr.caustic_w, emission, S)
+        c += spmv(tr.caustic_rows, tr.caustic_tri, tr.caustic_w, emission, S)
     if np.any(Le_g > 0):
-        c = c + F @ Le_g
+        c += F @ Le_g
     if len(tr.X_w):
-        c = c + first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission,
-                             light_scale, S)
+        c += first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission, light_scale, S)
     # evenly lit hit patches pass on their mean direct light
-    even_D = D * (~tr.uneven)[:, None]
-    c = c + F @ (side_albedo * even_D)
-    c = c * (tr.active * scale)[:, None]
-    # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported
+    even = np.repeat(patch_albedo, 2, axis=0)
+    even *= D
+    even *= (~tr.uneven)[:, None]
+    c += F @ even
+    del even
+    c *= (active * scale)[:, None]
+    # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported.
+    # What the iteration keeps beside its vectors is float32 (the products with F run in
+    # float32 already): at a million patches each (sides, 3) float64 array is 48 MB
+    area_side = np.repeat(patches.area, 2) * active
+    rho = np.repeat(patch_albedo, 2, axis=0) * active[:, None]
     weight = area_side[:, None] * rho
+    inner = np.maximum(weight, 1e-3 * area_side[:, None]).astype(np.float32)
+    weight = weight.astype(np.float32)
+    del area_side
+    # rho channels first, and one buffer for rho v, in the layout the products take
+    rho_t = np.ascontiguousarray(rho.T, dtype=np.float32)
+    del rho
+    scaled = np.empty_like(rho_t)
+
     def apply_A(v):
         if tracker is not None:  # a product at 100k patches takes 0.3 s: cancel between products
             tracker.check("solve")
-        out = F @ (rho * v)
+        np.multiply(rho_t, v.T, out=scaled, casting="same_kind")
+        out = F @ scaled.T
         out *= scale[:, None]
         return out
 
-    I, it, residual = _krylov(apply_A, c, weight, np.maximum(weight, 1e-3 * area_side[:, None]),
-                              tolerance, max_iterations, tracker)
+    I, it, residual = _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker)
+    del c, weight, inner
     H = D + I
-    R = rho * H
+    del I
+    R = np.repeat(patch_albedo, 2, axis=0) * active[:, None]
+    R *= H
     return R, H, D, Le_g, it, residual
 
 
-KRYLOV_RESTART = 20  # vectors kept per cycle: 20 x (S, 3) float64
+KRYLOV_RESTART = 20  # vectors kept per cycle, float32 (sides, 3) each
+
+
+def _weighted_dot(inner, u, v):
+    """(channels,): sum over sides of inner u v per channel, a channel at a time (no
+    (sides, 3) temporaries)."""
+    return np.array([np.dot(inner[:, k] * u[:, k], v[:, k]) for k in range(u.shape[1])])
 
 
 def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
@@ -246,34 +286,43 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
         return x, 0, 0.0
     r = c.copy()
     products = 0
-    norm_c = np.sqrt(np.sum(inner * c * c, 0))
+    norm_c = np.sqrt(_weighted_dot(inner, c, c))
     while True:
         budget = max(1, min(KRYLOV_RESTART, max_iterations - products - 1))
         e, k = _gmres_cycle(apply_A, r, inner, tolerance * norm_c, budget)
+        del r
         x += e
+        del e
         products += k
-        new = c + apply_A(x)
+        new = apply_A(x)
+        new += c
         products += 1
         denom = float(np.sum(weight * np.abs(new)))
-        residual = float(np.sum(weight * np.abs(new - x))) / denom if denom > 0 else 0.0
+        x -= new
+        residual = float(np.sum(weight * np.abs(x))) / denom if denom > 0 else 0.0
         x = new
+        del new
         if tracker is not None:
             tracker.update("solve", min(1.0, np.log(max(residual, 1e-300)) / np.log(tolerance)))
             tracker.check("solve")
         if residual <= tolerance or products >= max_iterations:
             return x, products, residual
-        r = c - (x - apply_A(x))
+        # r = c - (x - A x)
+        r = apply_A(x)
+        r -= x
+        r += c
         products += 1
 
 
 def _gmres_cycle(apply_A, r, inner, tol_abs, m):
     """e with (1 - A) e ~ r from at most m products: Arnoldi (modified Gram-Schmidt) and
     Givens rotations, vectorised over the channels; stops once every channel's residual
-    norm is below tol_abs."""
+    norm is below tol_abs. The basis is kept in float32: the products round to it anyway,
+    and the cycle only has to reach the tolerance (1e-4 or so), far above its rounding."""
     C = r.shape[1]
 
     def dot(u, v):
-        return np.sum(inner * u * v, 0)
+        return _weighted_dot(inner, u, v)
 
     beta = np.sqrt(dot(r, r))
     if np.all(beta <= tol_abs):
@@ -282,21 +331,24 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
     def safe(v):
         return np.where(v > 0, v, 1.0)
 
-    V = [r / safe(beta)]
+    V = [(r / safe(beta)).astype(np.float32)]
     H = np.zeros((C, m + 1, m))
     cs, sn = np.zeros((C, m)), np.zeros((C, m))
     g = np.zeros((C, m + 1))
     g[:, 0] = beta
     j = 0
     for j in range(m):
-        z = V[j] - apply_A(V[j])
+        z = apply_A(V[j])
+        np.subtract(V[j], z, out=z)
         for i in range(j + 1):
             h = dot(z, V[i])
             H[:, i, j] = h
             z -= h * V[i]
         hn = np.sqrt(dot(z, z))
         H[:, j + 1, j] = hn
-        V.append(z / safe(hn))
+        z /= safe(hn)
+        V.append(z.astype(np.float32))
+        del z
         for i in range(j):  # the earlier rotations, on the new column
             a, b = H[:, i, j].copy(), H[:, i + 1, j].copy()
             H[:, i, j] = cs[:, i] * a + sn[:, i] * b

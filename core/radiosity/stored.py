@@ -26,10 +26,10 @@ from .solve import CSR, PiecesCSR
 from .transport import Transport
 
 FORMAT = "radiosity-transport"
-VERSION = 3
+VERSION = 4
 # Transport attributes that are rebuilt from the scene, not stored
 REBUILT = {"contact"}
-CSR_FIELDS = ("cols", "w", "starts", "rows_present")  # what a form-factor piece holds (solve.CSR)
+CSR_FIELDS = ("cols", "w", "starts", "rows_present", "unit")  # what a form-factor piece holds (solve.CSR)
 
 
 class StoredTransportError(ValueError):

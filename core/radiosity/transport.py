@@ -432,8 +432,8 @@ def _gather(ctx, task):
     sky = np.bincount(lk[to_sky], weights=cnt[to_sky], minlength=ns).astype(np.int64)
     on_patch = col < S
     # a side with any hit had all N rays (its probe rays and the rest): F = hits / N
-    piece = CSR([sides[lk[on_patch]].astype(np.int32), col[on_patch].astype(np.int32),
-                 cnt[on_patch].astype(np.float32) * np.float32(1 / N)], S)
+    piece = CSR([sides[lk[on_patch]].astype(np.int32), col[on_patch].astype(np.int32), cnt[on_patch]], S,
+                unit=1 / N)
     # next-event estimation at every hit point: the first bounce then sees each point's
     # own direct light, not its patch's mean (a patch half over a lamp would leak light)
     # (only on patches whose own samples disagree; an evenly lit patch's mean is exact enough)
