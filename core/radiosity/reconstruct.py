@@ -9,7 +9,7 @@ import numpy as np
 
 from .nearfield import NearRecords
 from .nearfield import light as near_light
-from .solve import first_bounce, light_scales, spmv
+from .solve import first_bounce, light_scales, record_amounts, spmv
 
 # a crease corner's lone bright ray brings at most this share of the rest of its light, when
 # it is this many times brighter than the corner's next (lone_rays_capped)
@@ -123,15 +123,11 @@ def lone_rays_capped(others, rows, w, unit, rays):
 
 def _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo):
     """(R,) light per unit weight of each crease first-bounce record (summed over colours)."""
-    R = len(tr.cX_w)
-    unit = np.empty(R, np.float32)
-    step = 1 << 21
-    ones = np.ones(min(R, step), np.float32)
-    for a in range(0, R, step):
-        b = min(a + step, R)
-        unit[a:b] = first_bounce(np.arange(b - a), tr.cX_src[a:b], ones[:b - a], tr.cX_patch[a:b], patch_albedo,
-                                 scene, emission, light_scale, b - a,
-                                 x_albedo[a:b] if x_albedo is not None else None).sum(1)
+    unit = np.zeros(len(tr.cX_w), np.float32)
+    ones = np.ones(len(tr.cX_w), np.float32)
+    for a, b, _, amount in record_amounts(tr.cX_src, ones, tr.cX_patch, patch_albedo, scene, emission, light_scale,
+                                          x_albedo):
+        unit[a:b] += amount
     return unit
 
 

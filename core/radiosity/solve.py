@@ -148,18 +148,18 @@ def light_scales(scene, light_scale):
     return np.array([l.scale * s for l, s in zip(scene.lights, light_scale)]).reshape(-1, 3)
 
 
-def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None):
-    """Sum over first-bounce records of weight x albedo of the hit patch (or each record's
-    own, record_albedo) x the source's power (a light) or emission (a triangle), into n rows.
-    One channel at a time, in float32, since the records are as many as the gather's hits."""
+def record_amounts(src, w, patch, patch_albedo, scene, emission, light_scale, record_albedo=None):
+    """Yields (a, b, channel, amount) over first-bounce records a..b-1, a block and a channel
+    at a time: amount (b - a,) float32 is each record's weight x albedo of the hit patch (or
+    the record's own, record_albedo) x its source's power (a light) or emission (a
+    triangle), in float32 since the records are as many as the gather's hits."""
     L = len(scene.lights)
-    light = src < L
     scales = light_scales(scene, light_scale)
-    out = np.zeros((n, 3))
     step = 1 << 21
     for a in range(0, len(w), step):
         b = min(a + step, len(w))
-        lt, sr = light[a:b], src[a:b]
+        sr = src[a:b]
+        lt = sr < L
         for k in range(3):
             amount = np.empty(b - a, np.float32)
             if lt.any():
@@ -167,7 +167,14 @@ def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale
             amount[~lt] = emission[sr[~lt] - L, k]
             amount *= w[a:b]
             amount *= patch_albedo[patch[a:b], k] if record_albedo is None else record_albedo[a:b, k]
-            out[:, k] += np.bincount(rows[a:b], weights=amount, minlength=n)
+            yield a, b, k, amount
+
+
+def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None):
+    """Sum over first-bounce records (record_amounts) into n rows: (n, 3)."""
+    out = np.zeros((n, 3))
+    for a, b, k, amount in record_amounts(src, w, patch, patch_albedo, scene, emission, light_scale, record_albedo):
+        out[:, k] += np.bincount(rows[a:b], weights=amount, minlength=n)
     return out
 
 
