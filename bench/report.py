@@ -196,10 +196,14 @@ GOAL_NOTES = {
                   "lamp through the balls onto the patches.",
     "lightmap": "With the near field in the texels' gather, the Cornell lightmap at medium is off by 2.15 %; four "
                 "times the texel rays and light samples reach 1.60 % and eight times 1.58 % (the lightmap solve's "
-                "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias: a band "
-                "along the foot of the short block on the floor, ours about 10 % bright, and the lamp's rim on the "
-                "ceiling. Those texels, not more rays, are what would reach 1.5 %; capping a texel's lone bright "
-                "ray as the crease corners' are (reconstruct.lone_rays_capped) takes it only to 2.11 %.",
+                "rays do not matter: 1.59 % with four times as many), so about 1.5 % of it is bias. A third of the "
+                "squared error (32 %) lies in the 7 % of texels beside an unlit or unwritten one (the blocks' "
+                "footprints, the lamp's rim, the charts' edges: 5.2 % RMS there); were they as close as the rest, "
+                "the whole would be 1.73 %, and the rest alone is about 1.5 % once the reference's own noise is "
+                "taken out (a band along the foot of the short block on the floor, ours about 10 % bright, and the "
+                "walls' gradients). So 1.5 % takes both the rims and the broad bias of the texels' gather; capping "
+                "a texel's lone bright ray as the crease corners' are (reconstruct.lone_rays_capped) takes it only "
+                "to 2.11 %.",
     "scale": "The 1M level is a fine mesh: its 980k triangles are each a patch (its patch size from draft's "
              "count is 124 m), and the gaps' and footprints' refinement adds 750k more (the ceilings over the "
              "lamps hung 1 cm below them, the props' footprints), 1.73 M patches in all. Its rays (a /tmp "
@@ -208,24 +212,28 @@ GOAL_NOTES = {
              "as the Cornell box's ceiling by its lamp needs), 72 M in the crease corners' gather, 63 M gap "
              "probes, 47 M light samples at the sides; embree's own calls take about a third of the bake's "
              "thread time (118 of 352 thread-seconds), the rest is the NumPy work around the rays and the "
-             "passes that run on one thread. Its form factors hold 193 M entries (1.5 GB) and the solve "
-             "about 1.9 GB of (sides, 3) vectors beside them (tracemalloc at the peak). 2 GB and 120 s would "
-             "take fewer form-factor entries than one per gather ray: light gathered from clusters of a fine "
-             "mesh's patches instead of from each (hierarchical radiosity), not tried.",
+             "passes that run on one thread. At its peak (tracemalloc, a /tmp script) it holds 3.6 GiB of NumPy "
+             "arrays while the corners are set up beside the solve: the form factors 0.9 GiB (193 M entries of "
+             "a 4-byte column and a 1-byte count), the corners' arrays about 0.6 GiB, the solve's vectors about "
+             "0.6 GiB (each (sides, 3) float64 array is 80 MiB), the sample shifts and patch tables about 0.5 "
+             "GiB; the rest of the 3.9 GiB is the BVH and the heaps. 2 GB and 120 s would take fewer "
+             "form-factor entries than one per gather ray: light gathered from clusters of a fine mesh's "
+             "patches instead of from each (hierarchical radiosity), not tried.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
-            "holds the GIL and costs about as much as the tracing itself (bench.core_bench). The Cornell box's "
-            "bake casts the same rays as in the run before, which gave 45 %; this run's machine was slower "
-            "throughout (Cycles' own bakes took 1.3-2 x as long as in that run), and the bake's NumPy work "
-            "slowed more than embree's tracing. A crease corner's gather still does more NumPy work per ray "
-            "than a patch's.",
-    "first": "The lamp room's medium bake is the same bake as in the run before (the same rays, the same "
-             "1.04 %), which took 1.93 s; on this run's slower machine 2.63 s, and interleaved with the commit "
-             "before afterwards 1.98-2.31 s against its 2.18-2.36 s (`python -m bench.measure ours attribute "
-             "lamp_room medium`, three rounds). More than half of it is the crease corners' gather (684 corners "
-             "x 1536 rays, 278 of them beside sides with close hits). Fewer rays there cost accuracy: half the "
-             "rays at the corners beside close sides take the lamp room from 1.04 to 1.13 % and the window room "
-             "from 1.65 to 2.06 % (`python -m bench.seeds`, the constant edited); its light samples' NumPy work "
-             "is about as large as their tracing (bench.core_bench).",
+            "holds the GIL and costs about as much as the tracing itself (bench.core_bench); a crease corner's "
+            "gather does more of it per ray than a patch's. In the lamp room's medium bake on one thread "
+            "(cProfile of the crease gather, a /tmp script), embree's intersect and occlusion calls take 0.31 "
+            "of the gather's 1.41 s; the light samples at the hits (Sources.sample_one, the lights' own "
+            "sampling) 0.43 s and the close hits' paths (nearfield.follow) 0.46 s, each spread over a dozen "
+            "NumPy calls with none above 0.14 s. 70 % would take those loops out of NumPy (a compiled kernel "
+            "per stage), not a faster call here and there.",
+    "first": "The lamp room's medium bake sits close to 2 s on this machine, and its speed varies from day to "
+             "day (1.7 to 2.6 s in whole runs of the report, `python -m bench.measure ours attribute lamp_room "
+             "medium` for one bake). More than half of it is the crease corners' gather (684 corners x 1536 "
+             "rays, 278 of them beside sides with close hits). Fewer rays there cost accuracy: half the rays at "
+             "the corners beside close sides take the lamp room from 1.04 to 1.13 % and the window room from "
+             "1.65 to 2.06 % (`python -m bench.seeds`, the constant edited); its light samples' NumPy work is "
+             "about as large as their tracing (bench.core_bench).",
 }
 
 

@@ -40,7 +40,7 @@ class CSR:
         """triples: a list [rows, cols, w], rows sorted (as the gather's chunks come out);
         emptied as the arrays are consumed. unit: w holds whole counts of it (the gather's
         hits, each worth 1 / its rays), kept in the smallest unsigned type that holds them:
-        a million-patch bake's form factors are 1.5 GB in float32, 0.9 GB so."""
+        the 1M-triangle level's form factors take 0.9 GB so, 1.5 GB as float32 weights."""
         rows = triples.pop(0)
         if len(rows) > 1 and np.any(rows[1:] < rows[:-1]):
             raise ValueError("CSR wants its rows sorted")
