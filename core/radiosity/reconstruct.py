@@ -124,7 +124,7 @@ def lone_rays_capped(others, rows, w, unit, rays):
 def _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo):
     """(R,) light per unit weight of each crease first-bounce record (summed over colours)."""
     unit = np.zeros(len(tr.cX_w), np.float32)
-    ones = np.ones(len(tr.cX_w), np.float32)
+    ones = np.broadcast_to(np.float32(1), unit.shape)  # a weight of 1 each, without an array of them
     for a, b, _, amount in record_amounts(tr.cX_src, ones, tr.cX_patch, patch_albedo, scene, emission, light_scale,
                                           x_albedo):
         unit[a:b] += amount
