@@ -28,7 +28,7 @@ from ..common.topology import interior_backs
 from ..common.warps import cosine_local, tangents
 from ..radiosity import nearfield
 from ..radiosity.direct import CHUNK_RAYS, DirectLight, chunks_of
-from ..radiosity.solve import first_bounce, light_scales, spmv
+from ..radiosity.solve import first_bounce, light_scales, record_light, spmv
 from ..scene.textures import point_albedo
 from .directional import add_weighted, direct_l1, slopes
 from .texels import Texels, dilate, grow, neighbour_median, smooth, uv_area
@@ -494,8 +494,8 @@ class TexelGather:
         far = np.flatnonzero(~close)
         add_weighted(l1, rays.local[far], self.sentT.T[rays.side[far]], slope[rays.hit[far]])
         if len(bounce.weight):
-            amounts = first_bounce(np.arange(len(bounce.weight)), bounce.source, bounce.weight, bounce.patch,
-                                   self.patch_albedo, self.scene, self.emission, self.light_scale, len(bounce.weight))
+            amounts = record_light(bounce.source, bounce.weight, bounce.patch, self.patch_albedo, self.scene,
+                                   self.emission, self.light_scale)
             add_weighted(l1, bounce.row, amounts, bounce.slope)
         sky = np.zeros((G, 3))
         if rays.missed is not None and len(rays.missed):

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..radiosity.relight import SceneChanged
-from ..radiosity.solve import first_bounce, spmv
+from ..radiosity.solve import first_bounce, record_light, spmv
 from .directional import add_weighted, direct_l1
 from .gather import Lightmap, direct_irradiance, finish, near_light, patch_light, patch_sends
 
@@ -55,8 +55,8 @@ def relight_lightmap(lightmap: Lightmap, result: BakeResult) -> Lightmap:
         if directional:
             add_weighted(indirect, g.texel, sent[g.side], g.slope)
             if len(b.weight):
-                amounts = first_bounce(np.arange(len(b.weight)), b.source, b.weight, b.patch, solution.patch_albedo,
-                                       scene, result.emission, result.light_scale, len(b.weight))
+                amounts = record_light(b.source, b.weight, b.patch, solution.patch_albedo, scene, result.emission,
+                                       result.light_scale)
                 add_weighted(indirect, b.row, amounts, b.slope)
     I /= k.rays_of[:, None]
     I += k.sky[:, None] * scene.sky[None, :]

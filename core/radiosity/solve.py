@@ -170,6 +170,14 @@ def record_amounts(src, w, patch, patch_albedo, scene, emission, light_scale, re
             yield a, b, k, amount
 
 
+def record_light(src, w, patch, patch_albedo, scene, emission, light_scale, record_albedo=None):
+    """(records, 3): each first-bounce record's own light (record_amounts), not summed."""
+    out = np.empty((len(w), 3))
+    for a, b, k, amount in record_amounts(src, w, patch, patch_albedo, scene, emission, light_scale, record_albedo):
+        out[a:b, k] = amount
+    return out
+
+
 def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None):
     """Sum over first-bounce records (record_amounts) into n rows: (n, 3)."""
     out = np.zeros((n, 3))
