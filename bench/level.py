@@ -21,7 +21,7 @@ def _box(lo, hi, n, inward):
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     x, y, z = np.eye(3) * (hi - lo)
     faces = [(lo, y, x), (lo + z, x, y), (lo, x, z), (lo + y, z, x), (lo, z, y), (lo + x, y, z)]
-    parts = [_grid(c, a, b, n, flip=not inward) for c, a, b in faces]
+    parts = [_grid(c, a, b, n, flip=inward) for c, a, b in faces]
     return parts
 
 

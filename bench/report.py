@@ -204,21 +204,23 @@ GOAL_NOTES = {
                 "walls' gradients). So 1.5 % takes both the rims and the broad bias of the texels' gather; capping "
                 "a texel's lone bright ray as the crease corners' are (reconstruct.lone_rays_capped) takes it only "
                 "to 2.11 %.",
-    "scale": "The 1M level is a fine mesh: its 980k triangles are each a patch (its patch size from draft's "
-             "count is 124 m), and the gaps' and footprints' refinement adds 750k more (the ceilings over the "
-             "lamps hung 1 cm below them, the props' footprints), 1.73 M patches in all. Its rays (a /tmp "
-             "count of every embreex call, by stage): 335 M form-factor rays at 128 a side, 205 M in the "
-             "corners' direct light (the ceiling corners round each of the 256 lamps take 64 x the samples, "
-             "as the Cornell box's ceiling by its lamp needs), 72 M in the crease corners' gather, 63 M gap "
-             "probes, 47 M light samples at the sides; embree's own calls take about a third of the bake's "
-             "thread time (118 of 352 thread-seconds), the rest is the NumPy work around the rays and the "
-             "passes that run on one thread. At its peak (tracemalloc, a /tmp script) it holds 3.6 GiB of NumPy "
-             "arrays while the corners are set up beside the solve: the form factors 0.9 GiB (193 M entries of "
-             "a 4-byte column and a 1-byte count), the corners' arrays about 0.6 GiB, the solve's vectors about "
-             "0.6 GiB (each (sides, 3) float64 array is 80 MiB), the sample shifts and patch tables about 0.5 "
-             "GiB; the rest of the 3.9 GiB is the BVH and the heaps. 2 GB and 120 s would take fewer "
-             "form-factor entries than one per gather ray: light gathered from clusters of a fine mesh's "
-             "patches instead of from each (hierarchical radiosity), not tried.",
+    "scale": "The 1M level is a fine mesh: its 980k triangles are each a patch, far smaller than draft's "
+             "1500 patches over the level would be, so each side casts draft's rays per unit area, not 128 "
+             "(transport.side_rays: 16 a side), and the gaps' and footprints' refinement adds 750k patches "
+             "(the ceilings round the lamps hung 1 cm below them, the props' footprints), 1.73 M in all; "
+             "355 M rays. Its time by stage (a /tmp script reading the progress callback; 131 s in all there): "
+             "patches 31 s (the contact test and the gaps' probes, the free fractions), the sides' direct light "
+             "14 s (32 light samples a side: fewer biased the light dark), form factors 24 s, corners 57 s "
+             "(their direct light and the crease corners' gather, beside shadow edges too, with the solve "
+             "beside them), reconstruction 4 s. Its memory (the same script, the resident size sampled): 1.5 "
+             "GiB above the start once the patches are made, the form factors adding 1.0 GiB and the corners "
+             "and the results the rest; of the patch stage, the contact test's BVH 125 MiB, the 980k unrefined "
+             "patches' tables 232 MiB (their float64 corners and barycentric corners), the 1.73 M refined "
+             "ones' about 400 MiB, the gather's sample shifts (ten float32 numbers a side) 140 MiB. 120 s "
+             "would take the corners' stage down by a third (its crease and shadow-edge gathers cast 128 rays "
+             "a corner on a mesh whose corners lie 0.28 m apart), 2 GB the patches' "
+             "tables in float32 (about 0.3 GiB) and more out of the form factors and the records the solve "
+             "and the corners read; not tried.",
     "rays": "The per-ray NumPy work (locating each hit's patch, keying the hits, the hit points' light samples) "
             "holds the GIL and costs about as much as the tracing itself (bench.core_bench); a crease corner's "
             "gather does more of it per ray than a patch's. In the lamp room's medium bake on one thread "
@@ -228,12 +230,12 @@ GOAL_NOTES = {
             "NumPy calls with none above 0.14 s. 70 % would take those loops out of NumPy (a compiled kernel "
             "per stage), not a faster call here and there.",
     "first": "The lamp room's medium bake sits close to 2 s on this machine, and its speed varies from day to "
-             "day (1.7 to 2.6 s in whole runs of the report, `python -m bench.measure ours attribute lamp_room "
-             "medium` for one bake). More than half of it is the crease corners' gather (684 corners x 1536 "
-             "rays, 278 of them beside sides with close hits). Fewer rays there cost accuracy: half the rays at "
-             "the corners beside close sides take the lamp room from 1.04 to 1.13 % and the window room from "
-             "1.65 to 2.06 % (`python -m bench.seeds`, the constant edited); its light samples' NumPy work is "
-             "about as large as their tracing (bench.core_bench).",
+             "day (1.7 to 2.6 s in whole runs of the report; 2.0-2.3 s over six bakes in a row today, `python -m "
+             "bench.measure ours attribute lamp_room medium`). More than half of it is the crease corners' "
+             "gather (684 corners x 1536 rays, 278 of them beside sides with close hits). Fewer rays there cost "
+             "accuracy: half the rays at the corners beside close sides take the lamp room from 1.04 to 1.13 % "
+             "and the window room from 1.65 to 2.06 % (`python -m bench.seeds`, the constant edited); its light "
+             "samples' NumPy work is about as large as their tracing (bench.core_bench).",
 }
 
 

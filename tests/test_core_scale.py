@@ -9,7 +9,9 @@ from core.common.emitters import NEAR_RADII, Emitters, near_points, point_triang
 from core.common.rays import RayCaster
 from core.common.topology import interior_backs
 from core.radiosity import direct, refine
+from core.radiosity.corners import NEAR_CORNER_HEIGHTS
 from core.radiosity.patches import WIDTH_EDGES, Patches
+from core.radiosity.transport import FEWEST_RAYS, side_rays
 from tests.support.shapes import box, merge, quad
 
 
@@ -49,6 +51,48 @@ def test_a_fine_mesh_under_a_large_patch_size_bakes_as_under_its_own():
     np.testing.assert_allclose(b, a, rtol=0.03)
 
 
+def test_a_fine_mesh_casts_the_presets_rays_per_area():
+    """Patches far under the preset's area cast rays in proportion to it (transport.side_rays),
+    each row of F weighted by its own count: a furnace (a closed box emitting 1 everywhere
+    with albedo 0.5) of 19200 triangles comes out 2 as a coarse one does, and a fine
+    room's light is what it is with every side casting the preset's rays."""
+    from tests.support.shapes import box as closed_box
+    v, t = closed_box((0, 0, 0), (1, 1, 1), n=40)
+    furnace = core.Scene(v, t, np.full((len(t), 3), 0.5), np.ones((len(t), 3)))
+    r = core.bake(furnace, "draft", tolerance=1e-6)
+    # each side 1/40^2 / 2 of the box's face against the preset's 6 / 1500: 32 rays, not 128
+    assert set(r._transport.side_rays[r._transport.active].tolist()) == {32}
+    # each side's F row and sky share add up to 1 over its own rays, not over the preset's:
+    # 2 on the whole to the solve's tolerance, and each patch within draft's noise (0.8 %
+    # RMS with these rays, 0.2 % with 128)
+    P = r.patch_radiance[:, 0]
+    assert abs(P.mean() / 2.0 - 1) < 1e-3, P.mean()
+    assert np.all(np.abs(P / 2.0 - 1) < 0.05), (P.min(), P.max())
+
+    # a patch size over every triangle's edges: one cell a triangle, the room's at a ninth
+    # of the size's area, so 32 rays a side; with 4 x the rays a patch, 128, as the preset's
+    scene = _fine_room(n=40)
+    few = core.bake(scene, "draft", patch_size=0.3)
+    every = core.bake(scene, "draft", patch_size=0.3, rays_per_patch=512)
+    room = np.repeat(few.patch_triangle < 12 * 40 * 40, 2)
+    assert few.stats["patches"] == every.stats["patches"]  # refined ones included
+    assert set(few._transport.side_rays[room].tolist()) == {32}
+    assert set(every._transport.side_rays[room].tolist()) == {128}
+    lit = every.patch_radiance.mean(1).max(1) > 0
+    for side in (0, 1):
+        a, b = every.patch_radiance[lit, side].mean(0), few.patch_radiance[lit, side].mean(0)
+        np.testing.assert_allclose(b, a, rtol=0.03)
+
+
+def test_side_rays_follow_the_area_down_to_the_fewest():
+    """N at half the preset's patch area and above, then halved with the area, never below
+    FEWEST_RAYS x N nor the probe rays."""
+    got = side_rays(np.array([1.0, 0.5, 0.3, 0.2, 0.1, 0.05, 1e-6]), 128, 1.0)
+    assert got.tolist() == [128, 128, 128, 64, 32, 16, 16]
+    assert side_rays(np.array([1e-6]), 16, 1.0).tolist() == [16]  # the probes
+    assert side_rays(np.array([1e-6]), 2048, 1.0).tolist() == [int(2048 * FEWEST_RAYS)]
+
+
 def test_points_near_emitters_are_found_as_by_testing_every_pair():
     """near_points bins the points in a grid; what it finds is what testing every point
     against every emitter triangle finds."""
@@ -65,15 +109,21 @@ def test_points_near_emitters_are_found_as_by_testing_every_pair():
     normal[::3] = [1.0, 0.0, 0.0]
     radius = rng.uniform(0.02, 0.3, len(x))
     found = near_points(scene, x, radius, normal, emitters)
+    grazing = near_points(scene, x, radius, normal, emitters, NEAR_CORNER_HEIGHTS)
     want = np.zeros(len(x), bool)
+    want_grazing = np.zeros(len(x), bool)
     for e in emitters.tris:
         a, b, c = scene.vertices[scene.triangles[e]]
         d = point_triangle_distance(x, a, b, c)
         facing = np.abs(normal @ scene.normal[e]) > 0.5
-        off_plane = np.abs((x - a) @ scene.normal[e]) > 1e-3 * radius
-        want |= (d < NEAR_RADII * radius) & facing & off_plane
+        height = np.abs((x - a) @ scene.normal[e])
+        near = (d < NEAR_RADII * radius) & facing & (height > 1e-3 * radius)
+        want |= near
+        want_grazing |= near & (d < NEAR_CORNER_HEIGHTS * height)
     assert want.sum() > 100
+    assert 0 < want_grazing.sum() < want.sum()
     np.testing.assert_array_equal(found, want)
+    np.testing.assert_array_equal(grazing, want_grazing)
 
 
 def test_contact_and_gap_probes_give_one_answer_in_any_chunks(monkeypatch):

@@ -243,9 +243,11 @@ def near_patches(scene, patches, emitters):
     return near_points(scene, centre, radius, patches.normal, emitters)
 
 
-def near_points(scene, centre, radius, normal, emitters):
+def near_points(scene, centre, radius, normal, emitters, heights=None):
     """Points (with a size `radius` and a normal) that have a light or a facing emitter
-    within NEAR_RADII x radius."""
+    within NEAR_RADII x radius; with heights, an emitter only within that many times the
+    point's height off the emitter's plane (beside its rim, no further out than a few times
+    that height)."""
     near = np.zeros(len(centre), bool)
     for light in scene.lights:
         pos = getattr(light, "position", None)
@@ -277,8 +279,12 @@ def near_points(scene, centre, radius, normal, emitters):
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
             # emitter in the patch's own plane cannot light it, one across a corner hides nothing
             facing = np.abs(normal[k] @ scene.normal[t]) > 0.5
-            off_plane = np.abs((x - a) @ scene.normal[t]) > 1e-3 * radius[k]
-            near[k] |= (d < NEAR_RADII * radius[k]) & facing & off_plane
+            height = np.abs((x - a) @ scene.normal[t])
+            off_plane = height > 1e-3 * radius[k]
+            within = d < NEAR_RADII * radius[k]
+            if heights is not None:
+                within &= d < heights * height
+            near[k] |= within & facing & off_plane
     return near
 
 

@@ -35,15 +35,17 @@ Cancel = Callable[[], bool]
 
 
 def estimate_bytes(n_patches: int, n_triangles: int, n_lights: int, settings: BakeSettings,
-                   distributed: bool = False) -> int:
+                   distributed: bool = False, rays_per_side: float | None = None) -> int:
     """Upper estimate of the bake's peak memory, from counts alone; distributed: the
     caller's, on a cluster, whose workers keep the form factors (what comes back of the
-    gather is its first-bounce and emitter records)."""
+    gather is its first-bounce and emitter records); rays_per_side: the sides' mean gather
+    rays (default settings.rays_per_patch; a fine mesh's sides cast fewer, transport.side_rays)."""
     S = 2 * n_patches
+    rays = settings.rays_per_patch if rays_per_side is None else rays_per_side
     # form factors: at most an entry a gather ray (a column and a count, solve.CSR) and its
     # share of the records kept beside them
     entry = 4 + np.dtype(count_type(settings.rays_per_patch)).itemsize + 1
-    gather = S * settings.rays_per_patch * (2 if distributed else entry)
+    gather = S * rays * (2 if distributed else entry)
     per_side = S * (n_lights + 12) * 8 * 3          # side arrays, direct light, solve vectors
     chunk = CHUNK_RAYS * 400 * max(1, settings.threads)
     corners = 3 * n_triangles * (n_lights + 40) * 8
@@ -115,8 +117,13 @@ class BakeResult:
         # reported per patch and per triangle is the mean over its whole area, the pressed
         # part black, as a Cycles bake of the face gives it
         cover = (1.0 / tr.scale)[:, None]
-        R_area, H_area = R * cover, H * cover
-        L = emission[tri_side] + R_area
+        H_area = H * cover
+        L = R * cover  # the reflected part first, for the energy balance; emission added next
+        area_side = np.repeat(patches.area, 2)
+        # energy balance: light reflected off all surfaces, and what was absorbed
+        reflected = (np.pi * area_side[:, None] * L).sum(0)
+        absorbed = (np.pi * area_side[:, None] * H_area).sum(0) - reflected
+        L += emission[tri_side]
         T = len(scene.triangles)
         self.patch_corners = patches.corners  # (P, 3, 3) where each patch lies
         self.patch_triangle = patches.tri     # (P,) the input triangle it belongs to
@@ -131,15 +138,14 @@ class BakeResult:
             tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale, self._textured)
         self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
         self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
-        area_side = np.repeat(patches.area, 2)
         stats = dict(stats)
         stats.update(
             iterations=it,
             residual=residual,
             solve_seconds=time.perf_counter() - t0,
-            # energy balance: light reflected off all surfaces, and what was emitted
-            reflected_power=(np.pi * area_side[:, None] * R_area).sum(0).tolist(),
-            absorbed_power=(np.pi * area_side[:, None] * (H_area - R_area)).sum(0).tolist(),
+            reflected_power=reflected.tolist(),
+            absorbed_power=absorbed.tolist(),
+            # and what was emitted
             emitted_power=(2 * np.pi * (scene.area[:, None] * emission).sum(0)
                            + sum((l.scale * s for l, s in zip(scene.lights, light_scale)
                                   if not hasattr(l, "strength")), np.zeros(3))).tolist(),
@@ -235,6 +241,15 @@ def _light_scale(s, L):
     return s
 
 
+def preset_patch_area(scene: Scene, cfg: BakeSettings, size: float) -> float:
+    """The area of the patches the settings ask for: the scene's area over their count, or
+    half the square of an explicit patch size (a right triangle of that leg). A mesh finer
+    than that casts fewer gather rays a patch (transport.side_rays)."""
+    if cfg.patch_size is None:
+        return scene.total_area / max(int(cfg.target_patches), 1)
+    return 0.5 * float(size) ** 2
+
+
 STAGES = (("patches", 1), ("direct light", 15), ("form factors", 60), ("corners", 10),
           ("solve", 10), ("reconstruct", 4))
 
@@ -258,8 +273,11 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
         n = split_counts(scene, size)
         n_patches = int(np.sum(n * n))
+        area = preset_patch_area(scene, cfg, size)
+        cell_rays = transport.side_rays(transport.cell_areas(scene, n), cfg.rays_per_patch, area)
+        mean_rays = float(np.sum(cell_rays * n * n)) / max(n_patches, 1)
         distributed = cluster_active()
-        need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg, distributed)
+        need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg, distributed, mean_rays)
         limit = cfg.memory_limit if cfg.memory_limit is not None else available_memory()
         if need > limit:
             raise MemoryEstimateError(
@@ -281,16 +299,20 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
             refined = int(np.sum(sub > 1))
             if refined:
                 n_refined = int(np.sum(sub * sub))
-                need = estimate_bytes(n_refined, len(scene.triangles), len(scene.lights), cfg, distributed)
+                # a refined patch casts its cell's rays (transport.build)
+                refined_rays = float(np.sum(cell_rays[patches.tri] * sub * sub)) / max(n_refined, 1)
+                need = estimate_bytes(n_refined, len(scene.triangles), len(scene.lights), cfg, distributed,
+                                      refined_rays)
                 if need > limit:
                     raise MemoryEstimateError(
                         f"this bake needs about {need / 2**30:.2f} GiB ({n_refined} patches, {n_refined - n_patches} "
                         f"of them where surfaces nearly touch) but only {limit / 2**30:.2f} GiB is available: use a "
                         "lower quality or a larger patch size")
                 patches = Patches(scene, size, n, sub)
-                free = free_fraction(contact, patches)
+                free = free_fraction(contact, patches, free)
+        patches.forget_edges()  # the contact and gap tests' float64 edges; the rays take float32 ones
         rng = np.random.default_rng(seed)
-        tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker)
+        tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker, area)
         # each stage's temporaries, freed on the worker threads, stay with those threads' heaps
         # unless handed back: the scaling level of 258k triangles peaks at 1.37 GiB so, 1.43
         # GiB without

@@ -23,6 +23,11 @@ from .refine import under_a_gap
 # grazing sliver, whose direct light came out 0.091-0.128 over four seeds with 16 x its 128
 # samples at medium, 0.115-0.117 with 128 x
 NEAR_CORNER_FACTOR, NEAR_CORNER_MAX = 64, 32768
+# ... near only within this many times the corner's height off the emitter's plane: the
+# sliver it sees beside the rim at a distance r falls off as (height / r)^2 and spreads its
+# light evenly over the emitter's samples once r is well past the height (a fine level's
+# ceilings round lamps hung 1 cm below them were near out to 4 patch edges, 1.1 m)
+NEAR_CORNER_HEIGHTS = 16.0
 # corners beside a side with more than this share of close hits across from it (a crease's
 # other face or a block's foot within a patch's width) gather too: the light falls off
 # across that side, and its mean is off (the Cornell box's corners at medium: 1.88 / 1.87 /
@@ -84,8 +89,8 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver. Near is within
     # a few times the patches' own size there (Patches.edge), tr.csize
-    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.csize,
-                                      tr.cnormal, emitters) & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
+    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.csize, tr.cnormal, emitters, NEAR_CORNER_HEIGHTS)
+                          & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
         found = found.replaced(lighting.sample(near, n_corners, min(NEAR_CORNER_FACTOR * Mc, NEAR_CORNER_MAX),
@@ -104,7 +109,9 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     K = int(settings.crease_rays)
     # corners beside a partly shadowed patch gather too: its mean indirect light spreads the
     # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
-    # block: corner RMS 5.2 % on the floor, 2.9 % gathered)
+    # block: corner RMS 5.2 % on the floor, 2.9 % gathered). Beside a fine mesh's small
+    # patches too: the 61k-triangle level's corners at draft, against a medium bake of it,
+    # 23.9 % RMS with them, 28.2 % without (the interpolated corners read 21-24 % dark there)
     beside = np.bincount(tr.interp_rows, weights=tr.shadow_edge[tr.interp_cols], minlength=len(tr.cpoint)) > 0
     close = getattr(tr, "close_share", None)
     if close is not None and K >= CLOSE_MIN_RAYS:

@@ -30,13 +30,13 @@ from ..common.topology import interior_backs
 from ..common.warps import cosine_directions, fold_into_triangle
 from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
-from .bake import estimate_bytes
+from .bake import estimate_bytes, preset_patch_area
 from .corners import CLOSE_MIN_RAYS
 from .patches import Patches, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings, lightmap_solve
-from .transport import probe_count
+from .transport import cell_areas, probe_count, side_rays
 
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
 PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the lamp room's three: 2 x)
@@ -153,14 +153,18 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
         per_tri = (n * n).astype(np.float64)
     patches = int(per_tri.sum())
     # the back of a closed solid's face takes no part
-    sides = patches + int(per_tri[~interior_backs(scene)].sum())
+    per_tri_sides = per_tri * (1 + ~interior_backs(scene))
+    sides = int(per_tri_sides.sum())
     corners = 3 * int(np.sum(scene.valid))
     N = cfg.rays_per_patch
     probe = probe_count(N)
-    gather = probe + (N - probe) * (1 - sky_share(scene, caster))
+    # a fine mesh's sides cast fewer (transport.side_rays)
+    tri_rays = side_rays(cell_areas(scene, n), N, preset_patch_area(scene, cfg, size))
+    mean_rays = float(np.sum(tri_rays * per_tri_sides)) / max(sides, 1)
+    gather = probe + (mean_rays - probe) * (1 - sky_share(scene, caster))
     # the rays aimed at mirrors and glass for the emitters seen in them (lenses.py)
     pieces = len(Lenses(scene)) if np.any(scene.emission.max(axis=1) > 0) else 0
-    gather += pieces * (N - probe) / AIMED_PER_N
+    gather += pieces * (mean_rays - probe) / AIMED_PER_N
     light = sides * cfg.light_samples + corners * cfg.corner_samples + texels * cfg.texel_light_samples
     # a light probe: its sphere rays, and a shadow ray per sample of each light object and of
     # the emitters
@@ -177,5 +181,6 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     if rate is None:
         rate = ray_rate(scene, cfg.threads, caster=caster)
     return dict(patches=patches, rays=int(rays), texels=int(texels), probes=int(light_probes), threads=cfg.threads,
-                bytes=estimate_bytes(patches, len(scene.triangles), len(scene.lights), cfg),
+                bytes=estimate_bytes(patches, len(scene.triangles), len(scene.lights), cfg,
+                                     rays_per_side=float(np.sum(tri_rays * per_tri)) / max(patches, 1)),
                 rays_per_second=float(rate), seconds=float(SETUP_SECONDS + work / (BAKE_EFFICIENCY * rate)))

@@ -150,6 +150,10 @@ class Patches:
         leaf += np.take(sub_offset32, idx)
         return leaf
 
+    def forget_edges(self, dtype=np.float64):
+        """Drop the edges() kept in dtype (the patch stage's float64 ones, once it is done)."""
+        self._edges.pop(np.dtype(dtype).str, None)
+
     def edges(self, dtype=np.float64):
         """(origin, edge 1, edge 2) of every patch, (P, 3) each."""
         key = np.dtype(dtype).str

@@ -33,11 +33,19 @@ def pressed_patches(contact, patches):
     return out
 
 
-def free_fraction(contact, patches):
+def free_fraction(contact, patches, cell_free=None):
     """(P,) the fraction of each patch's front that no other surface touches: FREE_POINTS
-    points spread evenly over every patch, FINE_POINTS over those found pressed in part."""
-    free = 1.0 - _pressed_share(contact, patches, np.arange(patches.count), FREE_POINTS)
-    part = np.flatnonzero((free > 0) & (free < 1))
+    points spread evenly over every patch, FINE_POINTS over those found pressed in part.
+    cell_free (cells,): the fractions of refined patches' cells (Patches' sub), which the
+    patches of the cells left whole keep."""
+    free = np.empty(patches.count)
+    ask = np.arange(patches.count)
+    if cell_free is not None and patches.sub is not None:
+        whole = patches.sub[patches.cell] == 1
+        free[whole] = cell_free[patches.cell[whole]]
+        ask = np.flatnonzero(~whole)
+    free[ask] = 1.0 - _pressed_share(contact, patches, ask, FREE_POINTS)
+    part = ask[(free[ask] > 0) & (free[ask] < 1)]
     if len(part):
         free[part] = 1.0 - _pressed_share(contact, patches, part, FINE_POINTS)
     return free

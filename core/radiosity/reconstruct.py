@@ -49,10 +49,15 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # the indirect light the hit sides reflect on (R - rho D = rho I), except where
         # the close hits' paths take it (nearfield.py)
         w_ind = tr.cg_ind_w
-        ind = (H_side - D_side) * (rho_side > 0)
+        ind = H_side - D_side
+        ind *= rho_side > 0
         for c in range(3):
-            a = tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
-            gathered[:, c] += np.bincount(tr.cg_rows, weights=w_ind * a * ind[tr.cg_cols, c], minlength=C)
+            # per record: its share of rays, the albedo it lands on, the light that albedo reflects
+            weights = ind[tr.cg_cols, c]
+            weights *= tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
+            weights *= w_ind
+            gathered[:, c] += np.bincount(tr.cg_rows, weights=weights, minlength=C)
+            del weights
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
         gathered += near_light(near, C, R_side + Le_gather, rho_side, scene, emission,
                                light_scales(scene, light_scale), hit_albedo)[0]

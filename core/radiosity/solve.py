@@ -285,6 +285,13 @@ def _weighted_dot(inner, u, v):
     return np.array([np.dot(inner[:, k] * u[:, k], v[:, k]) for k in range(u.shape[1])])
 
 
+def _add_scaled(z, a, v):
+    """z += a v in float64 per channel (a (channels,), v (sides, channels) float32): a
+    channel at a time, without the (sides, 3) float64 product (2.5 x faster at 878k sides)."""
+    for k in range(z.shape[1]):
+        z[:, k] += np.multiply(v[:, k], a[k], dtype=np.float64)
+
+
 def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
     """x = c + A x for a linear A with spectral radius < 1 (A v = F (rho v)).
 
@@ -358,7 +365,7 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
         for i in range(j + 1):
             h = dot(z, V[i])
             H[:, i, j] = h
-            z -= h * V[i]
+            _add_scaled(z, -h, V[i])
         hn = np.sqrt(dot(z, z))
         H[:, j + 1, j] = hn
         z /= safe(hn)
@@ -385,5 +392,5 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
         y[:, i] = np.where(d != 0, rest / np.where(d != 0, d, 1.0), 0.0)
     e = np.zeros_like(r)
     for i in range(k):
-        e += y[:, i] * V[i]
+        _add_scaled(e, y[:, i], V[i])
     return e, k

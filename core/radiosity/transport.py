@@ -45,6 +45,8 @@ class Transport:
     shadow_edge           (S,) the uneven sides something casts a shadow edge over
     close_share           (S,) the share of each side's gather rays that hit a surface across
                           from it within a patch's width
+    side_rays             (S,) the gather rays each side casts once its probes hit something
+                          (side_rays; not kept in a stored transport)
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     caustic_rows, caustic_tri, caustic_w   H at side rows per unit emission of triangle
@@ -53,22 +55,25 @@ class Transport:
 
 
 def _sides_geometry(patches):
-    n = np.repeat(patches.normal, 2, axis=0)
-    n[1::2] *= -1
+    """Each side's normal, tangent and bitangent, (S, 3) float32 each: worked out per patch
+    in float64, then repeated in float32 (the rays are cast in float32)."""
     c = patches.corners
     t = c[:, 1] - c[:, 0]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
     b = np.cross(patches.normal, t)
-    return n, np.repeat(t, 2, axis=0), np.repeat(b, 2, axis=0)
+    n = np.repeat(patches.normal.astype(np.float32), 2, axis=0)
+    n[1::2] *= -1
+    return n, np.repeat(t.astype(np.float32), 2, axis=0), np.repeat(b.astype(np.float32), 2, axis=0)
 
 
-def build(scene, patches, caster, contact, free, settings, rng, tracker):
+def build(scene, patches, caster, contact, free, settings, rng, tracker, patch_area=None):
     """The sides' transport: direct light, form factors and first-bounce records. Returns
     it with two functions the caller runs on two threads at once: merge(flag), which turns
     the gather's chunks into the solve's arrays (merge_gather), and corners(grow), which adds
     the corners' arrays (build_corners) and returns their ray count. The solve needs only
     merge's. contact tells pressed points (contact.Contact), free (P,) each patch's free
-    fraction (pressed.free_fraction). The parts: which sides take part, the sample shifts,
+    fraction (pressed.free_fraction), patch_area the area of the preset's patches (side_rays;
+    None: every side casts settings.rays_per_patch). The parts: which sides take part, the sample shifts,
     the direct light at the sides (side_direct), the gather (form_factors), then merge and
     corners."""
     tr = Transport()
@@ -101,37 +106,54 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker):
     light_rows = (OffsetLattice(S, rng), OffsetLattice(S, rng))  # the point, the light's numbers
     sources = Sources(scene, emitters)
 
-    side_n, side_t, side_b = _sides_geometry(patches)
-    side_n32 = side_n.astype(np.float32)
+    side_n32, side_t32, side_b32 = _sides_geometry(patches)
     sides_all = np.flatnonzero(active)
+    lenses = Lenses(scene if len(emitters) else None)
+    # a side with a mirror or glass piece in front casts all its rays: its aimed rays are
+    # among them, and its probes may well all miss a small piece
+    ahead = np.zeros(S, bool)
+    if len(lenses):
+        ahead[sides_all] = lenses.in_front(patches.corners.mean(1)[sides_all >> 1], side_n32[sides_all])
+    rays = np.full(S, N, np.int32)
+    if patch_area is not None:
+        # refined patches cast as many as their cell: what they are split finer for (light
+        # trapped in a gap) needs their rays as it did the cell's
+        rays = np.repeat(side_rays(cell_areas(scene, patches.n)[patches.tri], N, patch_area), 2)
+        rays[ahead] = N
+    tr.side_rays = rays
     direct_records, direct_rays = side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides_all,
-                                              side_n32, light_rows)
+                                              side_n32, light_rows, rays)
     # per destination (patch side, or S for rays that hit nothing), per triangle and a last
     # entry for misses (triangle -1)
-    ctx = _GatherContext(patches, scene, caster, caster.eps, side_n32, side_t.astype(np.float32),
-                         side_b.astype(np.float32), gather_seq, np.append(tr.uneven, [False, False]), sources, emitters,
-                         N, int(settings.light_samples), S, len(scene.triangles), scene.normal.astype(np.float32),
+    ctx = _GatherContext(patches, scene, caster, caster.eps, side_n32, side_t32, side_b32, gather_seq,
+                         np.append(tr.uneven, [False, False]), sources, emitters, N, int(settings.light_samples), S,
+                         len(scene.triangles), scene.normal.astype(np.float32),
                          gather_rows, _gather_tables(OffsetLattice.length(N)), np.append(emitters.prob > 0, False),
-                         Lenses(scene if len(emitters) else None), probe_count(N))
-    results, tr.sky, tr.close_share, gather_rays = form_factors(ctx, sides_all, settings.threads, tracker)
+                         lenses, probe_count(N))
+    results, tr.sky, tr.close_share, gather_rays = form_factors(ctx, sides_all, rays, ahead, settings.threads,
+                                                                tracker)
     tr.ray_count = direct_rays + gather_rays
     merge = functools.partial(merge_gather, tr, results, direct_records, settings.threads)
 
     def corners(grow=None):
         """Adds the corners' arrays to tr; returns the rays they cast. With grow (an Event),
         they trace on one thread fewer until it is set."""
-        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, ctx.lenses, grow)
+        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
+    # the gather's context (its sample shifts, the sides' frames) goes once its rays are cast:
+    # the corners' closure keeps only what they use
+    del ctx
     return tr, merge, corners
 
 
-def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, side_n32, light_rows):
-    """Direct light at settings.light_samples points spread over each of `sides`:
-    tr.light_side, tr.shadow_edge (the sides something casts a shadow edge over) and
-    tr.uneven (the sides whose samples disagree, shadowed or by a lamp hiding part of
-    itself, and the sides by an emitter: their gather hits get light samples of their own).
-    Returns the emitter records (rows, triangles, weights) and the rays cast."""
+def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, side_n32, light_rows, rays):
+    """Direct light at settings.light_samples points spread over each of `sides`, weighed
+    against their gathers' rays (S,) (side_rays: a fine mesh's take the same samples,
+    fewer of them biased its light dark): tr.light_side, tr.shadow_edge (the sides
+    something casts a shadow edge over) and tr.uneven (the sides whose samples disagree,
+    shadowed or by a lamp hiding part of itself, and the sides by an emitter: their gather
+    hits get light samples of their own). Returns the emitter records (rows, triangles,
+    weights) and the rays cast."""
     S = 2 * patches.count
-    N = int(settings.rays_per_patch)
     M = int(settings.light_samples)
     o32, e1_32, e2_32 = patches.edges(np.float32)
     tab_p, tab_u = _point_tables(OffsetLattice.length(M))
@@ -147,12 +169,12 @@ def side_direct(tr, scene, patches, caster, settings, tracker, emitters, sides, 
 
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     lighting = DirectLight(scene, caster, emitters, settings.threads, tracker)
-    light_side, records, rays, partial, shadowed = lighting.sample(sides, S, M, side_points, "direct light",
-                                                                   gather_rays=np.full(S, float(N)), plane=True)
-    tr.light_side = light_side
-    tr.shadow_edge = shadowed
-    tr.uneven = partial | np.repeat(near_patches(scene, patches, emitters), 2)
-    return records, rays
+    found = lighting.sample(sides, S, M, side_points, "direct light", gather_rays=rays.astype(np.float64),
+                            plane=True)
+    tr.light_side = found.light
+    tr.shadow_edge = found.shadowed
+    tr.uneven = found.partial | np.repeat(near_patches(scene, patches, emitters), 2)
+    return found.records, found.rays
 
 
 def probe_count(N):
@@ -160,49 +182,73 @@ def probe_count(N):
     return min(N, max(16, N // 16))
 
 
-def form_factors(ctx, sides, threads, tracker):
-    """Cosine-weighted gather rays from every one of `sides`, in two passes: `probe` rays
-    from each, then the rest of its N only from the sides whose probes hit something (the
-    others see (almost) only the sky: their probes are their estimate). Returns the chunks'
-    _GatherChunks (probe pass first), each side's sky fraction and close share (S,) each
-    (_GatherChunk.close over the side's rays), and the rays cast."""
-    N, S, probe = ctx.N, ctx.S, ctx.probe
+# a patch under half the preset's patch area casts rays in proportion to its area, down to
+# this share of the preset's: a mesh finer than the preset's patches (each triangle a patch)
+# then costs the preset's rays per unit area, not per triangle. The scaling level of 245k
+# triangles at draft (its 439k patches far under the preset's 1500 over the level), /tmp
+# script: form factors 22.7 -> 5.9 s
+FEWEST_RAYS = 1 / 8
+
+
+def cell_areas(scene, n):
+    """(T,) the area of each triangle's cells under its split n (T,), before any refinement."""
+    return scene.area / np.maximum(n, 1) ** 2
+
+
+def side_rays(area, N, patch_area):
+    """(P,) int32 gather rays of each patch's sides, from the patches' areas (P,): N at half
+    the preset's patch area (patch_area) and above, below it N x twice the area's share,
+    rounded up to N over a power of two (so the sides fall into a few classes that share
+    their chunks), and at least FEWEST_RAYS x N and the probe rays."""
+    share = np.clip(2 * np.asarray(area, np.float64) / patch_area, FEWEST_RAYS, 1.0)
+    halvings = np.floor(-np.log2(share) + 1e-9)
+    return np.maximum(np.ceil(N / 2.0 ** halvings), probe_count(N)).astype(np.int32)
+
+
+def form_factors(ctx, sides, rays, ahead, threads, tracker):
+    """Cosine-weighted gather rays from every one of `sides`, rays (S,) of them a side, in
+    two passes: `probe` rays from each, then the rest only from the sides whose probes hit
+    something or that have a mirror or glass piece ahead (S,) (the others see (almost) only
+    the sky: their probes are their estimate). A
+    chunk holds sides of one ray count. Returns the chunks' _GatherChunks (probe pass
+    first), each side's sky fraction and close share (S,) each (_GatherChunk.close over the
+    side's rays), and the rays cast."""
+    S, probe = ctx.S, ctx.probe
     gather = functools.partial(_gather, ctx)
+    classes = [(int(n), sides[rays[sides] == n]) for n in np.unique(rays[sides])]
 
     def weight(task):
         return len(task[0]) * (task[2] - task[1])
 
-    tasks = [(c, 0, probe) for c in chunks_of(sides, probe)]
+    tasks = [(c, 0, probe, n) for n, group in classes for c in chunks_of(group, probe)]
+    cast = float(np.sum(rays[sides])) or 1.0
     res_probe = run_chunks(tasks, gather, threads, tracker, "form factors", weight_of=weight,
-                           span=(0.0, probe / N), keep="piece")
+                           span=(0.0, probe * len(sides) / cast), keep="piece")
     hits_probe = np.zeros(S, np.int64)
     sky_count = np.zeros(S)
-    for (chunk, _, _), r in zip(tasks, res_probe):
+    for (chunk, _, _, _), r in zip(tasks, res_probe):
         # a probe that turned at a mirror or glass counts as a hit even if it escaped: what
         # lies beyond is seen through a small opening, which the probes alone would miss
         hits_probe[chunk] += probe - r.sky + (0 if r.turned is None else r.turned)
         sky_count[chunk] += r.sky
-    if len(ctx.lenses):
-        # a side with a mirror or glass piece in front casts all its rays: its aimed rays are
-        # among them, and its probes may well all miss a small piece
-        hits_probe[sides] += ctx.lenses.in_front(ctx.patches.corners.mean(1)[sides >> 1], ctx.side_n[sides])
-    rest = sides[hits_probe[sides] > 0] if N > probe else np.zeros(0, np.int64)
+    rest = sides[((hits_probe[sides] > 0) | ahead[sides]) & (rays[sides] > probe)]
     rays_used = np.zeros(S)
     rays_used[sides] = probe
-    rays_used[rest] = N
-    tasks2 = [(c, probe, N) for c in chunks_of(rest, N - probe)]
+    rays_used[rest] = rays[rest]
+    tasks2 = [(c, probe, n, n) for n, _ in classes if n > probe
+              for c in chunks_of(rest[rays[rest] == n], n - probe)]
     res_rest = run_chunks(tasks2, gather, threads, tracker, "form factors", weight_of=weight,
-                          span=(probe / N, 1.0), keep="piece") if tasks2 else []
-    for (chunk, _, _), r in zip(tasks2, res_rest):
+                          span=(probe * len(sides) / cast, 1.0), keep="piece") if tasks2 else []
+    for (chunk, _, _, _), r in zip(tasks2, res_rest):
         sky_count[chunk] += r.sky
     results = res_probe + res_rest
     close = np.zeros(S)
-    for (chunk, _, _), r in zip(tasks + tasks2, results):
+    for (chunk, _, _, _), r in zip(tasks + tasks2, results):
         close[chunk] += r.close
         r.close = None
-    rays = len(sides) * probe + len(rest) * (N - probe) + sum(r.rays for r in results)
+    cast_rays = len(sides) * probe + int(np.sum(rays[rest] - probe)) + sum(r.rays for r in results)
     sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    return results, sky, close / np.maximum(rays_used, 1), rays
+    return results, sky, close / np.maximum(rays_used, 1), cast_rays
 
 
 def merge_gather(tr, results, direct_records, threads, flag):
@@ -364,16 +410,16 @@ def _gather_rays(ctx, sides, m0, m1):
     return origin.reshape(-1, 3), d.reshape(-1, 3), local.reshape(-1, 3)
 
 
-def aimed_count(ctx):
-    """Rays a side aims at each mirror or glass piece (lenses.py): one from every
-    AIMED_PER_N-th of the gather rays after the probes (a side whose probes find nothing
-    casts no more rays, and none with a piece in front of it is among those)."""
-    return len(range(ctx.probe, ctx.N, AIMED_PER_N))
+def aimed_count(ctx, n):
+    """Rays a side of n gather rays aims at each mirror or glass piece (lenses.py): one from
+    every AIMED_PER_N-th of its gather rays after the probes (a side whose probes find
+    nothing casts no more rays, and none with a piece in front of it is among those)."""
+    return len(range(ctx.probe, n, AIMED_PER_N))
 
 
-def _aimed(ctx, sides, m0, m1, start):
-    """The rays the chunk's sides aim at the mirror and glass pieces, from the start points
-    (side, ray) of every AIMED_PER_N-th gather ray m0..m1-1: (local side, emitter triangle,
+def _aimed(ctx, sides, m0, m1, start, rays):
+    """The rays the chunk's sides (of `rays` gather rays each) aim at the mirror and glass pieces,
+    from the start points (side, ray) of every AIMED_PER_N-th gather ray m0..m1-1: (local side, emitter triangle,
     weight) of those that reach an emitter after a turn, and the rays cast."""
     scene, lenses, k = ctx.scene, ctx.lenses, m1 - m0
     J = len(lenses)
@@ -400,23 +446,26 @@ def _aimed(ctx, sides, m0, m1, start):
     ok = ok[ctx.emitting[tri[ok]]]
     if not len(ok):
         return (*empty, len(live))
-    w = balanced(cos[live[ok]], lenses.density(x[r[ok]], d[live[ok]]), ctx.N, aimed_count(ctx))
+    w = balanced(cos[live[ok]], lenses.density(x[r[ok]], d[live[ok]]), rays, aimed_count(ctx, rays))
     return local[r[ok]], tri[ok], w, len(live)
 
 
 def _gather(ctx, task):
-    """Gather rays of `task` = (sides, first ray, end ray): form-factor entries, sky counts,
-    emitter hits (MIS records) and first-bounce records for one chunk, a _GatherChunk."""
+    """Gather rays of `task` = (sides, first ray, end ray, the sides' own ray count N):
+    form-factor entries, sky counts, emitter hits (MIS records) and first-bounce records for
+    one chunk, a _GatherChunk."""
     patches, scene, caster, gather_seq, uneven = ctx.patches, ctx.scene, ctx.caster, ctx.gather_seq, ctx.uneven
     sources, emitters, normal32, emitting = ctx.sources, ctx.emitters, ctx.normal32, ctx.emitting
-    N, M, S, T = ctx.N, ctx.M, ctx.S, ctx.T
-    sides, m0, m1 = task
+    M, S, T = ctx.M, ctx.S, ctx.T
+    sides, m0, m1, N = task
     k = m1 - m0
     origin, d, local_d = _gather_rays(ctx, sides, m0, m1)
     start, way = origin, d  # specular.trace leaves them as they are
     ns = len(sides)
     # off mirrors and through glass to where each ray ends (common/specular.py)
-    key = (np.repeat(sides.astype(np.int64), k) * N + np.tile(np.arange(m0, m1), ns)) if scene.specular_count else None
+    key = None
+    if scene.specular_count:
+        key = np.repeat(sides.astype(np.int64), k) * ctx.N + np.tile(np.arange(m0, m1), ns)
     tri, hu, hv, dist, facing, origin, d, bent, lost = specular.trace(caster, scene, origin, d, key)
     # every ray, hit or not, gets a destination: the patch side it hit, S for the sky, S + 1
     # for a ray a mirror took (one pass each over all rays instead of gathers down to the
@@ -465,7 +514,7 @@ def _gather(ctx, task):
             ray = ray[~bent[ray]]
             c_rows, c_tri, c_w = lens // k, tri[lens], np.full(len(lens), 1 / N)
             if len(ctx.lenses):
-                c_w = balanced(local_d[lens, 2], ctx.lenses.density(start[lens], way[lens]), N, aimed_count(ctx))
+                c_w = balanced(local_d[lens, 2], ctx.lenses.density(start[lens], way[lens]), N, aimed_count(ctx, N))
         if len(ray):
             t2 = tri[ray]
             dd = dist[ray].astype(np.float64)
@@ -475,7 +524,7 @@ def _gather(ctx, task):
             w = power_heuristic(N * pb, M * pl) / N
             e_rows, e_tri, e_w = emit_records(sides[ray // k], t2, w, S)
         if len(ctx.lenses) and m0 == ctx.probe:
-            a_rows, a_tri, a_w, a_rays = _aimed(ctx, sides, m0, m1, start)
+            a_rows, a_tri, a_w, a_rays = _aimed(ctx, sides, m0, m1, start, N)
             extra += a_rays
             if c_rows is None:
                 c_rows, c_tri, c_w = a_rows, a_tri, a_w
