@@ -390,7 +390,8 @@ def write_report(res, args, seconds):
     if res.get("pictures"):
         lines += ["## Side by side", "", res["pictures"]["caption"], "",
                   f"![ours, Cycles at equal time, the reference, our error]"
-                  f"({os.path.relpath(res['pictures']['path'], HERE)})", ""]
+                  # the picture lies in bench/report/ wherever the run that made it stood
+                  f"({os.path.relpath(report_plots.PICTURES, HERE)}/{os.path.basename(res['pictures']['path'])})", ""]
     with open(os.path.join(HERE, "report.md.tmp"), "w") as f:
         f.write("\n".join(lines))
     os.replace(os.path.join(HERE, "report.md.tmp"), os.path.join(HERE, "report.md"))
