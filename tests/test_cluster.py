@@ -24,10 +24,6 @@ from sample_blends.scenes import cornell_box  # noqa: E402
 pytestmark = pytest.mark.slow
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-# how long a killed worker's nanny may take to start its replacement
-RESTART_SECONDS = 180
-
-
 def _cornell():
     v, t, a, e, _, _ = cornell_box()
     return v, t, core.Scene(v, t, a, e)
@@ -42,6 +38,15 @@ def _same(a, b, rtol=1e-6):
 @pytest.fixture(scope="module")
 def cluster():
     c = Cluster("local:2")  # each test makes it active where it bakes on it
+    yield c
+    c.close()
+
+
+@pytest.fixture
+def doomed():
+    """A cluster of 2 for a test that kills one of its workers: the shared one would have to
+    wait for the nanny's replacement, which has taken over three minutes on a loaded machine."""
+    c = Cluster("local:2")
     yield c
     c.close()
 
@@ -72,11 +77,11 @@ def test_a_bake_lightmap_and_probes_on_the_cluster_equal_the_local_ones(cluster)
 
 
 @pytest.mark.parametrize("when", ["form factors", "corners"])
-def test_a_worker_killed_mid_bake_changes_nothing(cluster, when):
+def test_a_worker_killed_mid_bake_changes_nothing(doomed, when):
     """Killed while the form factors are traced, or after (its pieces of F lost and made
     again for the solve's products from the same inputs)."""
     _, _, scene = _cornell()
-    pids = list(cluster.client.run(os.getpid).values())
+    pids = list(doomed.client.run(os.getpid).values())
     killed = threading.Event()
 
     def progress(fraction, stage):
@@ -84,25 +89,22 @@ def test_a_worker_killed_mid_bake_changes_nothing(cluster, when):
             killed.set()
             os.kill(pids[0], signal.SIGKILL)
 
-    with cluster.active():
+    with doomed.active():
         remote = core.bake(scene, "medium", seed=2, progress=progress)
     assert killed.is_set()
     _same(remote.corner_radiance, core.bake(scene, "medium", seed=2).corner_radiance)
-    # the nanny starts a new one; on a loaded machine that has taken over a minute
-    cluster.client.wait_for_workers(2, timeout=RESTART_SECONDS)
 
 
-def test_data_sent_as_a_worker_dies_reaches_another(cluster):
+def test_data_sent_as_a_worker_dies_reaches_another(doomed):
     """Sent while the scheduler still lists the worker just killed: each send lands whole on
     a live worker (a broadcast would never return: the scheduler's copying loop waits for the
     dead worker)."""
-    pids = list(cluster.client.run(os.getpid).values())
+    pids = list(doomed.client.run(os.getpid).values())
     os.kill(pids[0], signal.SIGKILL)
     sent = [np.arange(1000.0) + k for k in range(20)]
-    futures = [cluster.scatter(a) for a in sent]
+    futures = [doomed.scatter(a) for a in sent]
     for a, f in zip(sent, futures):
         np.testing.assert_array_equal(np.asarray(f.result(timeout=60)), a)
-    cluster.client.wait_for_workers(2, timeout=RESTART_SECONDS)
 
 
 def test_the_only_worker_killed_mid_bake_changes_nothing():
