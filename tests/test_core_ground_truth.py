@@ -51,6 +51,11 @@ def test_furnace_closed_box():
     P = r.patch_radiance[:, 0]  # front sides face the room
     assert np.all(np.abs(P / 2.0 - 1) < 0.005), (P.min(), P.max())
     assert r.stats["residual"] < 1e-6
+    # the corners too, the ones on the room's creases included: each sees the next wall's
+    # emission right beside it, which the direct light's samples must not miss (at draft too)
+    for q in ("medium", "draft"):
+        H = (r if q == "medium" else core.bake(scene, q)).corner_irradiance
+        assert abs(H.mean() / 2.0 - 1) < 0.01 and np.all(np.abs(H / 2.0 - 1) < 0.05), (q, H.min(), H.max())
 
 
 @pytest.mark.slow

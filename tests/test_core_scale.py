@@ -9,6 +9,7 @@ from core.common.emitters import NEAR_RADII, Emitters, near_points, point_triang
 from core.common.rays import RayCaster
 from core.common.topology import interior_backs
 from core.radiosity import direct, refine
+from core.radiosity import pressed as pressed_mod
 from core.radiosity.corners import NEAR_CORNER_HEIGHTS
 from core.radiosity.patches import WIDTH_EDGES, Patches
 from core.radiosity.transport import FEWEST_RAYS, side_rays
@@ -91,6 +92,26 @@ def test_side_rays_follow_the_area_down_to_the_fewest():
     assert got.tolist() == [128, 128, 128, 64, 32, 16, 16]
     assert side_rays(np.array([1e-6]), 16, 1.0).tolist() == [16]  # the probes
     assert side_rays(np.array([1e-6]), 2048, 1.0).tolist() == [int(2048 * FEWEST_RAYS)]
+
+
+def test_a_fine_mesh_takes_fewer_contact_points_and_finds_its_footprints():
+    """A fine mesh's cells under half the preset's patch area take fewer contact points
+    (patches.per_area) and still find what every patch's full count finds: a block standing
+    off the floor's grid presses its footprint's area to within 2 %."""
+    floor = quad((0, 0, 0), (4, 0, 0), (0, 4, 0), 40, 40)
+    lo, hi = np.array([0.83, 0.87, 0.0]), np.array([1.61, 1.55, 0.5])
+    v, t = merge(floor, box(lo, hi, 3, inward=False))
+    scene = core.Scene(v, t, sky=1.0)
+    caster = RayCaster(scene)
+    contact = contact_mod.Contact(scene, caster.eps)
+    patches = Patches(scene, 0.3)
+    on_floor = patches.tri < len(floor[1])
+    footprint = np.prod((hi - lo)[:2])
+    cell_area = scene.area  # one cell a triangle
+    for patch_area in (None, 0.045):
+        free = pressed_mod.free_fraction(contact, patches, cell_area=cell_area, patch_area=patch_area)
+        pressed_area = np.sum((1 - free[on_floor]) * patches.area[on_floor])
+        assert abs(pressed_area / footprint - 1) < 0.02, (patch_area, pressed_area, footprint)
 
 
 def test_points_near_emitters_are_found_as_by_testing_every_pair():

@@ -49,6 +49,31 @@ def test_pressed_faces_take_no_light_and_the_rest_keeps_it():
     assert np.all(r.corner_irradiance[floor_tris].mean(-1) > 0.1)
 
 
+def test_walls_back_to_back_take_their_rooms_light():
+    """Two rooms side by side, each a box facing in, lit by a panel under its ceiling's
+    middle: where they meet, the two walls lie back to back on one plane, which the contact
+    test alone takes for a face pressed on another. Each takes its own room's light: by the
+    room's mirror symmetry, as much as the room's outer wall across from it."""
+    from tests.support.shapes import box
+    rooms = [box((x, 0, 0), (x + 2, 2, 2), 4, inward=True) for x in (0.0, 2.0)]
+    lamps = [quad((x + 0.7, 0.7, 1.99), (0, 0.6, 0), (0.6, 0, 0)) for x in (0.0, 2.0)]  # face down
+    v, t = merge(*rooms, *lamps)
+    emission = np.zeros((len(t), 3))
+    emission[-4:] = 10.0
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.6), emission)
+    r = core.bake(scene, "draft")
+    c = scene.vertices[scene.triangles].mean(1)
+    n = scene.normal
+    wall = np.abs(n[:, 0]) > 0.99
+    shared = wall & (np.abs(c[:, 0] - 2.0) < 1e-9)
+    outer = wall & ((np.abs(c[:, 0]) < 1e-9) | (np.abs(c[:, 0] - 4.0) < 1e-9))
+    assert shared.sum() == outer.sum() == 64
+    assert r._transport.active[0::2][np.isin(r.patch_triangle, np.flatnonzero(shared))].all()
+    got = [r.corner_irradiance[m].mean() for m in (shared, outer)]
+    assert got[1] > 0.05
+    assert abs(got[0] / got[1] - 1) < 0.03, got
+
+
 def test_pressed_texels_are_dark_in_the_lightmap():
     scene = _box_on_floor_and_wall()
     pressed = np.flatnonzero(_pressed_faces(scene))

@@ -10,12 +10,22 @@ on a floor. Rays cannot tell two coincident surfaces apart, so the test is made 
 of every triangle pushed a little along its own normal: a point's own face and its
 neighbours move behind it, a touching face moves in front of it, and one short ray along -n
 from the point finds it.
+
+Two faces back to back (the shared wall of two rooms modelled side by side, each room facing
+in) meet that test as well: coincident with opposite normals, they are locally the same as a
+box's bottom on a floor. What tells them apart is what the point's own rays start in: a
+floor point under a box starts inside the box, and the first surface straight ahead of it is
+met from its back; a wall point starts in its room, and meets the room's far wall from its
+front. So a touching point counts as pressed only where the first surface straight ahead of
+its lifted point is met from its back, or none is met (a box pushed against an outer wall,
+its side's rays starting out in the open behind the wall).
 """
 import numpy as np
 from embreex import mesh_construction, rtcore_scene
 
 from .parallel import machine_threads, run_chunks
 from .progress import Tracker
+from .rays import RayCaster
 
 # a surface within this many ray lifts (RayCaster.eps) of a point, facing it, touches the point
 CONTACT_LIFTS = 4
@@ -24,10 +34,12 @@ CHUNK = 1 << 17  # points one thread tests at a time
 
 class Contact:
     """pressed(tri, points) for points on triangles of `scene`; eps is the rays' lift; the
-    points are tested on `threads` threads (default: the machine's)."""
+    points are tested on `threads` threads (default: the machine's). caster: the scene's
+    RayCaster, for the test of what a touching point starts in (one is built if not given)."""
 
-    def __init__(self, scene, eps, threads=None):
+    def __init__(self, scene, eps, threads=None, caster=None):
         self.scene = scene
+        self._caster = caster
         self.threads = threads or machine_threads()
         self.reach = CONTACT_LIFTS * float(eps)
         self._tris = np.flatnonzero(scene.valid)
@@ -40,6 +52,8 @@ class Contact:
                                            np.arange(3 * len(self._tris), dtype=np.int32).reshape(-1, 3))
             one = np.zeros((1, 3), np.float32)  # commits the BVH here, on one thread
             self._embree.run(one, one + np.float32(1), output=1)
+            if self._caster is None:
+                self._caster = RayCaster(scene)
 
     def pressed(self, tri, points):
         """(n,) bool: points (n, 3) on the triangles tri (n,) that another surface touches."""
@@ -59,8 +73,21 @@ class Contact:
             other = self._tris[np.maximum(prim, 0)]
             # any side that faces the point: a point of a hoof's steep face at the contact, or
             # at the bottom of a groove folded tighter than 90 degrees, starts its rays behind it too
-            return (prim >= 0) & (np.einsum("ij,ij->i", self.scene.normal[other], n) < 0)
+            touched = (prim >= 0) & (np.einsum("ij,ij->i", self.scene.normal[other], n) < 0)
+            hit = np.flatnonzero(touched)
+            if len(hit):
+                touched[hit] = self._enclosed(points[rows[hit]], n[hit])
+            return touched
 
         parts = [ask[a:a + CHUNK] for a in range(0, len(ask), CHUNK)]
         out[ask] = np.concatenate(run_chunks(parts, work, self.threads, Tracker(), "contact", local=True))
         return out
+
+    def _enclosed(self, points, normals):
+        """(n,) bool: whether the first surface straight ahead of each point (n, 3), lifted
+        off its face as its rays are, along its normal (n, 3), is met from its back, or none
+        is met."""
+        c = self._caster
+        n = np.asarray(normals, np.float64)
+        tri, _, _, _, facing = c.intersect(np.asarray(points, np.float64) + c.eps * n, n, facing=True)
+        return (tri < 0) | (facing > 0)

@@ -288,6 +288,28 @@ def near_points(scene, centre, radius, normal, emitters, heights=None):
     return near
 
 
+def beside_emitters(scene, centre, reach, emitters):
+    """(n,) bool: points centre (n, 3) with an emitter triangle, in any orientation, within
+    reach (n,) of them; every point when the emitters are more than NEAR_EMITTERS triangles
+    (they are then not looked at one by one)."""
+    if not len(emitters) or not len(centre):
+        return np.zeros(len(centre), bool)
+    if len(emitters.tris) > NEAR_EMITTERS:
+        return np.ones(len(centre), bool)
+    out = np.zeros(len(centre), bool)
+    V, T = scene.vertices, scene.triangles
+    grow = float(np.max(reach))
+    p = V[T[emitters.tris]]
+    lows, highs = p.min(1) - grow, p.max(1) + grow
+    cells = _Cells(centre, float(np.max(highs - lows)))
+    for t, lo, hi in zip(emitters.tris, lows, highs):
+        box = cells.within(lo, hi)
+        k = box[np.all((centre[box] >= lo) & (centre[box] <= hi), axis=1)]
+        if len(k):
+            out[k] |= point_triangle_distance(centre[k], *V[T[t]]) < reach[k]
+    return out
+
+
 class _Cells:
     """Points binned in a grid of cubes at least as wide as any box asked about, so that a box
     overlaps at most 2 x 2 x 2 cells: a level's hundreds of lamps each look at the points

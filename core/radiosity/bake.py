@@ -21,7 +21,7 @@ from ..scene.textures import patch_and_corner_albedo
 from . import reconstruct, transport
 from . import relight as relight_checks
 from .direct import CHUNK_RAYS
-from .patches import Patches, patch_size_for, split_counts
+from .patches import Patches, cell_areas, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings
@@ -274,7 +274,8 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         n = split_counts(scene, size)
         n_patches = int(np.sum(n * n))
         area = preset_patch_area(scene, cfg, size)
-        cell_rays = transport.side_rays(transport.cell_areas(scene, n), cfg.rays_per_patch, area)
+        cell_area = cell_areas(scene, n)
+        cell_rays = transport.side_rays(cell_area, cfg.rays_per_patch, area)
         mean_rays = float(np.sum(cell_rays * n * n)) / max(n_patches, 1)
         distributed = cluster_active()
         need = estimate_bytes(n_patches, len(scene.triangles), len(scene.lights), cfg, distributed, mean_rays)
@@ -286,9 +287,9 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                 "use a lower quality, a larger patch size or fewer rays per patch")
         tracker.check("patches")
         caster = RayCaster(scene)
-        contact = Contact(scene, caster.eps, cfg.threads)
+        contact = Contact(scene, caster.eps, cfg.threads, caster)
         patches = Patches(scene, size, n)
-        free = free_fraction(contact, patches)
+        free = free_fraction(contact, patches, cell_area=cell_area, patch_area=area)
         refined = probe_rays = 0
         if cfg.refine_gaps:
             # probes of their own, so the bake's sample sequence is the same with or without
@@ -309,7 +310,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
                         f"of them where surfaces nearly touch) but only {limit / 2**30:.2f} GiB is available: use a "
                         "lower quality or a larger patch size")
                 patches = Patches(scene, size, n, sub)
-                free = free_fraction(contact, patches, free)
+                free = free_fraction(contact, patches, free, cell_area, area)
         patches.forget_edges()  # the contact and gap tests' float64 edges; the rays take float32 ones
         rng = np.random.default_rng(seed)
         tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker, area)

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..common import specular
 from ..common.arrays import distinct_keys, repeat_rows, row_dot, tile_range
-from ..common.emitters import emit_records, near_points
+from ..common.emitters import NEAR_RADII, beside_emitters, emit_records, near_points
 from ..common.lenses import AIMED_PER_K, balanced
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
@@ -43,6 +43,12 @@ CLOSE_MIN_RAYS = 512
 # medium over seeds 0-3: 2.03-2.47 % RMS with the rays of the other corners, 1.76-2.03 % with
 # 2 x, 1.50-1.80 % with 8 / 3 x in 9 s against 5.2 s; twice the aimed rays alone 2.02-2.31 %,
 # twice the patches' rays 1.84-2.42 %)
+# a crease corner's gather hit farther than this many patch widths off, on an evenly lit
+# side, takes the side's mean direct light instead of a light sample and a continuation ray
+# of its own: the Cornell box's corners at medium over seeds 0-3 went from 1.63 / 1.59 /
+# 1.86 / 1.92 % RMS to 1.57 / 1.51 / 1.79 / 1.86 %, the mean of the four bakes 1.05 -> 1.04 %
+# (no bias added); the lamp and window rooms' as they were, with 8 % fewer rays
+FAR_WIDTHS = 1.0
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
 
@@ -82,15 +88,29 @@ def corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 
     # plane: emitters sampled in float32 from two numbers (Emitters.sample_plane)
     lighting = DirectLight(scene, caster, emitters, settings.threads, tracker)
-    # pressed corners take no light (tr.cpressed): no samples
-    free = np.flatnonzero(~tr.cpressed)
-    found = lighting.sample(free, n_corners, Mc, points_of(ShiftedLattice(n_corners, 5, rng)),
-                            "corners", own_rays=True, plane=True, grow=grow)
     # corners with an emitter right in front of them (the ceiling over the Cornell lamp)
     # need many more samples: what they see of it is a thin, grazing sliver. Near is within
     # a few times the patches' own size there (Patches.edge), tr.csize
-    near = np.flatnonzero(near_points(scene, tr.cpoint, tr.csize, tr.cnormal, emitters, NEAR_CORNER_HEIGHTS)
-                          & ~tr.cpressed) if len(emitters) else np.zeros(0, np.int64)
+    near = near_points(scene, tr.cpoint, tr.csize, tr.cnormal, emitters, NEAR_CORNER_HEIGHTS) \
+        if len(emitters) else np.zeros(n_corners, bool)
+    # pressed corners take no light (tr.cpressed): no samples. Corners with no emitter within
+    # a few patch sizes sample the emitters by area alone; the others take cosine rays of
+    # their own as well, sharing the work by multiple importance sampling. By area alone, an
+    # emitter beside a corner (the next wall of a glowing room, across a crease) is sampled
+    # too rarely where it is closest, and the corners come out dark more often than not (a
+    # furnace's corners at draft: 1.77 where all its light is 2.00); far off, the cosine rays
+    # rarely meet an emitter, and each costs a closest hit (the 95k-triangle scaling level's
+    # corners' direct light 1.5 -> 0.76 s; the Cornell box's corners at medium as they were
+    # over seeds 0-3)
+    beside = beside_emitters(scene, tr.cpoint, NEAR_RADII * tr.csize, emitters)
+    found = None
+    points = points_of(ShiftedLattice(n_corners, 5, rng))
+    for own, which in ((False, ~beside), (True, beside)):
+        free = np.flatnonzero(~tr.cpressed & ~near & which)
+        if len(free) or found is None:
+            part = lighting.sample(free, n_corners, Mc, points, "corners", own_rays=own, plane=True, grow=grow)
+            found = part if found is None else found.replaced(part, free)
+    near = np.flatnonzero(near & ~tr.cpressed)
     if len(near):
         close_points = points_of(ShiftedLattice(n_corners, 5, rng))
         found = found.replaced(lighting.sample(near, n_corners, min(NEAR_CORNER_FACTOR * Mc, NEAR_CORNER_MAX),
@@ -125,6 +145,10 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     K_lens = int(round(settings.lens_corner_rays * K))
     sets = [(np.flatnonzero(tr.cedge & ~lensed), K), (np.flatnonzero(tr.cedge & lensed), K_lens)]
     total = max(sum(len(e) * k for e, k in sets), 1)
+    # each crease corner's ray count, to weigh one ray's light (reconstruct.lone_rays_capped)
+    tr.crease_k = np.zeros(len(tr.cpoint), np.int32)
+    for edge, k in sets:
+        tr.crease_k[edge] = k
     chunks, res, rays, done = [], [], 0, 0.0
     for edge, k in sets:
         if not len(edge):
@@ -158,6 +182,8 @@ class CreaseRecords(NamedTuple):
     near                   nearfield.NearRecords of the close hits' paths, weights over K
     ind_w                  per form-factor record, the share of its hits (over K) that take
                            their side's mean indirect light
+    dir_w                  per form-factor record, the share of its hits (over K) that take
+                           their side's mean direct light (far off, on an evenly lit side)
     caustic                (rows, emitter triangles, weights over K) of the rays that reach an
                            emitter off a mirror or through glass
     """
@@ -175,6 +201,7 @@ class CreaseRecords(NamedTuple):
     x_albedo: np.ndarray | None
     near: nearfield.NearRecords
     ind_w: np.ndarray
+    dir_w: np.ndarray
     caustic: tuple
 
 
@@ -238,20 +265,28 @@ class _CreaseGather:
         close = nearfield.close_hits(self.patches, self.uneven, dist[hit], dst, np.take(n, hit, 0),
                                      np.take(self.normal32, th, 0), bent[hit])
         n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
+        # a hit far off on an evenly lit side takes that side's mean direct light: the point
+        # sample there would only add noise (and a shadow ray and a continuation ray)
+        by_mean = ~close & ~bent[hit] & ~np.take(self.uneven, dst) & (
+            np.take(dist, hit) > FAR_WIDTHS * np.take(self.patches.patch_width, dst >> 1))
+        dir_w = np.bincount(kinv, weights=by_mean, minlength=len(uk))
         if alb is not None:
             alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
             alb_k = (alb_k / np.maximum(n_far, 1)[:, None]).astype(np.float32)
         else:
             alb_k = None
         sky = np.bincount(np.searchsorted(groups, g[tri == -1]), minlength=len(groups))
-        # every hit takes the direct light of the hit point itself: a corner at a border sees
-        # the far end of the patches beside it, where their light is not their mean (a floor
-        # patch half under a block, or a wall patch whose lamp falls off across it)
+        # the hits but the far ones (above) take the direct light of the hit point itself: a
+        # corner at a border sees the far end of the patches beside it, where their light is
+        # not their mean (a floor patch half under a block, or a wall patch whose lamp falls
+        # off across it)
         y = np.take(o, hit, 0)
         y += np.take(d, hit, 0) * np.take(dist, hit)[:, None]
         ny = np.take(self.normal32, th, 0)
         ny *= -np.sign(facing)[:, None]
-        rows_x, src_x, w_x, pat_x, alb_x, extra = self.first_bounce(y, ny, u, hit, g_hit, dst, alb)
+        point = np.flatnonzero(~by_mean)
+        rows_x, src_x, w_x, pat_x, alb_x, extra = self.first_bounce(
+            y[point], ny[point], u, hit[point], g_hit[point], dst[point], alb[point] if alb is not None else None)
         c = np.flatnonzero(close)
         key = g_hit[c].astype(np.int64) * K + hit[c] % K
         near = self.near.follow(g_hit[c], y[c], ny[c], dst[c], alb[c] if alb is not None else None, key,
@@ -270,7 +305,7 @@ class _CreaseGather:
         return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
                              _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), n_x,
                              extra + near.rays + aimed_rays, alb_k, alb_x, near, (n_far / K).astype(np.float32),
-                             caustic)
+                             (dir_w / K).astype(np.float32), caustic)
 
     def caustics(self, groups, g, tri, bent, d, cz):
         """Records (corners, emitter triangles, weights) of the rays that reach a sampled
@@ -382,6 +417,9 @@ def _store_crease(tr, chunks, res, W):
     # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
     # light; cn_*: the close hits that take it from their paths instead (nearfield.NearRecords)
     tr.cg_ind_w = joined("ind_w")
+    # cg_dir_w: the share of its hits that take their side's mean direct light; the others'
+    # direct light is the cX records'
+    tr.cg_dir_w = joined("dir_w")
     for name, dtype, shape in (("end_rows", np.int64, (0,)), ("end_path", np.int32, (0, W)),
                                ("end_side", np.int32, (0,)), ("end_w", np.float32, (0,)),
                                ("x_rows", np.int64, (0,)), ("x_path", np.int32, (0, W)),

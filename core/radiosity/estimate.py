@@ -32,11 +32,11 @@ from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
 from .bake import estimate_bytes, preset_patch_area
 from .corners import CLOSE_MIN_RAYS
-from .patches import Patches, patch_size_for, split_counts
+from .patches import Patches, cell_areas, patch_size_for, split_counts
 from .pressed import free_fraction
 from .refine import gap_splits
 from .settings import BakeSettings, lightmap_solve
-from .transport import cell_areas, probe_count, side_rays
+from .transport import probe_count, side_rays
 
 BAKE_EFFICIENCY = 0.5  # the whole bake's rays per second over raw embree's (measured 0.51-0.55)
 PER_LIGHT = 0.33  # a light sample costs 1 + this x the light objects rays (the lamp room's three: 2 x)
@@ -143,8 +143,9 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
         # the gaps' refinement, as the bake makes it (its probes cost about a fifth of a draft
         # bake's rays, a twentieth of a medium one's): it can add more patches than there were
         patches_ = Patches(scene, size, n)
-        contact = Contact(scene, caster.eps, cfg.threads)
-        free = free_fraction(contact, patches_)
+        contact = Contact(scene, caster.eps, cfg.threads, caster)
+        area = preset_patch_area(scene, cfg, size)
+        free = free_fraction(contact, patches_, cell_area=cell_areas(scene, n), patch_area=area)
         sub, probes = gap_splits(scene, caster, patches_, ~interior_backs(scene), np.random.default_rng(0x6A9),
                                  partly_pressed=(free > 0) & (free < 1), threads=cfg.threads)
         cells_of_tri = np.repeat(np.arange(len(n)), n * n)

@@ -22,6 +22,25 @@ def longest_edges(corners):
     return np.max(np.linalg.norm(corners - np.roll(corners, 1, axis=1), axis=2), axis=1)
 
 
+def cell_areas(scene, n):
+    """(T,) the area of each triangle's cells under its split n (T,), before any refinement."""
+    return scene.area / np.maximum(n, 1) ** 2
+
+
+def per_area(area, full, patch_area, fewest):
+    """(n,) int64 samples of some kind for patches of area (n,): `full` at half the preset's
+    patch area (patch_area) and above; below it `full` x twice the area's share, rounded up to
+    `full` over a power of two (so the patches fall into a few classes) and at least `fewest`
+    x full. A mesh finer than the preset's patches then takes the preset's samples per unit
+    area, not per triangle. patch_area None: `full` everywhere."""
+    area = np.asarray(area, np.float64)
+    if patch_area is None:
+        return np.full(area.shape, int(full), np.int64)
+    share = np.clip(2 * area / patch_area, fewest, 1.0)
+    halvings = np.floor(-np.log2(share) + 1e-9)
+    return np.ceil(full / 2.0 ** halvings).astype(np.int64)
+
+
 def split_counts(scene, patch_size):
     """Sub-division n per triangle: edges no longer than patch_size, but slivers are not
     cut into more patches than their area needs."""

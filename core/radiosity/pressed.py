@@ -13,9 +13,12 @@ import numpy as np
 
 from ..common.sequences import lattice_points
 from ..common.warps import fold_into_triangle
+from .patches import per_area
 
 FREE_POINTS = 16     # points per patch that tell whether it is pressed in part
 FINE_POINTS = 256    # ... and per patch pressed in part, the points that measure how much
+FEWEST_POINTS = 1 / 4  # a patch finer than the preset's takes both by its cell's area, down
+#                      to this share of them (patches.per_area)
 LEAST_FREE = 0.125   # the free fraction divided by is at least this (a sliver's few rays
 #                      would otherwise be scaled up without bound)
 
@@ -33,37 +36,46 @@ def pressed_patches(contact, patches):
     return out
 
 
-def free_fraction(contact, patches, cell_free=None):
+def free_fraction(contact, patches, cell_free=None, cell_area=None, patch_area=None):
     """(P,) the fraction of each patch's front that no other surface touches: FREE_POINTS
-    points spread evenly over every patch, FINE_POINTS over those found pressed in part.
-    cell_free (cells,): the fractions of refined patches' cells (Patches' sub), which the
-    patches of the cells left whole keep."""
+    points spread evenly over every patch, FINE_POINTS over those found pressed in part; a
+    patch whose cell is smaller than half the preset's patch area (cell_area (T,) per
+    triangle, patch_area; None: none is) takes fewer of both, by that area. cell_free
+    (cells,): the fractions of refined patches' cells (Patches' sub), which the patches of
+    the cells left whole keep."""
     free = np.empty(patches.count)
     ask = np.arange(patches.count)
     if cell_free is not None and patches.sub is not None:
         whole = patches.sub[patches.cell] == 1
         free[whole] = cell_free[patches.cell[whole]]
         ask = np.flatnonzero(~whole)
-    free[ask] = 1.0 - _pressed_share(contact, patches, ask, FREE_POINTS)
+    area = cell_area[patches.tri] if cell_area is not None else np.zeros(patches.count)
+    free[ask] = 1.0 - _pressed_share(contact, patches, ask, per_area(area[ask], FREE_POINTS, patch_area, FEWEST_POINTS))
     part = ask[(free[ask] > 0) & (free[ask] < 1)]
     if len(part):
-        free[part] = 1.0 - _pressed_share(contact, patches, part, FINE_POINTS)
+        free[part] = 1.0 - _pressed_share(contact, patches, part,
+                                          per_area(area[part], FINE_POINTS, patch_area, FEWEST_POINTS))
     return free
 
 
-def _pressed_share(contact, patches, cells, k):
-    """(len(cells),) the share of k lattice points on each of patches cells that is pressed."""
-    u = lattice_points(2, k) + 0.5 / k
-    u -= np.floor(u)
-    r1, r2 = u[:, 0].copy(), u[:, 1].copy()
-    fold_into_triangle(r1, r2)
-    o, e1, e2 = patches.edges()
+def _pressed_share(contact, patches, cells, points):
+    """(len(cells),) the share of points (len(cells),) lattice points on each of patches
+    cells that is pressed."""
     out = np.zeros(len(cells))
-    step = max(1, (1 << 20) // k)
-    for a in range(0, len(cells), step):
-        c = cells[a:a + step]
-        x = (o[c, None] + r1[None, :, None] * e1[c, None] + r2[None, :, None] * e2[c, None]).reshape(-1, 3)
-        out[a:a + len(c)] = contact.pressed(np.repeat(patches.tri[c], k), x).reshape(len(c), k).mean(1)
+    o, e1, e2 = patches.edges()
+    for k in np.unique(points):
+        of_k = np.flatnonzero(points == k)
+        k = int(k)
+        u = lattice_points(2, k) + 0.5 / k
+        u -= np.floor(u)
+        r1, r2 = u[:, 0].copy(), u[:, 1].copy()
+        fold_into_triangle(r1, r2)
+        step = max(1, (1 << 20) // k)
+        for a in range(0, len(of_k), step):
+            rows = of_k[a:a + step]
+            c = cells[rows]
+            x = (o[c, None] + r1[None, :, None] * e1[c, None] + r2[None, :, None] * e2[c, None]).reshape(-1, 3)
+            out[rows] = contact.pressed(np.repeat(patches.tri[c], k), x).reshape(len(c), k).mean(1)
     return out
 
 

@@ -51,11 +51,16 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         w_ind = tr.cg_ind_w
         ind = H_side - D_side
         ind *= rho_side > 0
+        # ... and the direct light of those far off on evenly lit sides (transports stored
+        # without cg_dir_w took every hit's direct light at its point)
+        w_dir = getattr(tr, "cg_dir_w", None)
         for c in range(3):
             # per record: its share of rays, the albedo it lands on, the light that albedo reflects
             weights = ind[tr.cg_cols, c]
-            weights *= tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
             weights *= w_ind
+            if w_dir is not None:
+                weights += D_side[tr.cg_cols, c] * w_dir
+            weights *= tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
             gathered[:, c] += np.bincount(tr.cg_rows, weights=weights, minlength=C)
             del weights
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
@@ -69,7 +74,11 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # transports stored without the records' ray counts are read as they were made
         if len(cX_w) and getattr(tr, "cX_rays", None) is not None:
             unit = _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo)
-            cX_w = lone_rays_capped(Hc + gathered, tr.cX_rows, cX_w, unit, tr.cX_rays)
+            by_mean = None
+            if w_dir is not None and getattr(tr, "crease_k", None) is not None:
+                def by_mean(corners_):
+                    return _brightest_by_mean(tr, corners_, D_side, tr.cg_albedo if hit_albedo else None, rho_side)
+            cX_w = lone_rays_capped(Hc + gathered, tr.cX_rows, cX_w, unit, tr.cX_rays, by_mean)
         if len(cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, cX_w, tr.cX_patch, patch_albedo, scene,
                                      emission, light_scale, C, x_albedo)
@@ -90,7 +99,21 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     return H, L, ind
 
 
-def lone_rays_capped(others, rows, w, unit, rays):
+def _brightest_by_mean(tr, corners_, D_side, albedo, rho_side):
+    """(len(corners_),) the brightest of each crease corner's rays that take their side's mean
+    direct light (cg_dir_w), as light per ray summed over colours, for the corners corners_."""
+    out = np.zeros(len(corners_))
+    sel = np.flatnonzero(np.isin(tr.cg_rows, corners_) & (tr.cg_dir_w > 0))
+    if not len(sel):
+        return out
+    cols = tr.cg_cols[sel]
+    reflect = albedo[sel] if albedo is not None else rho_side[cols]
+    per_ray = (D_side[cols] * reflect).sum(1) / tr.crease_k[tr.cg_rows[sel]]
+    np.maximum.at(out, np.searchsorted(corners_, tr.cg_rows[sel]), per_ray)
+    return out
+
+
+def lone_rays_capped(others, rows, w, unit, rays, by_mean=None):
     """The crease corners' first-bounce weights w with each corner's lone bright ray capped.
     A ray that lands on a bright spot almost no other ray can reach (the ceiling inside a
     lamp's sub-millimetre gap, lit by the lamp's back) brings a corner tens of percent, while
@@ -101,7 +124,10 @@ def lone_rays_capped(others, rows, w, unit, rays):
     all its light).
 
     others (C, 3): the corners' light but the first bounce's; per record: rows its corner,
-    w its weight, unit (R,) its light per unit weight, rays the corner's rays it sums."""
+    w its weight, unit (R,) its light per unit weight, rays the corner's rays it sums.
+    by_mean(corners) (sorted, unique): the brightest of those corners' rays whose direct
+    light is their side's mean (no first-bounce record of their own), which can be the next
+    after the first as well."""
     C = len(others)
     lum = w * unit
     per_ray = lum / np.maximum(rays, 1)
@@ -118,6 +144,11 @@ def lone_rays_capped(others, rows, w, unit, rays):
     c = rows[r]
     allowed = np.maximum(LONE_SHARE * (total[c] - lum[r]), LONE_RATIO * second[c])
     capped = lum[r] > allowed
+    if capped.any() and by_mean is not None:
+        at = np.unique(c[capped])
+        second[at] = np.maximum(second[at], by_mean(at))
+        allowed = np.maximum(LONE_SHARE * (total[c] - lum[r]), LONE_RATIO * second[c])
+        capped = lum[r] > allowed
     if not capped.any():
         return w
     w = w.copy()

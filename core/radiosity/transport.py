@@ -26,6 +26,7 @@ from ..common.warps import fold_into_triangle
 from .corners import build_corners
 from .direct import DirectLight, chunks_of
 from .nearfield import FACING
+from .patches import cell_areas, per_area
 from .pressed import capped_scale, pressed_patches, side_scale
 from .solve import CSR
 
@@ -190,19 +191,11 @@ def probe_count(N):
 FEWEST_RAYS = 1 / 8
 
 
-def cell_areas(scene, n):
-    """(T,) the area of each triangle's cells under its split n (T,), before any refinement."""
-    return scene.area / np.maximum(n, 1) ** 2
-
-
 def side_rays(area, N, patch_area):
     """(P,) int32 gather rays of each patch's sides, from the patches' areas (P,): N at half
-    the preset's patch area (patch_area) and above, below it N x twice the area's share,
-    rounded up to N over a power of two (so the sides fall into a few classes that share
-    their chunks), and at least FEWEST_RAYS x N and the probe rays."""
-    share = np.clip(2 * np.asarray(area, np.float64) / patch_area, FEWEST_RAYS, 1.0)
-    halvings = np.floor(-np.log2(share) + 1e-9)
-    return np.maximum(np.ceil(N / 2.0 ** halvings), probe_count(N)).astype(np.int32)
+    the preset's patch area (patch_area) and above, fewer below (patches.per_area: the ray
+    classes share their chunks), at least FEWEST_RAYS x N and the probe rays."""
+    return np.maximum(per_area(area, N, patch_area, FEWEST_RAYS), probe_count(N)).astype(np.int32)
 
 
 def form_factors(ctx, sides, rays, ahead, threads, tracker):
