@@ -46,7 +46,7 @@ CLOSE_MIN_RAYS = 512
 # a crease corner's gather hit farther than this many patch widths off, on an evenly lit
 # side, takes the side's mean direct light instead of a light sample and a continuation ray
 # of its own: the Cornell box's corners at medium over seeds 0-3 went from 1.63 / 1.59 /
-# 1.86 / 1.92 % RMS to 1.57 / 1.51 / 1.79 / 1.86 %, the mean of the four bakes 1.05 -> 1.04 %
+# 1.86 / 1.92 % RMS to 1.57 / 1.52 / 1.79 / 1.86 %, the mean of the four bakes 1.05 -> 1.04 %
 # (no bias added); the lamp and window rooms' as they were, with 8 % fewer rays
 FAR_WIDTHS = 1.0
 # gather at corners on open borders too (where separate objects meet), not only at creases
@@ -130,8 +130,8 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     # corners beside a partly shadowed patch gather too: its mean indirect light spreads the
     # dark side of a shadow edge over the lit one (a floor corner by the Cornell box's tall
     # block: corner RMS 5.2 % on the floor, 2.9 % gathered). Beside a fine mesh's small
-    # patches too: the 61k-triangle level's corners at draft, against a medium bake of it,
-    # 23.9 % RMS with them, 28.2 % without (the interpolated corners read 21-24 % dark there)
+    # patches too: the 51k-triangle scaling level's corners at draft (bench.level.level(61000)),
+    # against a medium bake of it, 17.3 % RMS with them, 21.2 % without
     beside = np.bincount(tr.interp_rows, weights=tr.shadow_edge[tr.interp_cols], minlength=len(tr.cpoint)) > 0
     close = getattr(tr, "close_share", None)
     if close is not None and K >= CLOSE_MIN_RAYS:
