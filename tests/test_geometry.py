@@ -1,5 +1,6 @@
 """Real geometry: smooth shading and custom normals against converged Cycles bakes, and faces
-pressed against another surface (a box on a floor, against a wall), which take no light."""
+pressed against another surface (a box on a floor, against a wall), which take no light, and
+walls back to back, which keep theirs."""
 import os
 import sys
 
@@ -7,7 +8,7 @@ import numpy as np
 import pytest
 
 import core
-from tests.support.shapes import merge, quad, solid_box
+from tests.support.shapes import box, merge, quad, solid_box
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -54,7 +55,6 @@ def test_walls_back_to_back_take_their_rooms_light():
     middle: where they meet, the two walls lie back to back on one plane, which the contact
     test alone takes for a face pressed on another. Each takes its own room's light: by the
     room's mirror symmetry, as much as the room's outer wall across from it."""
-    from tests.support.shapes import box
     rooms = [box((x, 0, 0), (x + 2, 2, 2), 4, inward=True) for x in (0.0, 2.0)]
     lamps = [quad((x + 0.7, 0.7, 1.99), (0, 0.6, 0), (0.6, 0, 0)) for x in (0.0, 2.0)]  # face down
     v, t = merge(*rooms, *lamps)
