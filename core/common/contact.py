@@ -35,7 +35,8 @@ CHUNK = 1 << 17  # points one thread tests at a time
 class Contact:
     """pressed(tri, points) for points on triangles of `scene`; eps is the rays' lift; the
     points are tested on `threads` threads (default: the machine's). caster: the scene's
-    RayCaster, for the test of what a touching point starts in (one is built if not given)."""
+    RayCaster, for the test of what a touching point starts in (built at the first test if
+    not given)."""
 
     def __init__(self, scene, eps, threads=None, caster=None):
         self.scene = scene
@@ -52,8 +53,6 @@ class Contact:
                                            np.arange(3 * len(self._tris), dtype=np.int32).reshape(-1, 3))
             one = np.zeros((1, 3), np.float32)  # commits the BVH here, on one thread
             self._embree.run(one, one + np.float32(1), output=1)
-            if self._caster is None:
-                self._caster = RayCaster(scene)
 
     def pressed(self, tri, points):
         """(n,) bool: points (n, 3) on the triangles tri (n,) that another surface touches."""
@@ -79,6 +78,8 @@ class Contact:
                 touched[hit] = self._enclosed(points[rows[hit]], n[hit])
             return touched
 
+        if self._caster is None:  # built here, on the calling thread, the first time it is needed
+            self._caster = RayCaster(self.scene)
         parts = [ask[a:a + CHUNK] for a in range(0, len(ask), CHUNK)]
         out[ask] = np.concatenate(run_chunks(parts, work, self.threads, Tracker(), "contact", local=True))
         return out
