@@ -58,6 +58,10 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     thread fewer until it is set). The corners' geometry first (corner_geometry), then the
     direct light at every corner (corner_direct) and the final gather at the crease and
     border corners (crease_gather); the two draw their sample shifts from rng in that order."""
+    # the stage shows (and can be cancelled) from its start: the geometry and the emitter
+    # tests before the first ray take seconds at a million triangles
+    tracker.update("corners", 0.0, force=True)
+    tracker.check("corners")
     rays = corner_geometry(tr, scene, patches, settings, caster)
     rays += corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, grow)
     return rays + crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
