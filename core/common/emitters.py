@@ -259,21 +259,11 @@ def near_points(scene, centre, radius, normal, emitters, heights=None):
         if hasattr(light, "u_axis"):
             extra = 0.5 * (np.linalg.norm(light.u_axis) + np.linalg.norm(light.v_axis))
         near |= np.linalg.norm(centre - pos, axis=1) - extra < NEAR_RADII * radius
-    if len(emitters):
+    if len(emitters) and len(centre):
         power = emitters.prob[emitters.tris]
         top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
-        V, T = scene.vertices, scene.triangles
-        reach = NEAR_RADII * float(np.max(radius)) if len(radius) else 0.0
-        p = V[T[top]]
-        lows, highs = p.min(1) - reach, p.max(1) + reach
-        cells = _Cells(centre, float(np.max(highs - lows)) if len(top) else 1.0)
-        for t, lo, hi in zip(top, lows, highs):
-            a, b, c = V[T[t]]
-            # only points inside the triangle's box grown by the largest reach can be near
-            box = cells.within(lo, hi)
-            k = box[np.all((centre[box] >= lo) & (centre[box] <= hi), axis=1)]
-            if not len(k):
-                continue
+        for t, k in _points_around(scene, centre, top, NEAR_RADII * float(np.max(radius))):
+            a, b, c = scene.vertices[scene.triangles[t]]
             x = centre[k]
             d = point_triangle_distance(x, a, b, c)
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
@@ -297,17 +287,22 @@ def beside_emitters(scene, centre, reach, emitters):
     if len(emitters.tris) > NEAR_EMITTERS:
         return np.ones(len(centre), bool)
     out = np.zeros(len(centre), bool)
-    V, T = scene.vertices, scene.triangles
-    grow = float(np.max(reach))
-    p = V[T[emitters.tris]]
+    for t, k in _points_around(scene, centre, emitters.tris, float(np.max(reach))):
+        out[k] |= point_triangle_distance(centre[k], *scene.vertices[scene.triangles[t]]) < reach[k]
+    return out
+
+
+def _points_around(scene, centre, tris, grow):
+    """(triangle, indices of the points centre (n, 3) inside its bounding box grown by grow)
+    for each of the triangles tris that has any: only those points can lie within grow of it."""
+    p = scene.vertices[scene.triangles[tris]]
     lows, highs = p.min(1) - grow, p.max(1) + grow
-    cells = _Cells(centre, float(np.max(highs - lows)))
-    for t, lo, hi in zip(emitters.tris, lows, highs):
+    cells = _Cells(centre, float(np.max(highs - lows)) if len(tris) else 1.0)
+    for t, lo, hi in zip(tris, lows, highs):
         box = cells.within(lo, hi)
         k = box[np.all((centre[box] >= lo) & (centre[box] <= hi), axis=1)]
         if len(k):
-            out[k] |= point_triangle_distance(centre[k], *V[T[t]]) < reach[k]
-    return out
+            yield t, k
 
 
 class _Cells:

@@ -138,14 +138,14 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     size = cfg.patch_size or patch_size_for(scene, cfg.target_patches)
     n = split_counts(scene, size)
     caster = RayCaster(scene)
+    area, cell_area = preset_patch_area(scene, cfg, size), cell_areas(scene, n)
     probes = 0
     if cfg.refine_gaps:
         # the gaps' refinement, as the bake makes it (its probes cost about a fifth of a draft
         # bake's rays, a twentieth of a medium one's): it can add more patches than there were
         patches_ = Patches(scene, size, n)
         contact = Contact(scene, caster.eps, cfg.threads, caster)
-        area = preset_patch_area(scene, cfg, size)
-        free = free_fraction(contact, patches_, cell_area=cell_areas(scene, n), patch_area=area)
+        free = free_fraction(contact, patches_, cell_area=cell_area, patch_area=area)
         sub, probes = gap_splits(scene, caster, patches_, ~interior_backs(scene), np.random.default_rng(0x6A9),
                                  partly_pressed=(free > 0) & (free < 1), threads=cfg.threads)
         cells_of_tri = np.repeat(np.arange(len(n)), n * n)
@@ -160,7 +160,7 @@ def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightma
     N = cfg.rays_per_patch
     probe = probe_count(N)
     # a fine mesh's sides cast fewer (transport.side_rays)
-    tri_rays = side_rays(cell_areas(scene, n), N, preset_patch_area(scene, cfg, size))
+    tri_rays = side_rays(cell_area, N, area)
     mean_rays = float(np.sum(tri_rays * per_tri_sides)) / max(sides, 1)
     gather = probe + (mean_rays - probe) * (1 - sky_share(scene, caster))
     # the rays aimed at mirrors and glass for the emitters seen in them (lenses.py)

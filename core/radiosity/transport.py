@@ -47,7 +47,7 @@ class Transport:
     close_share           (S,) the share of each side's gather rays that hit a surface across
                           from it within a patch's width
     side_rays             (S,) the gather rays each side casts once its probes hit something
-                          (side_rays; not kept in a stored transport)
+                          (side_rays)
     X_rows, X_patch, X_src, X_w   first bounce: light reflected off patch X_patch into side
                           X_rows, per unit of source X_src (a light, or L + emitting triangle)
     caustic_rows, caustic_tri, caustic_w   H at side rows per unit emission of triangle
