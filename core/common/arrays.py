@@ -51,3 +51,26 @@ def distinct_per_row(a):
     starts = np.flatnonzero(first)
     counts = np.diff(np.append(starts, sk.size))
     return starts // a.shape[1], sk.reshape(-1)[starts], counts
+
+
+def row_ids(rows):
+    """Each row's index among the distinct rows of a 2-d integer array, in their
+    lexicographic order: np.unique(rows, axis=0, return_inverse=True)'s inverse. The columns
+    are packed into one int64 key while their ranges allow, and the key ranked down to its
+    distinct values when they do not: at a million triangles np.unique's row sort takes
+    seconds, this a fraction."""
+    rows = np.asarray(rows)
+    if not len(rows) or rows.shape[1] == 0:
+        return np.zeros(len(rows), np.int64)
+    key = np.zeros(len(rows), np.int64)
+    span = 1
+    for c in range(rows.shape[1]):
+        col = rows[:, c].astype(np.int64)
+        low = int(col.min())
+        width = int(col.max()) - low + 1
+        if span * width >= 2 ** 62:
+            key = np.unique(key, return_inverse=True)[1].reshape(-1).astype(np.int64)
+            span = int(key.max()) + 1
+        key = key * width + (col - low)
+        span *= width
+    return np.unique(key, return_inverse=True)[1].reshape(-1).astype(np.int64)

@@ -262,19 +262,20 @@ def near_points(scene, centre, radius, normal, emitters, heights=None):
     if len(emitters) and len(centre):
         power = emitters.prob[emitters.tris]
         top = emitters.tris[np.argsort(-power)[:NEAR_EMITTERS]]
-        for t, k in _points_around(scene, centre, top, NEAR_RADII * float(np.max(radius))):
+        for t, k in _points_around(scene, centre, top, NEAR_RADII * radius):
             a, b, c = scene.vertices[scene.triangles[t]]
-            x = centre[k]
-            d = point_triangle_distance(x, a, b, c)
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
             # emitter in the patch's own plane cannot light it, one across a corner hides nothing
-            facing = np.abs(normal[k] @ scene.normal[t]) > 0.5
-            height = np.abs((x - a) @ scene.normal[t])
-            off_plane = height > 1e-3 * radius[k]
+            height = np.abs((centre[k] - a) @ scene.normal[t])
+            k = k[(np.abs(normal[k] @ scene.normal[t]) > 0.5) & (height > 1e-3 * radius[k])]
+            if not len(k):
+                continue
+            x = centre[k]
+            d = point_triangle_distance(x, a, b, c)
             within = d < NEAR_RADII * radius[k]
             if heights is not None:
-                within &= d < heights * height
-            near[k] |= within & facing & off_plane
+                within &= d < heights * np.abs((x - a) @ scene.normal[t])
+            near[k] |= within
     return near
 
 
@@ -287,20 +288,36 @@ def beside_emitters(scene, centre, reach, emitters):
     if len(emitters.tris) > NEAR_EMITTERS:
         return np.ones(len(centre), bool)
     out = np.zeros(len(centre), bool)
-    for t, k in _points_around(scene, centre, emitters.tris, float(np.max(reach))):
+    for t, k in _points_around(scene, centre, emitters.tris, reach):
         out[k] |= point_triangle_distance(centre[k], *scene.vertices[scene.triangles[t]]) < reach[k]
     return out
 
 
-def _points_around(scene, centre, tris, grow):
-    """(triangle, indices of the points centre (n, 3) inside its bounding box grown by grow)
-    for each of the triangles tris that has any: only those points can lie within grow of it."""
+def _points_around(scene, centre, tris, reach):
+    """(triangle, indices of the points centre (n, 3) within their own reach (n,) of its
+    bounding box) for each of the triangles tris that has any: only those points can lie
+    within their reach of it. Points are binned by their reach, within a factor of two, each
+    bin in a grid as coarse as its largest reach needs: one grid for all would be as coarse
+    as the largest patches make it, and at a million triangles every lamp would look at
+    every point within several metres."""
     p = scene.vertices[scene.triangles[tris]]
-    lows, highs = p.min(1) - grow, p.max(1) + grow
-    cells = _Cells(centre, float(np.max(highs - lows)) if len(tris) else 1.0)
+    lows, highs = p.min(1), p.max(1)
+    extent = float(np.max(highs - lows)) if len(tris) else 1.0
+    octave = np.floor(np.log2(np.maximum(reach, 1e-30))).astype(np.int64)
+    bins = []
+    for o in np.unique(octave):
+        idx = np.flatnonzero(octave == o)
+        grow = float(np.max(reach[idx]))
+        bins.append((idx, _Cells(centre[idx], extent + 2 * grow), grow))
     for t, lo, hi in zip(tris, lows, highs):
-        box = cells.within(lo, hi)
-        k = box[np.all((centre[box] >= lo) & (centre[box] <= hi), axis=1)]
+        found = []
+        for idx, cells, grow in bins:
+            box = idx[cells.within(lo - grow, hi + grow)]
+            x = centre[box]
+            # the distance from each point to the box, per axis, against the point's reach
+            off = np.maximum(np.maximum(lo - x, x - hi), 0.0)
+            found.append(box[np.all(off <= reach[box, None], axis=1)])
+        k = np.sort(np.concatenate(found)) if found else np.zeros(0, np.int64)
         if len(k):
             yield t, k
 

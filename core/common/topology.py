@@ -6,6 +6,8 @@ only that solid's inside, which no camera outside it can see, so they need no ra
 """
 import numpy as np
 
+from .arrays import distinct_keys
+
 
 def components(triangles, n_vertices):
     """Connected component label of every triangle (shared vertex indices connect)."""
@@ -81,3 +83,16 @@ def closed_solids(triangles, n_vertices, vertices, mask):
     closed[idx] = (~bad & (volume != 0))[inv]
     outward[idx] = (volume > 0)[inv]
     return closed, outward
+
+
+def border_vertices(triangles, n_vertices):
+    """(n_vertices,) bool: the vertices on an open border, an edge only one of the triangles
+    (m, 3) has. Edges are counted as one int64 key each: np.unique over (a, b) rows sorts
+    them as records, seconds at a million triangles."""
+    e = np.sort(np.stack([triangles, np.roll(triangles, -1, axis=1)], -1).reshape(-1, 2), axis=1).astype(np.int64)
+    key, count = distinct_keys(e[:, 0] * n_vertices + e[:, 1])
+    lone = key[count == 1]
+    border = np.zeros(n_vertices, bool)
+    border[lone // n_vertices] = True
+    border[lone % n_vertices] = True
+    return border

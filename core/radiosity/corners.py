@@ -7,11 +7,12 @@ from typing import NamedTuple
 import numpy as np
 
 from ..common import specular
-from ..common.arrays import distinct_keys, repeat_rows, row_dot, tile_range
+from ..common.arrays import distinct_keys, repeat_rows, row_dot, row_ids, tile_range
 from ..common.emitters import NEAR_RADII, beside_emitters, emit_records, near_points
 from ..common.lenses import AIMED_PER_K, balanced
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
+from ..common.topology import border_vertices
 from ..common.warps import cosine_directions
 from ..scene.textures import point_albedo
 from . import nearfield
@@ -486,7 +487,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
         key = np.concatenate([key, np.round(cs * 1e4).astype(np.int64)], 1)
     # ... and, where a wall stands on the vertex (an open box on a floor's grid line), on one
     # side of it: the floor's corners inside the box and outside it see different rooms
-    group = np.unique(key, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
+    group = row_ids(key)
     del q, key
     walled, side, wall_rays = _walls_between(group, point + caster.eps * cn, caster)
     _, first, inv = np.unique(group * (len(group) + WALL_ROUNDS + 2) + side, return_index=True, return_inverse=True)
@@ -516,11 +517,7 @@ def corner_geometry(tr, scene, patches, settings, caster):
     # corners on a crease see the other face up close; their indirect light is gathered there
     tr.cedge = np.bincount(rows[~keep], minlength=len(tr.cvertex)) > 0
     # ... and so do corners on an open border, where another object often meets this one
-    vt = tris[valid]
-    e = np.sort(np.stack([vt, np.roll(vt, -1, axis=1)], -1).reshape(-1, 2), axis=1)
-    ue, cnt = np.unique(e, axis=0, return_counts=True)
-    border = np.zeros(len(scene.vertices), bool)
-    border[ue[cnt == 1].reshape(-1)] = True
+    border = border_vertices(tris[valid], len(scene.vertices))
     tr.cedge |= border[tr.cvertex] & OPEN_BORDER_GATHER
     # ... and corners whose shading normal leans off their face as far as a crease: the
     # patches around them, lit by the faces' own normals, are not what that normal receives

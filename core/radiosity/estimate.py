@@ -26,7 +26,8 @@ from ..common.lenses import AIMED_PER_K, AIMED_PER_N, Lenses
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
-from ..common.topology import interior_backs
+from ..common.arrays import row_ids
+from ..common.topology import border_vertices, interior_backs
 from ..common.warps import cosine_directions, fold_into_triangle
 from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
 from ..scene.scene import Scene
@@ -118,12 +119,11 @@ def crease_corners(scene: Scene, hard_edge_degrees: float) -> int:
     lim = np.cos(np.radians(hard_edge_degrees))
     sharp = np.zeros(V, bool)
     sharp[cv[np.abs(np.einsum("ij,ij->i", cn, first[cv])) < lim]] = True
-    e = np.sort(np.stack([tris, np.roll(tris, -1, axis=1)], -1).reshape(-1, 2), axis=1)
-    edges, count = np.unique(e, axis=0, return_counts=True)
-    sharp[edges[count == 1].reshape(-1)] = True
+    sharp |= border_vertices(tris, V)
     on = sharp[cv]
     q = np.round(cn[on] * 1e3).astype(np.int64)
-    return int(len(np.unique(np.concatenate([cv[on, None], q], 1), axis=0)))
+    ids = row_ids(np.concatenate([cv[on, None], q], 1))
+    return int(ids.max()) + 1 if len(ids) else 0
 
 
 def estimate(scene: Scene, quality: str = "medium", texels: int = 0, for_lightmaps: bool = False,
