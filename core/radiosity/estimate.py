@@ -21,12 +21,12 @@ from typing import Any
 
 import numpy as np
 
+from ..common.arrays import row_ids
 from ..common.contact import Contact
 from ..common.lenses import AIMED_PER_K, AIMED_PER_N, Lenses
 from ..common.parallel import run_chunks
 from ..common.progress import Tracker
 from ..common.rays import RayCaster
-from ..common.arrays import row_ids
 from ..common.topology import border_vertices, interior_backs
 from ..common.warps import cosine_directions, fold_into_triangle
 from ..probes.gather import RAYS_PER_TEXEL_RAY, SAMPLES_PER_TEXEL_SAMPLE
