@@ -17,6 +17,7 @@ from ..common.progress import Beside, Tracker
 from ..common.rays import RayCaster
 from ..common.topology import interior_backs
 from ..scene.scene import Scene
+from ..scene.textures import corner_albedo as corner_albedo_of
 from ..scene.textures import patch_and_corner_albedo
 from . import reconstruct, transport
 from . import relight as relight_checks
@@ -104,7 +105,7 @@ class BakeResult:
         self._textured = (patch_albedo is not None) if textured is None else textured
         if patch_albedo is None:
             patch_albedo = albedo[patches.tri]
-            corner_albedo = np.repeat(albedo[:, None, :], 3, axis=1)
+            corner_albedo = corner_albedo_of(albedo)
         self._patch_albedo, self._corner_albedo = patch_albedo, corner_albedo
         t0 = time.perf_counter()
         if solved is None:  # else solved by the caller (bake runs the solve beside the corners)

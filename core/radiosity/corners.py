@@ -10,6 +10,7 @@ from ..common import specular
 from ..common.arrays import distinct_keys, repeat_rows, row_dot, row_ids, tile_range
 from ..common.emitters import NEAR_RADII, beside_emitters, emit_records, near_points
 from ..common.lenses import AIMED_PER_K, balanced
+from ..common.memory import release_free
 from ..common.parallel import run_chunks
 from ..common.sequences import ShiftedLattice
 from ..common.topology import border_vertices
@@ -406,7 +407,14 @@ def _store_crease(tr, chunks, res, W):
         p["cc_rows"], p["cc_tri"], p["cc_w"] = p.pop("caustic")
 
     def joined(field, dtype=np.float64):
-        return np.concatenate([p.pop(field) for p in parts]) if parts else np.zeros(0, dtype)
+        if not parts:
+            return np.zeros(0, dtype)
+        out = np.concatenate([p.pop(field) for p in parts])
+        # the pieces were made on the worker threads, whose heaps keep them once freed: the
+        # joined copy comes from fresh pages, and at a million triangles the process would
+        # hold both, half a GiB at the end of the gather
+        release_free(out.nbytes)
+        return out
 
     tr.cg_rows = joined("rows", np.int64)
     tr.cg_cols = joined("cols", np.int64)
@@ -429,11 +437,11 @@ def _store_crease(tr, chunks, res, W):
                                ("end_side", np.int32, (0,)), ("end_w", np.float32, (0,)),
                                ("x_rows", np.int64, (0,)), ("x_path", np.int32, (0, W)),
                                ("x_src", np.int64, (0,)), ("x_w", np.float32, (0,))):
-        parts_of = [p.pop("cn_" + name) for p in parts]
-        setattr(tr, "cn_" + name, np.concatenate(parts_of) if parts_of else np.zeros(shape, dtype))
+        setattr(tr, "cn_" + name, joined("cn_" + name) if parts else np.zeros(shape, dtype))
     for name in ("end_albedo", "x_albedo"):
-        parts_of = [p.pop("cn_" + name) for p in parts]
-        setattr(tr, "cn_" + name, np.concatenate(parts_of) if textured and parts_of else None)
+        setattr(tr, "cn_" + name, joined("cn_" + name) if textured else None)
+        for p in parts:
+            p.pop("cn_" + name, None)
     # cc_*: emitters the corners' rays reach off mirrors and through glass (caustics)
     tr.cc_rows = joined("cc_rows", np.int64)
     tr.cc_tri = joined("cc_tri", np.int64)

@@ -54,15 +54,20 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # ... and the direct light of those far off on evenly lit sides (transports stored
         # without cg_dir_w took every hit's direct light at its point)
         w_dir = getattr(tr, "cg_dir_w", None)
+        # a block of records at a time: they are as many as the gather's hits, and each
+        # (records,) float64 temporary is a quarter of a GiB at a million triangles
+        step = 1 << 21
         for c in range(3):
-            # per record: its share of rays, the albedo it lands on, the light that albedo reflects
-            weights = ind[tr.cg_cols, c]
-            weights *= w_ind
-            if w_dir is not None:
-                weights += D_side[tr.cg_cols, c] * w_dir
-            weights *= tr.cg_albedo[:, c] if hit_albedo else rho_side[tr.cg_cols, c]
-            gathered[:, c] += np.bincount(tr.cg_rows, weights=weights, minlength=C)
-            del weights
+            for a in range(0, len(tr.cg_rows), step):
+                b = a + step
+                cols = tr.cg_cols[a:b]
+                # per record: its share of rays, the albedo it lands on, the light that albedo reflects
+                weights = ind[cols, c]
+                weights *= w_ind[a:b]
+                if w_dir is not None:
+                    weights += D_side[cols, c] * w_dir[a:b]
+                weights *= tr.cg_albedo[a:b, c] if hit_albedo else rho_side[cols, c]
+                gathered[:, c] += np.bincount(tr.cg_rows[a:b], weights=weights, minlength=C)
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
         gathered += near_light(near, C, R_side + Le_gather, rho_side, scene, emission,
                                light_scales(scene, light_scale), hit_albedo)[0]

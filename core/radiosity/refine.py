@@ -16,6 +16,7 @@ import copy
 
 import numpy as np
 
+from ..common.arrays import repeat_rows
 from ..common.parallel import machine_threads, run_chunks
 from ..common.progress import Tracker
 from ..common.warps import cosine_directions, fold_into_triangle
@@ -107,13 +108,16 @@ def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
         return np.random.Generator(bits).random(count)
 
     def work(rows):
-        t = np.repeat(cells[rows], PROBES)
-        first, m = int(rows[0]) * PROBES, len(t)
+        own = cells[rows]
+        k = len(rows)
+        first, m = int(rows[0]) * PROBES, k * PROBES
         r1, r2 = draws(0, first, m), draws(1, first, m)
         fold_into_triangle(r1, r2)
         o, e1, e2 = patches.edges()
-        x = o[t] + r1[:, None] * e1[t] + r2[:, None] * e2[t]
-        nrm = -patches.normal[t] if back else patches.normal[t]
+        # each cell's corner and edges broadcast over its probes, not gathered once a probe
+        x = (o[own][:, None] + r1.reshape(k, PROBES, 1) * e1[own][:, None]
+             + r2.reshape(k, PROBES, 1) * e2[own][:, None]).reshape(m, 3)
+        nrm = repeat_rows(-patches.normal[own] if back else patches.normal[own], PROBES)
         d, _ = cosine_directions(nrm, draws(2, first, m), draws(3, first, m))
         far = np.repeat(width[rows], PROBES)
         hit_tri, _, _, dist = caster.intersect(x + caster.eps * nrm, d, far=far)
@@ -124,7 +128,6 @@ def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
         ok = ok[np.einsum("ij,ij->i", seen, nrm[ok]) < FACING]
         hits = np.zeros(m, bool)
         hits[ok] = True
-        k = len(rows)
         dd = np.sort(np.where(hits, dist, np.inf).reshape(k, PROBES), axis=1)
         count = hits.reshape(k, PROBES).sum(1)
         med = dd[np.arange(k), np.maximum(count - 1, 0) // 2]

@@ -224,9 +224,12 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     D *= scale[:, None]
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
-    tri_of_side = np.repeat(patches.tri, 2)
-    Le_g = emission[tri_of_side] * (~in_nee[tri_of_side])[:, None]
-    del tri_of_side
+    if np.any(emission[~in_nee] > 0):
+        tri_of_side = np.repeat(patches.tri, 2)
+        Le_g = emission[tri_of_side] * (~in_nee[tri_of_side])[:, None]
+        del tri_of_side
+    else:  # as in most scenes: a read-only view of zeros, not (sides, 3) of them
+        Le_g = np.broadcast_to(np.zeros(3), (S, 3))
     # c: indirect light every side receives before any further bounce: the sky, emitters
     # outside the sampled set, and the first bounce off the gather rays' hit points, each hit
     # with its own direct light (a patch half over a lamp would otherwise leak its mean)

@@ -58,9 +58,12 @@ _PATCH_POINTS = [((i + 1 / 3) / 4, (j + 1 / 3) / 4) for i in range(4) for j in r
 
 
 def patch_and_corner_albedo(scene, patches):
-    """(P, 3) albedo per patch and (T, 3, 3) per triangle corner, textures applied."""
+    """(P, 3) albedo per patch and (T, 3, 3) per triangle corner, textures applied (the
+    corners' a read-only view of the triangles' albedo when the scene has no textures)."""
     pa = scene.albedo[patches.tri].copy()
-    ca = np.repeat(scene.albedo[:, None, :], 3, axis=1)
+    ca = corner_albedo(scene.albedo)
+    if scene.textures:
+        ca = ca.copy()
     for tex in scene.textures:
         local = np.full(len(scene.triangles), -1, np.int64)
         local[tex.triangles] = np.arange(len(tex.triangles))
@@ -79,6 +82,12 @@ def patch_and_corner_albedo(scene, patches):
             n = len(tex.triangles)
             ca[tex.triangles, k] = tex.at(np.arange(n), np.repeat(corners_uv[k:k + 1], n, 0))
     return pa, ca
+
+
+def corner_albedo(albedo):
+    """(T, 3, 3) each triangle's albedo (T, 3) at its three corners: a read-only view,
+    since a million triangles' copy is 72 MB."""
+    return np.broadcast_to(albedo[:, None, :], (len(albedo), 3, 3))
 
 
 def point_albedo(scene, tri, bary_uv):
