@@ -45,6 +45,10 @@ class Contact:
         self.reach = CONTACT_LIFTS * float(eps)
         self._tris = np.flatnonzero(scene.valid)
         self._embree = None
+        self._build()
+
+    def _build(self):
+        scene = self.scene
         if len(self._tris):
             n = scene.normal[self._tris]
             pushed = scene.vertices[scene.triangles[self._tris]] + self.reach * n[:, None, :]
@@ -54,10 +58,18 @@ class Contact:
             one = np.zeros((1, 3), np.float32)  # commits the BVH here, on one thread
             self._embree.run(one, one + np.float32(1), output=1)
 
+    def release(self):
+        """Let the BVH of pushed triangles go until the next pressed() call builds it again:
+        at a million triangles it holds 125 MiB, and a bake's last test is long done when
+        its corners' gather starts (a lightmap's texels ask again later)."""
+        self._embree = None
+
     def pressed(self, tri, points):
         """(n,) bool: points (n, 3) on the triangles tri (n,) that another surface touches."""
         tri = np.asarray(tri, np.int64)
         out = np.zeros(len(tri), bool)
+        if self._embree is None:
+            self._build()
         if self._embree is None:
             return out
         ask = np.flatnonzero(self.scene.valid[tri])

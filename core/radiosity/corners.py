@@ -65,6 +65,7 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     tracker.update("corners", 0.0, force=True)
     tracker.check("corners")
     rays = corner_geometry(tr, scene, patches, settings, caster)
+    tr.contact.release()  # its last question of the bake
     rays += corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, grow)
     return rays + crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
 

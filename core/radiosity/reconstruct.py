@@ -108,12 +108,16 @@ def _brightest_by_mean(tr, corners_, D_side, albedo, rho_side):
     """(len(corners_),) the brightest of each crease corner's rays that take their side's mean
     direct light (cg_dir_w), as light per ray summed over colours, for the corners corners_."""
     out = np.zeros(len(corners_))
-    sel = np.flatnonzero(np.isin(tr.cg_rows, corners_) & (tr.cg_dir_w > 0))
+    asked = np.zeros(len(tr.cpoint), bool)  # a mask, not np.isin's sort of tens of millions of rows
+    asked[corners_] = True
+    sel = np.flatnonzero(asked[tr.cg_rows] & (tr.cg_dir_w > 0))
     if not len(sel):
         return out
     cols = tr.cg_cols[sel]
-    reflect = albedo[sel] if albedo is not None else rho_side[cols]
-    per_ray = (D_side[cols] * reflect).sum(1) / tr.crease_k[tr.cg_rows[sel]]
+    per_ray = np.zeros(len(sel))
+    for c in range(3):  # a channel at a time: no (records, 3) temporaries
+        per_ray += D_side[cols, c] * (albedo[sel, c] if albedo is not None else rho_side[cols, c])
+    per_ray /= tr.crease_k[tr.cg_rows[sel]]
     np.maximum.at(out, np.searchsorted(corners_, tr.cg_rows[sel]), per_ray)
     return out
 

@@ -15,11 +15,20 @@ import threading
 import numpy as np
 
 
+SPMV_BLOCK = 1 << 21  # triples per step: the crease corners' are tens of millions at 1M triangles
+
+
 def spmv(rows, cols, w, x, n):
-    """y (n, 3) = A x for sparse triples A (duplicates add up) and x (m, 3)."""
-    if len(rows) == 0:
-        return np.zeros((n, x.shape[1]))
-    return np.stack([np.bincount(rows, weights=w * x[cols, c], minlength=n) for c in range(x.shape[1])], 1)
+    """y (n, 3) = A x for sparse triples A (duplicates add up) and x (m, 3), a block of
+    triples at a time (no (triples,) float64 temporaries); zeros at once where x is."""
+    y = np.zeros((n, x.shape[1]))
+    if len(rows) == 0 or not np.any(x):
+        return y
+    for a in range(0, len(rows), SPMV_BLOCK):
+        b = a + SPMV_BLOCK
+        for c in range(x.shape[1]):
+            y[:, c] += np.bincount(rows[a:b], weights=w[a:b] * x[cols[a:b], c], minlength=n)
+    return y
 
 
 def count_type(largest):
