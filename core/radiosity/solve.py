@@ -14,7 +14,6 @@ import threading
 
 import numpy as np
 
-
 SPMV_BLOCK = 1 << 21  # triples per step: the crease corners' are tens of millions at 1M triangles
 
 
