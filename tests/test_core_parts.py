@@ -4,17 +4,20 @@ the cosine directions against their distribution, the thread pool's error handli
 import os
 import subprocess
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import core
 import core.common.memory
-from core.common.arrays import distinct_keys, distinct_per_row
+from core.common.arrays import distinct_keys, distinct_per_row, row_ids
+from core.common.emitters import _points_around, point_triangle_distance
 from core.common.memory import PeakMemory, release_free
 from core.common.parallel import run_chunks
 from core.common.progress import Tracker
 from core.common.sequences import OffsetLattice, _kronecker_alpha, lattice_points
+from core.common.topology import border_vertices
 from core.common.warps import cosine_directions
 from core.radiosity.patches import Patches
 from core.radiosity.reconstruct import LONE_RATIO, LONE_SHARE, lone_rays_capped
@@ -107,6 +110,51 @@ def test_distinct_per_row_matches_numpy_unique_row_by_row():
         np.testing.assert_array_equal(value[row == r], ref_v)
         np.testing.assert_array_equal(count[row == r], ref_c)
     assert np.all(np.diff(row) >= 0)
+
+
+@pytest.mark.parametrize("spans", [(3_000_000, 20001, 20001, 20001, 2, 2), (10, 2 ** 41, 2 ** 41), (1,)])
+def test_row_ids_match_numpy_unique_over_rows(spans):
+    # columns whose ranges overflow one int64 key when packed together, and one of one value
+    rng = np.random.default_rng(8)
+    rows = np.stack([rng.integers(-(s // 2), s - s // 2, 5000) for s in spans], 1)
+    rows[100:200] = rows[0]  # repeated rows
+    ref = np.unique(rows, axis=0, return_inverse=True)[1].reshape(-1)
+    np.testing.assert_array_equal(row_ids(rows), ref)
+
+
+def test_border_vertices_are_those_of_edges_one_triangle_has():
+    # a sheet of 4 x 4 quads: its rim is open, its inside closed; then a random soup
+    ij = np.arange(25).reshape(5, 5)
+    a, b, c, d = ij[:-1, :-1].ravel(), ij[:-1, 1:].ravel(), ij[1:, :-1].ravel(), ij[1:, 1:].ravel()
+    sheet = np.concatenate([np.stack([a, b, d], 1), np.stack([a, d, c], 1)])
+    rim = np.zeros((5, 5), bool)
+    rim[[0, -1], :] = rim[:, [0, -1]] = True
+    np.testing.assert_array_equal(border_vertices(sheet, 25), rim.ravel())
+    tris = np.random.default_rng(4).integers(0, 60, (200, 3))
+    e = np.sort(np.stack([tris, np.roll(tris, -1, axis=1)], -1).reshape(-1, 2), axis=1)
+    edges, count = np.unique(e, axis=0, return_counts=True)
+    ref = np.zeros(70, bool)
+    ref[edges[count == 1].reshape(-1)] = True
+    np.testing.assert_array_equal(border_vertices(tris, 70), ref)
+
+
+def test_points_around_an_emitter_are_those_within_their_own_reach_of_its_box():
+    # reaches over four octaves: each point is held to its own, whatever the largest is
+    rng = np.random.default_rng(6)
+    s = SimpleNamespace(vertices=rng.random((30, 3)) * 10, triangles=rng.integers(0, 30, (10, 3)))  # what it reads
+    centre = rng.random((4000, 3)) * 12 - 1
+    reach = 0.05 * 2.0 ** rng.integers(0, 4, 4000) * (1 + rng.random(4000))
+    tris = np.arange(10)
+    found = dict((int(t), k) for t, k in _points_around(s, centre, tris, reach))
+    for t in tris:
+        p = s.vertices[s.triangles[t]]
+        off = np.maximum(np.maximum(p.min(0) - centre, centre - p.max(0)), 0)
+        ref = np.flatnonzero(np.all(off <= reach[:, None], axis=1))
+        np.testing.assert_array_equal(found.get(int(t), np.zeros(0, np.int64)), ref)
+        # every point within its reach of the triangle itself is among them
+        close = np.flatnonzero(point_triangle_distance(centre, *p) < reach)
+        assert np.isin(close, ref).all()
+    assert sum(len(k) for k in found.values()) > 0
 
 
 def test_emitter_plane_samples_are_uniform_over_the_emitters():
