@@ -112,7 +112,8 @@ def test_distinct_per_row_matches_numpy_unique_row_by_row():
     assert np.all(np.diff(row) >= 0)
 
 
-@pytest.mark.parametrize("spans", [(3_000_000, 20001, 20001, 20001, 2, 2), (10, 2 ** 41, 2 ** 41), (1,)])
+@pytest.mark.parametrize("spans", [(3_000_000, 20001, 20001, 20001, 2, 2), (10, 2 ** 41, 2 ** 41), (1,),
+                                   (3, 2 ** 63 - 1)])
 def test_row_ids_match_numpy_unique_over_rows(spans):
     # columns whose ranges overflow one int64 key when packed together, and one of one value
     rng = np.random.default_rng(8)

@@ -71,6 +71,8 @@ def row_ids(rows):
         if span * width >= 2 ** 62:
             key = np.unique(key, return_inverse=True)[1].reshape(-1).astype(np.int64)
             span = int(key.max()) + 1
+            if span * width >= 2 ** 62:  # a column too wide to pack beside any other
+                return np.unique(rows, axis=0, return_inverse=True)[1].reshape(-1).astype(np.int64)
         key = key * width + (col - low)
         span *= width
     return np.unique(key, return_inverse=True)[1].reshape(-1).astype(np.int64)
