@@ -19,7 +19,7 @@ SPMV_BLOCK = 1 << 21  # triples per step: the crease corners' are tens of millio
 
 def spmv(rows, cols, w, x, n):
     """y (n, 3) = A x for sparse triples A (duplicates add up) and x (m, 3), a block of
-    triples at a time (no (triples,) float64 temporaries); zeros at once where x is."""
+    triples at a time (no (triples,) float64 temporaries); all zeros at once when x is."""
     y = np.zeros((n, x.shape[1]))
     if len(rows) == 0 or not np.any(x):
         return y
