@@ -267,14 +267,14 @@ def near_points(scene, centre, radius, normal, emitters, heights=None):
             # what leaks is a bright part of a patch hidden behind an emitter facing it; an
             # emitter in the patch's own plane cannot light it, one across a corner hides nothing
             height = np.abs((centre[k] - a) @ scene.normal[t])
-            k = k[(np.abs(normal[k] @ scene.normal[t]) > 0.5) & (height > 1e-3 * radius[k])]
+            keep = (np.abs(normal[k] @ scene.normal[t]) > 0.5) & (height > 1e-3 * radius[k])
+            k, height = k[keep], height[keep]
             if not len(k):
                 continue
-            x = centre[k]
-            d = point_triangle_distance(x, a, b, c)
+            d = point_triangle_distance(centre[k], a, b, c)
             within = d < NEAR_RADII * radius[k]
             if heights is not None:
-                within &= d < heights * np.abs((x - a) @ scene.normal[t])
+                within &= d < heights * height
             near[k] |= within
     return near
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from .nearfield import NearRecords
 from .nearfield import light as near_light
-from .solve import first_bounce, light_scales, record_amounts, spmv
+from .solve import SPMV_BLOCK, first_bounce, light_scales, record_amounts, spmv
 
 # a crease corner's lone bright ray brings at most this share of the rest of its light, when
 # it is this many times brighter than the corner's next (lone_rays_capped)
@@ -56,10 +56,9 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         w_dir = getattr(tr, "cg_dir_w", None)
         # a block of records at a time: they are as many as the gather's hits, and each
         # (records,) float64 temporary is a quarter of a GiB at a million triangles
-        step = 1 << 21
         for c in range(3):
-            for a in range(0, len(tr.cg_rows), step):
-                b = a + step
+            for a in range(0, len(tr.cg_rows), SPMV_BLOCK):
+                b = a + SPMV_BLOCK
                 cols = tr.cg_cols[a:b]
                 # per record: its share of rays, the albedo it lands on, the light that albedo reflects
                 weights = ind[cols, c]
