@@ -19,6 +19,7 @@ from ..scene.textures import point_albedo
 from . import nearfield
 from .direct import DirectLight, chunks_of
 from .refine import under_a_gap
+from .solve import count_type
 
 # corners near an emitter take this many times the corner samples, up to the most: what a
 # ceiling corner 5 mm from the Cornell lamp (0.8 mm below the ceiling) sees of it is a
@@ -176,8 +177,12 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
 class CreaseRecords(NamedTuple):
     """One chunk of crease corners' gather; weights are per gather ray (over K).
 
-    rows, cols, weight     form-factor records corner -> patch side: the share of the
-                           corner's rays that land on that side
+    runs                   (chunk,) how many form-factor records each corner of the chunk
+                           has: the records come in a run per corner, in the chunk's order
+    cols, hits             form-factor records corner -> patch side: the side, and how many
+                           of the corner's K rays land on it (count_type(K), as the shares
+                           below: counts, not float32 shares, since at a million triangles
+                           the records are tens of millions, nearly one a ray)
     sky                    (chunk,) the share of each corner's rays that escape
     x_rows, x_src, x_w, x_patch   first-bounce records: light of source x_src (a light, or
                            L + emitting triangle) reflected off patch x_patch into corner x_rows
@@ -187,16 +192,16 @@ class CreaseRecords(NamedTuple):
                            form-factor record landed, or None without textures
     x_albedo               (x records, 3) the albedo at each first-bounce record's hit, or None
     near                   nearfield.NearRecords of the close hits' paths, weights over K
-    ind_w                  per form-factor record, the share of its hits (over K) that take
-                           their side's mean indirect light
-    dir_w                  per form-factor record, the share of its hits (over K) that take
-                           their side's mean direct light (far off, on an evenly lit side)
+    ind_hits               per form-factor record, how many of its hits take their side's
+                           mean indirect light
+    dir_hits               per form-factor record, how many of its hits take their side's
+                           mean direct light (far off, on an evenly lit side)
     caustic                (rows, emitter triangles, weights over K) of the rays that reach an
                            emitter off a mirror or through glass
     """
-    rows: np.ndarray
+    runs: np.ndarray
     cols: np.ndarray
-    weight: np.ndarray
+    hits: np.ndarray
     sky: np.ndarray
     x_rows: np.ndarray
     x_src: np.ndarray
@@ -207,8 +212,8 @@ class CreaseRecords(NamedTuple):
     albedo: np.ndarray | None
     x_albedo: np.ndarray | None
     near: nearfield.NearRecords
-    ind_w: np.ndarray
-    dir_w: np.ndarray
+    ind_hits: np.ndarray
+    dir_hits: np.ndarray
     caustic: tuple
 
 
@@ -271,12 +276,12 @@ class _CreaseGather:
         # 9.9 % with one more ray, 4.9 % with the means), unless the side is unevenly lit
         close = nearfield.close_hits(self.patches, self.uneven, dist[hit], dst, np.take(n, hit, 0),
                                      np.take(self.normal32, th, 0), bent[hit])
-        n_far = np.bincount(kinv, weights=~close, minlength=len(uk))
+        n_far = np.bincount(kinv, weights=~close, minlength=len(uk)).astype(np.int64)
         # a hit far off on an evenly lit side takes that side's mean direct light: the point
         # sample there would only add noise (and a shadow ray and a continuation ray)
         by_mean = ~close & ~bent[hit] & ~np.take(self.uneven, dst) & (
             np.take(dist, hit) > FAR_WIDTHS * np.take(self.patches.patch_width, dst >> 1))
-        dir_w = np.bincount(kinv, weights=by_mean, minlength=len(uk))
+        dir_n = np.bincount(kinv, weights=by_mean, minlength=len(uk)).astype(np.int64)
         if alb is not None:
             alb_k = np.stack([np.bincount(kinv, weights=alb[:, c] * ~close, minlength=len(uk)) for c in range(3)], 1)
             alb_k = (alb_k / np.maximum(n_far, 1)[:, None]).astype(np.float32)
@@ -309,10 +314,12 @@ class _CreaseGather:
             rows_x, src_x, pat_x, w_x, n_x = _merged(groups, rows_x, src_x, n_src, pat_x, self.patches.count, w_x)
         else:
             n_x = np.ones(len(w_x), np.int32)
-        return CreaseRecords(_small(uk // S), _small(uk % S), (cnt / K).astype(np.float32), sky / K, _small(rows_x),
+        counts = count_type(K)
+        runs = np.bincount(np.searchsorted(groups, uk // S), minlength=len(groups)).astype(np.int32)
+        return CreaseRecords(runs, _small(uk % S), cnt.astype(counts), sky / K, _small(rows_x),
                              _small(src_x), (w_x / K).astype(np.float32), _small(pat_x), n_x,
-                             extra + near.rays + aimed_rays, alb_k, alb_x, near, (n_far / K).astype(np.float32),
-                             (dir_w / K).astype(np.float32), caustic)
+                             extra + near.rays + aimed_rays, alb_k, alb_x, near, n_far.astype(counts),
+                             dir_n.astype(counts), caustic)
 
     def caustics(self, groups, g, tri, bent, d, cz):
         """Records (corners, emitter triangles, weights) of the rays that reach a sampled
@@ -417,9 +424,12 @@ def _store_crease(tr, chunks, res, W):
         release_free(out.nbytes)
         return out
 
-    tr.cg_rows = joined("rows", np.int64)
+    # cg_*: per corner a run of records (cg_run_corner, cg_run_len), each a side its rays hit
+    # (cg_cols) and how many of them (cg_hits, over the corner's crease_k rays)
+    tr.cg_run_corner = np.concatenate(chunks).astype(np.int32) if chunks else np.zeros(0, np.int32)
+    tr.cg_run_len = joined("runs", np.int32)
     tr.cg_cols = joined("cols", np.int64)
-    tr.cg_w = joined("weight")
+    tr.cg_hits = joined("hits", np.uint8)
     tr.cX_rows = joined("x_rows", np.int64)
     tr.cX_src = joined("x_src", np.int64)
     tr.cX_w = joined("x_w")
@@ -428,12 +438,12 @@ def _store_crease(tr, chunks, res, W):
     # albedo where the gather rays landed, per cg and cX record (None: the patches' albedo)
     tr.cg_albedo = joined("albedo") if textured else None
     tr.cX_albedo = joined("x_albedo") if textured else None
-    # cg_ind_w: per record, the share (over K) of its hits that take their side's mean indirect
-    # light; cn_*: the close hits that take it from their paths instead (nearfield.NearRecords)
-    tr.cg_ind_w = joined("ind_w")
-    # cg_dir_w: the share of its hits that take their side's mean direct light; the others'
-    # direct light is the cX records'
-    tr.cg_dir_w = joined("dir_w")
+    # cg_ind_hits: per record, how many of its hits take their side's mean indirect light;
+    # cn_*: the close hits that take it from their paths instead (nearfield.NearRecords)
+    tr.cg_ind_hits = joined("ind_hits", np.uint8)
+    # cg_dir_hits: how many take their side's mean direct light; the others' direct light is
+    # the cX records'
+    tr.cg_dir_hits = joined("dir_hits", np.uint8)
     for name, dtype, shape in (("end_rows", np.int64, (0,)), ("end_path", np.int32, (0, W)),
                                ("end_side", np.int32, (0,)), ("end_w", np.float32, (0,)),
                                ("x_rows", np.int64, (0,)), ("x_path", np.int32, (0, W)),

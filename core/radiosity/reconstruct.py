@@ -45,28 +45,26 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # is taken at each hit point (the cX records) instead of the patch mean
         rho_side = R_side / np.maximum(H_side, 1e-300)
         hit_albedo = textured and getattr(tr, "cg_albedo", None) is not None
-        gathered = spmv(tr.cg_rows, tr.cg_cols, tr.cg_w, Le_gather, C)
-        # the indirect light the hit sides reflect on (R - rho D = rho I), except where
-        # the close hits' paths take it (nearfield.py)
-        w_ind = tr.cg_ind_w
+        # what a record's hits bring, per colour: the indirect light their side reflects on
+        # (R - rho D = rho I) where the close hits' paths do not take it (nearfield.py), the
+        # side's mean direct light where they are far off on an evenly lit side (the others'
+        # is the cX records'), and the emission not sampled as direct light
         ind = H_side - D_side
         ind *= rho_side > 0
-        # ... and the direct light of those far off on evenly lit sides (transports stored
-        # without cg_dir_w took every hit's direct light at its point)
-        w_dir = getattr(tr, "cg_dir_w", None)
-        # a block of records at a time: they are as many as the gather's hits, and each
-        # (records,) float64 temporary is a quarter of a GiB at a million triangles
-        for c in range(3):
-            for a in range(0, len(tr.cg_rows), SPMV_BLOCK):
-                b = a + SPMV_BLOCK
-                cols = tr.cg_cols[a:b]
-                # per record: its share of rays, the albedo it lands on, the light that albedo reflects
-                weights = ind[cols, c]
-                weights *= w_ind[a:b]
-                if w_dir is not None:
-                    weights += D_side[cols, c] * w_dir[a:b]
+        unsampled = np.any(Le_gather)
+        gathered = np.zeros((C, 3))
+        for a, b, rows, per_hit in crease_blocks(tr):
+            cols = tr.cg_cols[a:b]
+            ind_share = tr.cg_ind_hits[a:b] * per_hit
+            dir_share = tr.cg_dir_hits[a:b] * per_hit
+            hit_share = tr.cg_hits[a:b] * per_hit if unsampled else None
+            for c in range(3):
+                weights = ind[cols, c] * ind_share
+                weights += D_side[cols, c] * dir_share
                 weights *= tr.cg_albedo[a:b, c] if hit_albedo else rho_side[cols, c]
-                gathered[:, c] += np.bincount(tr.cg_rows[a:b], weights=weights, minlength=C)
+                if hit_share is not None:
+                    weights += Le_gather[cols, c] * hit_share
+                gathered[:, c] += np.bincount(rows, weights=weights, minlength=C)
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
         gathered += near_light(near, C, R_side + Le_gather, rho_side, scene, emission,
                                light_scales(scene, light_scale), hit_albedo)[0]
@@ -78,10 +76,8 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # transports stored without the records' ray counts are read as they were made
         if len(cX_w) and getattr(tr, "cX_rays", None) is not None:
             unit = _first_bounce_unit(tr, patch_albedo, scene, emission, light_scale, x_albedo)
-            by_mean = None
-            if w_dir is not None and getattr(tr, "crease_k", None) is not None:
-                def by_mean(corners_):
-                    return _brightest_by_mean(tr, corners_, D_side, tr.cg_albedo if hit_albedo else None, rho_side)
+            def by_mean(corners_):
+                return _brightest_by_mean(tr, corners_, D_side, tr.cg_albedo if hit_albedo else None, rho_side)
             cX_w = lone_rays_capped(Hc + gathered, tr.cX_rows, cX_w, unit, tr.cX_rays, by_mean)
         if len(cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, cX_w, tr.cX_patch, patch_albedo, scene,
@@ -103,21 +99,40 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     return H, L, ind
 
 
+def crease_blocks(tr):
+    """The crease corners' gather records (tr.cg_*) a block of about SPMV_BLOCK at a time, a
+    corner's run never split: (first, end, each record's corner, the share of its corner's
+    rays one hit is). The records are tens of millions at a million triangles: their corners
+    are kept as runs, and each (records,) float64 temporary would be a quarter of a GiB."""
+    ends = np.cumsum(tr.cg_run_len, dtype=np.int64)
+    cuts = np.unique(np.searchsorted(ends, np.arange(SPMV_BLOCK, ends[-1] if len(ends) else 0, SPMV_BLOCK)))
+    first = 0
+    for r0, r1 in zip(np.concatenate([[0], cuts + 1]), np.concatenate([cuts + 1, [len(ends)]])):
+        if r1 <= r0:
+            continue
+        end = int(ends[r1 - 1])
+        corner = tr.cg_run_corner[r0:r1]
+        rows = np.repeat(corner, tr.cg_run_len[r0:r1])
+        yield first, end, rows, np.repeat(1.0 / tr.crease_k[corner], tr.cg_run_len[r0:r1])
+        first = end
+
+
 def _brightest_by_mean(tr, corners_, D_side, albedo, rho_side):
     """(len(corners_),) the brightest of each crease corner's rays that take their side's mean
-    direct light (cg_dir_w), as light per ray summed over colours, for the corners corners_."""
+    direct light (cg_dir_hits), as light per ray summed over colours, for the corners corners_."""
     out = np.zeros(len(corners_))
     asked = np.zeros(len(tr.cpoint), bool)  # a mask, not np.isin's sort of tens of millions of rows
     asked[corners_] = True
-    sel = np.flatnonzero(asked[tr.cg_rows] & (tr.cg_dir_w > 0))
-    if not len(sel):
-        return out
-    cols = tr.cg_cols[sel]
-    per_ray = np.zeros(len(sel))
-    for c in range(3):  # a channel at a time: no (records, 3) temporaries
-        per_ray += D_side[cols, c] * (albedo[sel, c] if albedo is not None else rho_side[cols, c])
-    per_ray /= tr.crease_k[tr.cg_rows[sel]]
-    np.maximum.at(out, np.searchsorted(corners_, tr.cg_rows[sel]), per_ray)
+    for a, b, rows, per_hit in crease_blocks(tr):
+        sel = np.flatnonzero(asked[rows] & (tr.cg_dir_hits[a:b] > 0))
+        if not len(sel):
+            continue
+        cols = tr.cg_cols[a + sel]
+        per_ray = np.zeros(len(sel))
+        for c in range(3):  # a channel at a time: no (records, 3) temporaries
+            per_ray += D_side[cols, c] * (albedo[a + sel, c] if albedo is not None else rho_side[cols, c])
+        per_ray *= per_hit[sel]
+        np.maximum.at(out, np.searchsorted(corners_, rows[sel]), per_ray)
     return out
 
 

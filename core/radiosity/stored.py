@@ -26,7 +26,7 @@ from .solve import CSR, PiecesCSR
 from .transport import Transport
 
 FORMAT = "radiosity-transport"
-VERSION = 4
+VERSION = 5
 # Transport attributes that are rebuilt from the scene, not stored
 REBUILT = {"contact"}
 CSR_FIELDS = ("cols", "w", "starts", "rows_present", "unit")  # what a form-factor piece holds (solve.CSR)
