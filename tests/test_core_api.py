@@ -8,6 +8,8 @@ import pytest
 import core
 from tests.support.shapes import box, merge, quad
 
+F32 = 1e-6  # exact up to float32 rounding, the results' type
+
 
 def lamp_room(**kw):
     """A closed room with a point and an area light and a red floor."""
@@ -212,11 +214,11 @@ def test_material_border_stays_sharp_at_corners():
     r = core.bake(scene, "draft")
     H = r.corner_irradiance
     ratio = r.corner_radiance[..., 0] / np.maximum(H[..., 0], 1e-30)
-    np.testing.assert_allclose(ratio, albedo[:, None, 0].repeat(3, 1), rtol=1e-9)
+    np.testing.assert_allclose(ratio, albedo[:, None, 0].repeat(3, 1), rtol=F32)
     # incident light is continuous across the border: every corner at the centre vertex agrees
     centre = np.argmin(np.linalg.norm(v, axis=1))
     at_centre = H[t == centre]
-    np.testing.assert_allclose(at_centre, at_centre[0:1].repeat(len(at_centre), 0), rtol=1e-9)
+    np.testing.assert_allclose(at_centre, at_centre[0:1].repeat(len(at_centre), 0), rtol=F32)
 
 
 def test_hard_edge_keeps_faces_apart():

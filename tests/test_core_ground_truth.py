@@ -8,6 +8,8 @@ from tests.support.shapes import box, disk, merge, quad, uv_sphere
 
 RHO = 0.5
 
+F32 = 1e-6  # exact up to float32 rounding, the results' type
+
 
 def receiver_mean(result, scene, tris):
     a = scene.area[tris]
@@ -159,9 +161,9 @@ def test_sky_over_open_plane_lights_both_faces():
     sky = (0.2, 0.4, 0.8)
     scene = core.Scene(v, t, np.full((len(t), 3), RHO), sky=sky)
     r = core.bake(scene, "draft")
-    np.testing.assert_allclose(r.triangle_radiance, np.broadcast_to(RHO * np.array(sky), (len(t), 3)), rtol=1e-9)
-    np.testing.assert_allclose(r.triangle_radiance_back, r.triangle_radiance, rtol=1e-9)
-    np.testing.assert_allclose(r.triangle_irradiance, np.broadcast_to(sky, (len(t), 3)), rtol=1e-9)
+    np.testing.assert_allclose(r.triangle_radiance, np.broadcast_to(RHO * np.array(sky), (len(t), 3)), rtol=F32)
+    np.testing.assert_allclose(r.triangle_radiance_back, r.triangle_radiance, rtol=F32)
+    np.testing.assert_allclose(r.triangle_irradiance, np.broadcast_to(sky, (len(t), 3)), rtol=F32)
 
 
 def test_two_parallel_plates():

@@ -34,6 +34,10 @@ class RemoteCSR:
         self.bundles = [client.submit(self.cluster.worker.bundle, *futures, workers=[addr] if addr else None,
                                       allow_other_workers=True, pure=False) for addr, futures in groups.items()]
 
+    def product(self, x, dtype=np.float64):
+        """self @ x in dtype (the local matrix's PiecesCSR.product)."""
+        return (self @ x).astype(dtype, copy=False)
+
     def __matmul__(self, x):
         from .session import REVIVALS, ClusterError
         client = self.cluster.client

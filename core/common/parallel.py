@@ -6,6 +6,7 @@ import queue
 import threading
 
 from .errors import Cancelled
+from .memory import release_free
 
 _cluster = None  # the core.cluster.Cluster run_chunks hands its runs to, or None: threads here
 
@@ -31,13 +32,15 @@ def machine_threads():
 
 
 def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 1.0), grow=None, keep=None,
-               local=False):
+               local=False, trim_every=None):
     """Run work(task) for each task on `threads` worker threads; results in task order.
     While a cluster is set (set_cluster), the tasks run on its workers instead (core.cluster),
     and keep names a field of the results the workers hold on to (replaced by a reference);
     with local they stay on this machine's threads (work that costs less than shipping it).
     With grow (a threading.Event), one thread fewer until grow is set (another thread
-    has a core busy until then).
+    has a core busy until then). With trim_every, every that many finished tasks the memory
+    freed meanwhile goes back to the system (memory.release_free): for work whose results
+    stay while its temporaries go, which would otherwise keep the freed pages between them.
 
     The caller's thread keeps reporting progress and polling cancel; workers stop taking
     new chunks as soon as a cancel is seen, so a cancel lands within one chunk's time.
@@ -93,6 +96,8 @@ def run_chunks(tasks, work, threads, tracker, stage, weight_of=None, span=(0.0, 
             if k is not None:
                 finished += 1
                 done_w += weights[k]
+                if trim_every and finished % trim_every == 0:
+                    release_free()
             tracker.update(stage, span[0] + (span[1] - span[0]) * done_w / total)
             if tracker.cancelled():
                 raise Cancelled(f"bake cancelled during {stage}")

@@ -81,7 +81,7 @@ class GatherInputs:
 
 
 class BakeResult:
-    """Radiance (W m^-2 sr^-1) and incident light E/pi of a baked scene.
+    """Radiance (W m^-2 sr^-1) and incident light E/pi of a baked scene, float32.
 
     triangle_radiance, triangle_radiance_back      (T, 3) outgoing, per triangle side
     triangle_irradiance, triangle_irradiance_back  (T, 3) E/pi, per triangle side
@@ -112,8 +112,8 @@ class BakeResult:
             solved = solve(tr, patches, scene, patch_albedo, emission, light_scale, settings.tolerance,
                            settings.max_iterations, tracker)
         R, H, D, Le_g, it, residual = solved
+        del solved  # R and H go once the corners are made
         self._side_direct, self._side_unsampled_emission = D, Le_g  # for lightmaps' final gather (gather_inputs)
-        tri_side = np.repeat(patches.tri, 2)
         # the solve's R and H are each side's mean over its free part (pressed.py); what is
         # reported per patch and per triangle is the mean over its whole area, the pressed
         # part black, as a Cycles bake of the face gives it
@@ -122,23 +122,29 @@ class BakeResult:
         L = R * cover  # the reflected part first, for the energy balance; emission added next
         area_side = np.repeat(patches.area, 2)
         # energy balance: light reflected off all surfaces, and what was absorbed
-        reflected = (np.pi * area_side[:, None] * L).sum(0)
-        absorbed = (np.pi * area_side[:, None] * H_area).sum(0) - reflected
-        L += emission[tri_side]
+        reflected = np.pi * (area_side @ L)
+        absorbed = np.pi * (area_side @ H_area) - reflected
+        del area_side
+        L.reshape(-1, 2, 3)[...] += emission[patches.tri][:, None, :]
         T = len(scene.triangles)
         self.patch_corners = patches.corners  # (P, 3, 3) where each patch lies
         self.patch_triangle = patches.tri     # (P,) the input triangle it belongs to
-        self.patch_radiance = L.reshape(-1, 2, 3)
-        self.patch_irradiance = H_area.reshape(-1, 2, 3)
-        self.triangle_radiance, self.triangle_radiance_back = reconstruct.per_triangle(patches, L, T)
-        self.triangle_irradiance, self.triangle_irradiance_back = reconstruct.per_triangle(patches, H_area, T)
+        # what is reported is float32 (Blender's colour attributes and images are): at a
+        # million triangles the results in float64 would be 0.6 GB
+        self.triangle_radiance, self.triangle_radiance_back = _f32(reconstruct.per_triangle(patches, L, T))
+        self.triangle_irradiance, self.triangle_irradiance_back = _f32(reconstruct.per_triangle(patches, H_area, T))
+        self.patch_radiance = L.reshape(-1, 2, 3).astype(np.float32)
+        del L
+        self.patch_irradiance = H_area.reshape(-1, 2, 3).astype(np.float32)
+        del H_area
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)
         # the indirect part stays apart for the preview, which samples the direct light per pixel
         self.corner_irradiance, self.corner_radiance, self.corner_indirect = reconstruct.corners(
             tr, scene, H, D, R, Le_g, emission, corner_albedo, patch_albedo, light_scale, self._textured)
-        self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance)
-        self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance)
+        del R, H
+        self.vertex_radiance = reconstruct.per_vertex(scene, self.corner_radiance).astype(np.float32)
+        self.vertex_irradiance = reconstruct.per_vertex(scene, self.corner_irradiance).astype(np.float32)
         stats = dict(stats)
         stats.update(
             iterations=it,
@@ -213,6 +219,10 @@ def from_transport(scene, patches, tr, settings, stats, fingerprint, progress=No
     r.stats["seconds"] = r.stats["solve_seconds"] = time.perf_counter() - t0
     r.stats["transport_seconds"] = 0.0
     return r
+
+
+def _f32(arrays):
+    return [a.astype(np.float32) for a in arrays]
 
 
 def _checked_albedo(a, T, scene):
@@ -336,7 +346,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         try:
             tr.ray_count += corners(grow=beside.done)
             t_rays = time.perf_counter() - t0
-            solved = beside.result(tracker, "solve")
+            solved = [beside.result(tracker, "solve")]
         finally:
             beside.stop()
         release_free(TEMPORARY_BYTES * patches.count)
@@ -356,7 +366,7 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         )
         stats["transport_seconds"] = t_rays  # until the last ray
         result = BakeResult(scene, patches, tr, cfg, scene.albedo, scene.emission, lights_on, stats, tracker,
-                            patch_albedo=pa, corner_albedo=ca, solved=solved)
+                            patch_albedo=pa, corner_albedo=ca, solved=solved.pop())
         result.stats["seconds"] = time.perf_counter() - t0
         # what the solve and the reconstruction add after the last ray
         result.stats["solve_seconds"] = result.stats["seconds"] - t_rays

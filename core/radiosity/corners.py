@@ -54,6 +54,10 @@ CLOSE_MIN_RAYS = 512
 FAR_WIDTHS = 1.0
 # gather at corners on open borders too (where separate objects meet), not only at creases
 OPEN_BORDER_GATHER = True
+# the gather's chunks free their temporaries on the worker threads, between records that
+# stay: every this many chunks the freed pages go back to the system (release_free), else
+# the 1M-triangle level holds 0.6 GiB of them by the gather's end
+TRIM_EVERY = 8
 
 
 def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow=None):
@@ -165,7 +169,7 @@ def crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, 
         part = chunks_of(edge, k)
         share = len(edge) * k / total
         res += run_chunks(part, gather, settings.threads, tracker, "corners",
-                          span=(0.5 + 0.5 * done, 0.5 + 0.5 * (done + share)), grow=grow)
+                          span=(0.5 + 0.5 * done, 0.5 + 0.5 * (done + share)), grow=grow, trim_every=TRIM_EVERY)
         chunks += part
         rays += len(edge) * k
         done += share

@@ -30,7 +30,7 @@ def per_triangle(patches, values_side, T):
 def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albedo, patch_albedo, light_scale,
             textured=True):
     """Incident H, outgoing L and the indirect part of H at every triangle corner, front
-    side: (T, 3, 3) each.
+    side: (T, 3, 3) float32 each.
     Crease corners gather their indirect light (R_side: reflected radiance of every side,
     Le_gather: emission not sampled as direct light); the others interpolate the patches'.
     With textured, a gather hit reflects with the texture's albedo where it landed (when
@@ -39,7 +39,8 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     C = len(tr.cpoint)
     Hc = tr.light_corner.T @ light_scales(scene, light_scale)
     Hc += spmv(tr.cemit_rows, tr.cemit_tri, tr.cemit_w, emission, C)
-    indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, H_side - D_side, C)
+    ind = H_side - D_side
+    indirect = spmv(tr.interp_rows, tr.interp_cols, tr.interp_w, ind, C)
     if tr.cedge.any():
         # what a hit patch sends on: its reflected indirect light; the reflected direct light
         # is taken at each hit point (the cX records) instead of the patch mean
@@ -49,7 +50,6 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         # (R - rho D = rho I) where the close hits' paths do not take it (nearfield.py), the
         # side's mean direct light where they are far off on an evenly lit side (the others'
         # is the cX records'), and the emission not sampled as direct light
-        ind = H_side - D_side
         ind *= rho_side > 0
         unsampled = np.any(Le_gather)
         gathered = np.zeros((C, 3))
@@ -66,7 +66,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
                     weights += Le_gather[cols, c] * hit_share
                 gathered[:, c] += np.bincount(rows, weights=weights, minlength=C)
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
-        gathered += near_light(near, C, R_side + Le_gather, rho_side, scene, emission,
+        gathered += near_light(near, C, R_side + Le_gather if unsampled else R_side, rho_side, scene, emission,
                                light_scales(scene, light_scale), hit_albedo)[0]
         gathered += tr.csky[:, None] * scene.sky[None, :]
         if len(getattr(tr, "cc_w", ())):
@@ -90,11 +90,13 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     T = len(scene.triangles)
     idx = tr.corner_of
     ok = idx >= 0
-    H = np.zeros((T, 3, 3))
+    # float32, as BakeResult reports them
+    H = np.zeros((T, 3, 3), np.float32)
     H[ok] = Hc[idx[ok]]
-    ind = np.zeros((T, 3, 3))
+    ind = np.zeros((T, 3, 3), np.float32)
     ind[ok] = indirect[idx[ok]]
-    L = emission[:, None, :] + corner_albedo * H
+    L = np.multiply(corner_albedo, H, dtype=np.float32)
+    L += emission[:, None, :]
     L[~scene.valid] = 0
     return H, L, ind
 

@@ -110,6 +110,9 @@ class CSR:
     def __matmul__(self, x):
         return PiecesCSR([self], self.n) @ x
 
+    def product(self, x, dtype=np.float64):
+        return PiecesCSR([self], self.n).product(x, dtype)
+
 
 class PiecesCSR:
     """A sparse matrix kept as the pieces it was made in, each sorted by row (the gather's
@@ -128,9 +131,15 @@ class PiecesCSR:
         self.blocks = [(p, a, b) for p in pieces for a, b in p.parts]
 
     def __matmul__(self, x):
+        return self.product(x)
+
+    def product(self, x, dtype=np.float64):
+        """self @ x (n, channels) in dtype: each row's sum is float32 already (CSR.block_sums),
+        so float32 loses nothing but the sum over pieces, and halves the result and each
+        thread's partial one."""
         xf = np.ascontiguousarray(x.T, dtype=np.float32)
         if self.nnz < self.PARALLEL_MIN or len(self.blocks) < 2 or self.threads < 2:
-            y = np.zeros((self.n, x.shape[1]))
+            y = np.zeros((self.n, x.shape[1]), dtype)
             for p, a, b in self.blocks:
                 p.add_block(xf, a, b, y)
             return y
@@ -139,7 +148,7 @@ class PiecesCSR:
 
         def add(block):
             if not hasattr(mine, "y"):
-                mine.y = np.zeros((self.n, x.shape[1]))
+                mine.y = np.zeros((self.n, x.shape[1]), dtype)
                 with lock:
                     ys.append(mine.y)
             block[0].add_block(xf, block[1], block[2], mine.y)
@@ -270,11 +279,16 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     del rho
     scaled = np.empty_like(rho_t)
 
+    # the iteration's vectors in float32 where the tolerance is far above its rounding (every
+    # preset's): at the 1M-triangle level's 3.5 M sides each is 40 MiB instead of 80
+    work = np.float32 if tolerance >= FLOAT32_TOLERANCE else np.float64
+    c = c.astype(work, copy=False)
+
     def apply_A(v):
         if tracker is not None:  # a product at 100k patches takes 0.3 s: cancel between products
             tracker.check("solve")
         np.multiply(rho_t, v.T, out=scaled, casting="same_kind")
-        out = F @ scaled.T
+        out = F.product(scaled.T, work)
         out *= scale[:, None]
         return out
 
@@ -287,18 +301,26 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     return R, H, D, Le_g, it, residual
 
 
+# tolerances at least this run the iteration in float32 (solve)
+FLOAT32_TOLERANCE = 1e-5
 KRYLOV_RESTART = 20  # vectors kept per cycle, float32 (sides, 3) each
+# ... and no more than fit in this many bytes, at least KRYLOV_FEWEST: at a million patches
+# a vector is 40 MiB, and the 1M-triangle level's solve at draft peaks at 1071 MiB with up to
+# 20 (it takes 8 products), 945 MiB with 4 (10 products, as long in time)
+KRYLOV_BYTES, KRYLOV_FEWEST = 160 << 20, 4
 
 
 def _weighted_dot(inner, u, v):
-    """(channels,): sum over sides of inner u v per channel, a channel at a time (no
-    (sides, 3) temporaries)."""
-    return np.array([np.dot(inner[:, k] * u[:, k], v[:, k]) for k in range(u.shape[1])])
+    """(channels,): sum over sides of inner u v per channel, summed in float64 (a float32 sum
+    of millions of terms is off by 1e-5), a channel at a time (no (sides, 3) temporaries)."""
+    return np.array([np.dot(np.multiply(inner[:, k], u[:, k], dtype=np.float64), v[:, k].astype(np.float64))
+                     for k in range(u.shape[1])])
 
 
 def _add_scaled(z, a, v):
-    """z += a v in float64 per channel (a (channels,), v (sides, channels) float32): a
-    channel at a time, without the (sides, 3) float64 product (2.5 x faster at 878k sides)."""
+    """z += a v per channel, the product taken in float64 (a (channels,), v (sides, channels)
+    float32): a channel at a time, without the (sides, 3) float64 product (2.5 x faster at
+    878k sides)."""
     for k in range(z.shape[1]):
         z[:, k] += np.multiply(v[:, k], a[k], dtype=np.float64)
 
@@ -314,14 +336,15 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
     step, whose area x albedo weighted relative change is the residual reported: the
     stopping rule is the Jacobi iteration's, so a tolerance means the same for both.
     Returns x, the number of products with A, the residual."""
-    x = np.zeros_like(c)
+    x = np.zeros_like(c)  # the iteration runs in c's type (float32 or float64)
     if not np.any(c):
         return x, 0, 0.0
+    restart = min(KRYLOV_RESTART, max(KRYLOV_FEWEST, KRYLOV_BYTES // (4 * c.size)))
     r = c.copy()
     products = 0
     norm_c = np.sqrt(_weighted_dot(inner, c, c))
     while True:
-        budget = max(1, min(KRYLOV_RESTART, max_iterations - products - 1))
+        budget = max(1, min(restart, max_iterations - products - 1))
         e, k = _gmres_cycle(apply_A, r, inner, tolerance * norm_c, budget)
         del r
         x += e
@@ -380,7 +403,7 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
         hn = np.sqrt(dot(z, z))
         H[:, j + 1, j] = hn
         z /= safe(hn)
-        V.append(z.astype(np.float32))
+        V.append(z.astype(np.float32, copy=False))
         del z
         for i in range(j):  # the earlier rotations, on the new column
             a, b = H[:, i, j].copy(), H[:, i + 1, j].copy()
