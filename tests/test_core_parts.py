@@ -11,6 +11,8 @@ import pytest
 
 import core
 import core.common.memory
+import core.radiosity.reconstruct as reconstruct_module
+import core.radiosity.solve as solve_module
 from core.common.arrays import distinct_keys, distinct_per_row, row_ids
 from core.common.emitters import _points_around, point_triangle_distance
 from core.common.memory import PeakMemory, release_free
@@ -20,8 +22,8 @@ from core.common.sequences import OffsetLattice, _kronecker_alpha, lattice_point
 from core.common.topology import border_vertices
 from core.common.warps import cosine_directions
 from core.radiosity.patches import Patches
-from core.radiosity.reconstruct import LONE_RATIO, LONE_SHARE, lone_rays_capped
-from core.radiosity.solve import CSR, _krylov
+from core.radiosity.reconstruct import LONE_RATIO, LONE_SHARE, crease_blocks, lone_rays_capped, side_albedo
+from core.radiosity.solve import CSR, PiecesCSR, _krylov
 from core.radiosity.transport import _gather_tables
 from tests.support.shapes import box
 
@@ -63,6 +65,79 @@ def test_krylov_respects_the_iteration_cap():
     w = np.ones_like(c)
     x, products, residual = _krylov(lambda v: F @ v, c, w, w, 1e-12, 5)
     assert products <= 6 and residual > 1e-12
+
+
+@pytest.mark.parametrize("basis_bytes", [None, 1])
+def test_krylov_in_float32_reaches_the_tolerance(monkeypatch, basis_bytes):
+    # the presets' iteration: float32 vectors and products, and with a basis capped by
+    # bytes (1 byte: the fewest vectors, KRYLOV_FEWEST) as at a million patches
+    if basis_bytes is not None:
+        monkeypatch.setattr(solve_module, "KRYLOV_BYTES", basis_bytes)
+    F, dense, rng = random_transport(radius=0.9)
+    n = len(dense)
+    c = rng.random((n, 3)).astype(np.float32)
+    weight = np.ones((n, 3), np.float32)
+    x, products, residual = _krylov(lambda v: F.product(v, np.float32), c, weight, weight, 1e-5, 1000)
+    exact = np.linalg.solve(np.eye(n) - dense.astype(np.float32).astype(np.float64), c.astype(np.float64))
+    assert x.dtype == np.float32
+    assert residual <= 1e-5
+    np.testing.assert_allclose(x, exact, rtol=1e-4)
+    # the float32 iterate is as close as the float64 one at the same tolerance
+    x64, _, _ = _krylov(lambda v: F @ v, c.astype(np.float64), weight, weight, 1e-5, 1000)
+    assert np.max(np.abs(x - exact)) <= 4 * np.max(np.abs(x64 - exact)) + 1e-5 * np.max(np.abs(exact))
+
+
+def test_pieces_product_in_float32_agrees_with_float64(monkeypatch):
+    # the products on two threads, each summing into its own float32 result
+    monkeypatch.setattr(PiecesCSR, "PARALLEL_MIN", 0)
+    rng = np.random.default_rng(5)
+    n, pieces = 2000, []
+    for _ in range(4):  # rows repeat across pieces, as the gather's chunks make them
+        rows = np.sort(rng.integers(0, n, 20000))
+        pieces.append(CSR([rows.astype(np.int32), rng.integers(0, n, 20000).astype(np.int32),
+                           rng.integers(1, 5, 20000).astype(np.float64)], n, unit=1 / 64))
+    F = PiecesCSR(pieces, n, threads=2)
+    x = rng.random((n, 3))
+    y32, y64 = F.product(x, np.float32), F @ x
+    assert y32.dtype == np.float32 and y64.dtype == np.float64
+    dense = np.zeros((n, n))
+    for p in pieces:
+        rows = np.repeat(p.rows_present, np.diff(np.append(p.starts, len(p.w))))
+        np.add.at(dense, (rows, p.cols), p.w / 64)
+    np.testing.assert_allclose(y64, dense @ x.astype(np.float32), rtol=1e-5)
+    np.testing.assert_allclose(y32, y64, rtol=1e-6)
+
+
+def test_crease_blocks_cover_every_record_in_whole_runs(monkeypatch):
+    monkeypatch.setattr(reconstruct_module, "SPMV_BLOCK", 50)
+    rng = np.random.default_rng(2)
+    corners = rng.permutation(400)[:150].astype(np.int32)  # runs in any corner order
+    lengths = rng.integers(0, 40, len(corners)).astype(np.int32)  # empty runs too
+    k = np.zeros(400, np.int32)
+    k[corners] = rng.choice([128, 341], len(corners))
+    tr = SimpleNamespace(cg_run_corner=corners, cg_run_len=lengths, crease_k=k)
+    ends = np.cumsum(lengths)
+    got_rows, got_share, last = [], [], 0
+    for a, b, rows, per_hit in crease_blocks(tr):
+        assert a == last and b > a and len(rows) == b - a == len(per_hit)
+        assert b in ends  # a block ends where a run does
+        assert b - a <= 50 + lengths.max()
+        got_rows.append(rows)
+        got_share.append(per_hit)
+        last = b
+    assert last == ends[-1]
+    rows = np.repeat(corners, lengths)
+    np.testing.assert_array_equal(np.concatenate(got_rows), rows)
+    np.testing.assert_allclose(np.concatenate(got_share), 1.0 / k[rows])
+    assert list(crease_blocks(SimpleNamespace(cg_run_corner=corners[:0], cg_run_len=lengths[:0], crease_k=k))) == []
+
+
+def test_side_albedo_is_zero_where_no_light_arrives():
+    H = np.array([[1.0, 0.0, 1e-30], [0.0, 0.0, 0.0]], np.float32)
+    R = np.array([[0.5, 0.0, 2e-31], [0.0, 0.0, 0.0]], np.float32)
+    rho = side_albedo(R, H)
+    assert rho.dtype == np.float32 and np.all(np.isfinite(rho))
+    np.testing.assert_allclose(rho, [[0.5, 0.0, 0.2], [0.0, 0.0, 0.0]], rtol=1e-6)
 
 
 def test_patch_lookup_finds_the_patch_that_holds_the_point():

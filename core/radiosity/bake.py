@@ -117,13 +117,15 @@ class BakeResult:
         # the solve's R and H are each side's mean over its free part (pressed.py); what is
         # reported per patch and per triangle is the mean over its whole area, the pressed
         # part black, as a Cycles bake of the face gives it
-        cover = (1.0 / tr.scale)[:, None]
+        cover = (1.0 / tr.scale)[:, None].astype(H.dtype)
         H_area = H * cover
         L = R * cover  # the reflected part first, for the energy balance; emission added next
+        del cover
         area_side = np.repeat(patches.area, 2)
-        # energy balance: light reflected off all surfaces, and what was absorbed
-        reflected = np.pi * (area_side @ L)
-        absorbed = np.pi * (area_side @ H_area) - reflected
+        # energy balance: light reflected off all surfaces, and what was absorbed (a channel
+        # at a time, each summed in float64)
+        reflected = np.pi * np.array([area_side @ L[:, k].astype(np.float64) for k in range(3)])
+        absorbed = np.pi * np.array([area_side @ H_area[:, k].astype(np.float64) for k in range(3)]) - reflected
         del area_side
         L.reshape(-1, 2, 3)[...] += emission[patches.tri][:, None, :]
         T = len(scene.triangles)
@@ -133,9 +135,9 @@ class BakeResult:
         # million triangles the results in float64 would be 0.6 GB
         self.triangle_radiance, self.triangle_radiance_back = _f32(reconstruct.per_triangle(patches, L, T))
         self.triangle_irradiance, self.triangle_irradiance_back = _f32(reconstruct.per_triangle(patches, H_area, T))
-        self.patch_radiance = L.reshape(-1, 2, 3).astype(np.float32)
+        self.patch_radiance = L.reshape(-1, 2, 3).astype(np.float32, copy=False)
         del L
-        self.patch_irradiance = H_area.reshape(-1, 2, 3).astype(np.float32)
+        self.patch_irradiance = H_area.reshape(-1, 2, 3).astype(np.float32, copy=False)
         del H_area
         if tracker is not None:
             tracker.update("reconstruct", 0.0, force=True)

@@ -504,10 +504,11 @@ def corner_geometry(tr, scene, patches, settings, caster):
     gap = under_a_gap(scene, caster, point, cn, patches.width[ct].astype(np.float64))
     # corners at one vertex on one plane with one shading normal, pressed or not, in a gap or
     # not, share one sample point
-    q = np.round(cn * 1e4).astype(np.int64)
-    key = np.stack([cv, q[:, 0], q[:, 1], q[:, 2], pressed, gap], 1)
+    # (in int32: at a million triangles each int64 column of the key is 24 MB)
+    q = np.round(cn * 1e4).astype(np.int32)
+    key = np.stack([cv.astype(np.int32), q[:, 0], q[:, 1], q[:, 2], pressed, gap], 1)
     if scene.shading_normal is not None:
-        key = np.concatenate([key, np.round(cs * 1e4).astype(np.int64)], 1)
+        key = np.concatenate([key, np.round(cs * 1e4).astype(np.int32)], 1)
     # ... and, where a wall stands on the vertex (an open box on a floor's grid line), on one
     # side of it: the floor's corners inside the box and outside it see different rooms
     group = row_ids(key)
@@ -529,9 +530,12 @@ def corner_geometry(tr, scene, patches, settings, caster):
     starts = np.searchsorted(sv, tr.cvertex, side="left")
     ends = np.searchsorted(sv, tr.cvertex, side="right")
     size = ends - starts
-    rows = np.repeat(np.arange(len(tr.cvertex)), size)
-    offs = np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
-    other = order[np.repeat(starts, size) + offs]
+    # int32 (below 2^31 corners): the pairs are a few per triangle corner
+    rows = np.repeat(np.arange(len(tr.cvertex), dtype=np.int32), size)
+    offs = np.arange(size.sum(), dtype=np.int32) - np.repeat((np.cumsum(size) - size).astype(np.int32), size)
+    offs += np.repeat(starts.astype(np.int32), size)
+    other = order.astype(np.int32)[offs]
+    del offs
     cosang = np.einsum("ij,ij->i", tr.cnormal[rows], cn[other])
     lim = np.cos(np.radians(settings.hard_edge_degrees))
     keep = np.abs(cosang) >= lim
@@ -567,8 +571,10 @@ def corner_geometry(tr, scene, patches, settings, caster):
     w = patches.area[patch] * (tr.active[side])
     tot = np.bincount(rows, weights=w, minlength=len(tr.cvertex))
     tr.interp_rows = rows
-    tr.interp_cols = side
+    tr.interp_cols = side.astype(np.int32) if 2 * patches.count < 2**31 else side
     tr.interp_w = w / np.maximum(tot[rows], 1e-300)
+    # the temporaries above were many times what stays (the solve works beside this)
+    release_free()
     return len(ct) + wall_rays  # the gap and wall tests' rays
 
 

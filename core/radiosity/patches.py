@@ -86,7 +86,7 @@ def local_index(i, j, upper, n):
 class Patches:
     """All patches of a scene. Arrays (P, ...):
     tri      - the input triangle each patch belongs to
-    uv       - (P, 3, 2) barycentric (u, v) corners within that triangle
+    uv       - (P, 3, 2) float32 barycentric (u, v) corners within that triangle
     corners  - (P, 3, 3) world positions
     area, normal (front-side normal, the triangle's)
     cell     - (P,) the cell of the triangle's n x n split each patch lies in
@@ -134,7 +134,8 @@ class Patches:
             c = uv[cell]  # the cells' corners, in the triangle's (u, v)
             uv = c[:, :1] + local_uv[..., :1] * (c[:, 1:2] - c[:, :1]) + local_uv[..., 1:] * (c[:, 2:3] - c[:, :1])
             tri = tri[cell]
-        self.tri, self.uv = tri, uv
+        self.tri = tri
+        self.uv = uv.astype(np.float32)  # for texture lookups; the corners below come from the float64
         self.cell = np.arange(len(tri)) if self.sub is None else cell  # (P,) the cell each patch is in
         self.count = len(tri)
         p = scene.vertices[scene.triangles[tri]]  # (P, 3 tri corners, 3)
@@ -142,13 +143,18 @@ class Patches:
         self.corners = np.einsum("pck,pkx->pcx", w, p)
         split = n[tri] ** 2 if self.sub is None else (n[tri] * self.sub[cell]) ** 2
         self.area = scene.area[tri] / split
-        self.normal = scene.normal[tri]
         self.corner_patch = cp
         longest = np.where(scene.valid, longest_edges(scene.vertices[scene.triangles]), np.inf)
         self.edge = np.minimum(self.patch_size, longest).astype(np.float32)
         self.width = np.minimum(self.patch_size, WIDTH_EDGES * longest).astype(np.float32)
         self.patch_width = self.width[tri]
         self._edges = {}
+
+    @property
+    def normal(self):
+        """(P, 3) each patch's front-side normal, its triangle's: made when asked (a few
+        stages ask once), not held (40 MiB at a million patches)."""
+        return self.scene.normal[self.tri]
 
     def locate(self, tri, u, v):
         """Patch index (int32) of hits at barycentric (u, v) of triangles tri (vectorised).

@@ -44,7 +44,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     if tr.cedge.any():
         # what a hit patch sends on: its reflected indirect light; the reflected direct light
         # is taken at each hit point (the cX records) instead of the patch mean
-        rho_side = R_side / np.maximum(H_side, 1e-300)
+        rho_side = side_albedo(R_side, H_side)
         hit_albedo = textured and getattr(tr, "cg_albedo", None) is not None
         # what a record's hits bring, per colour: the indirect light their side reflects on
         # (R - rho D = rho I) where the close hits' paths do not take it (nearfield.py), the
@@ -99,6 +99,14 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
     L += emission[:, None, :]
     L[~scene.valid] = 0
     return H, L, ind
+
+
+def side_albedo(R_side, H_side):
+    """(S, 3) the albedo each side reflects with, R / H, and 0 where no light reaches it (in
+    R's type: float32 cannot hold the tiny floor a float64 division would take)."""
+    out = np.zeros_like(R_side)
+    np.divide(R_side, H_side, out=out, where=H_side > 0)
+    return out
 
 
 def crease_blocks(tr):

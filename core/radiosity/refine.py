@@ -117,7 +117,8 @@ def _probe(scene, caster, patches, cells, width, back, rng, threads, tracker):
         # each cell's corner and edges broadcast over its probes, not gathered once a probe
         x = (o[own][:, None] + r1.reshape(k, PROBES, 1) * e1[own][:, None]
              + r2.reshape(k, PROBES, 1) * e2[own][:, None]).reshape(m, 3)
-        nrm = repeat_rows(-patches.normal[own] if back else patches.normal[own], PROBES)
+        nrm = scene.normal[patches.tri[own]]  # the patches' normals (Patches.normal), of these cells only
+        nrm = repeat_rows(-nrm if back else nrm, PROBES)
         d, _ = cosine_directions(nrm, draws(2, first, m), draws(3, first, m))
         far = np.repeat(width[rows], PROBES)
         hit_tri, _, _, dist = caster.intersect(x + caster.eps * nrm, d, far=far)

@@ -228,7 +228,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     tr: Transport; patches: Patches; patch_albedo (P, 3); emission (T, 3); light_scale (L,);
     tolerance: the relative residual to stop at; tracker polled for cancel between products.
     Returns R (S, 3) reflected radiance rho H (the outgoing radiance is Le + R), H (S, 3),
-    D (S, 3), Le_g (S, 3) the emission of triangles outside the sampled emitters, the number
+    D (S, 3) (these three float32 where the iteration runs in it), Le_g (S, 3) the emission of triangles outside the sampled emitters, the number
     of products with F, and the residual reached."""
     S = 2 * patches.count
     F = tr.F_csr
@@ -239,6 +239,10 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     D = tr.light_side.T @ light_scales(scene, light_scale)
     D += spmv(tr.emit_rows, tr.emit_tri, tr.emit_w, emission, S)
     D *= scale[:, None]
+    # the iteration's vectors in float32 where the tolerance is far above its rounding (every
+    # preset's): at the 1M-triangle level's 3.5 M sides each is 40 MiB instead of 80
+    work = np.float32 if tolerance >= FLOAT32_TOLERANCE else np.float64
+    D = D.astype(work, copy=False)
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
     if np.any(emission[~in_nee] > 0):
@@ -279,9 +283,6 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     del rho
     scaled = np.empty_like(rho_t)
 
-    # the iteration's vectors in float32 where the tolerance is far above its rounding (every
-    # preset's): at the 1M-triangle level's 3.5 M sides each is 40 MiB instead of 80
-    work = np.float32 if tolerance >= FLOAT32_TOLERANCE else np.float64
     c = c.astype(work, copy=False)
 
     def apply_A(v):
@@ -293,10 +294,13 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
         return out
 
     I, it, residual = _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker)
-    del c, weight, inner
-    H = D + I
+    del c, weight, inner, rho_t, scaled
+    # R, H and D come back in the iteration's type: they stay held until the corners are made
+    H = I
+    H += D
     del I
-    R = np.repeat(patch_albedo, 2, axis=0) * active[:, None]
+    R = np.repeat(patch_albedo.astype(work), 2, axis=0)
+    R *= active[:, None]
     R *= H
     return R, H, D, Le_g, it, residual
 
