@@ -228,8 +228,9 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     tr: Transport; patches: Patches; patch_albedo (P, 3); emission (T, 3); light_scale (L,);
     tolerance: the relative residual to stop at; tracker polled for cancel between products.
     Returns R (S, 3) reflected radiance rho H (the outgoing radiance is Le + R), H (S, 3),
-    D (S, 3) (these three float32 where the iteration runs in it), Le_g (S, 3) the emission of triangles outside the sampled emitters, the number
-    of products with F, and the residual reached."""
+    D (S, 3) (these three float32 where the iteration runs in it), Le_g (S, 3) the emission
+    of triangles outside the sampled emitters, the number of products with F, and the
+    residual reached."""
     S = 2 * patches.count
     F = tr.F_csr
     active = tr.active
@@ -271,7 +272,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     c *= (active * scale)[:, None]
     # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported.
     # What the iteration keeps beside its vectors is float32 (the products with F run in
-    # float32 already): at a million patches each (sides, 3) float64 array is 48 MB
+    # float32 already)
     area_side = np.repeat(patches.area, 2) * active
     rho = np.repeat(patch_albedo, 2, axis=0) * active[:, None]
     weight = area_side[:, None] * rho
@@ -294,7 +295,7 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
         return out
 
     I, it, residual = _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker)
-    del c, weight, inner, rho_t, scaled
+    del c, weight, inner
     # R, H and D come back in the iteration's type: they stay held until the corners are made
     H = I
     H += D
