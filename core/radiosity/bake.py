@@ -1,6 +1,7 @@
 """core.bake: the lecture's pipeline end to end, patches -> form factors -> solve -> reconstruct."""
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -335,18 +336,25 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         pa, ca = patch_and_corner_albedo(scene, patches)
         lights_on = np.ones(len(scene.lights))
 
+        geometry = threading.Event()
+
         def merge_and_solve(flag):
             merge(flag)
-            return solve(tr, patches, scene, pa, scene.emission, lights_on, cfg.tolerance, cfg.max_iterations, flag)
+            # the solve starts once the corners' geometry is made: the geometry's temporaries
+            # and the solve's vectors at once were the bake's peak (the 1M-triangle level at
+            # draft: 2136 MiB so, 1920 and 1942 MiB apart, in 103-110 s against 104)
+            while not geometry.wait(0.1):
+                flag.check("solve")
+            return solve(tr, patches, scene, pa, scene.emission, lights_on, cfg.tolerance, cfg.max_iterations,
+                         flag)
 
         # the merge and the solve need nothing of the corners: they run on their own thread
-        # while the corners' rays are traced, so neither waits for the other, and keep a core
-        # to themselves until they are done: at medium the solve is the longer of the two,
-        # and corner workers on every core would hold it up; a small scene's solve ends first
-        # and gives its core back (grow)
+        # while the corners' rays are traced, and keep a core to themselves until they are
+        # done: at medium the solve is the longer of the two, and corner workers on every
+        # core would hold it up; a small scene's solve ends first and gives its core back (grow)
         beside = Beside(merge_and_solve)
         try:
-            tr.ray_count += corners(grow=beside.done)
+            tr.ray_count += corners(grow=beside.done, geometry_done=geometry)
             t_rays = time.perf_counter() - t0
             solved = [beside.result(tracker, "solve")]
         finally:

@@ -60,9 +60,11 @@ OPEN_BORDER_GATHER = True
 TRIM_EVERY = 8
 
 
-def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow=None):
+def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow=None,
+                  geometry_done=None):
     """Fill tr's corner arrays; returns the number of rays cast. grow: run_chunks' (one
-    thread fewer until it is set). The corners' geometry first (corner_geometry), then the
+    thread fewer until it is set); geometry_done: an Event set once the corners' geometry
+    is made. The corners' geometry first (corner_geometry), then the
     direct light at every corner (corner_direct) and the final gather at the crease and
     border corners (crease_gather); the two draw their sample shifts from rng in that order."""
     # the stage shows (and can be cancelled) from its start: the geometry and the emitter
@@ -71,6 +73,8 @@ def build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, 
     tracker.check("corners")
     rays = corner_geometry(tr, scene, patches, settings, caster)
     tr.contact.release()  # its last question of the bake
+    if geometry_done is not None:
+        geometry_done.set()
     rays += corner_direct(tr, scene, patches, caster, settings, rng, tracker, emitters, grow)
     return rays + crease_gather(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
 

@@ -65,6 +65,7 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
                 if hit_share is not None:
                     weights += Le_gather[cols, c] * hit_share
                 gathered[:, c] += np.bincount(rows, weights=weights, minlength=C)
+        del ind
         near = NearRecords(rays=0, **{f: getattr(tr, "cn_" + f, None) for f in NearRecords._fields if f != "rays"})
         gathered += near_light(near, C, R_side + Le_gather if unsampled else R_side, rho_side, scene, emission,
                                light_scales(scene, light_scale), hit_albedo)[0]

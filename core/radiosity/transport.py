@@ -136,10 +136,12 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker, patch_a
     tr.ray_count = direct_rays + gather_rays
     merge = functools.partial(merge_gather, tr, results, direct_records, settings.threads)
 
-    def corners(grow=None):
+    def corners(grow=None, geometry_done=None):
         """Adds the corners' arrays to tr; returns the rays they cast. With grow (an Event),
-        they trace on one thread fewer until it is set."""
-        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow)
+        they trace on one thread fewer until it is set; geometry_done (an Event) is set once
+        their geometry is made (build_corners)."""
+        return build_corners(tr, scene, patches, caster, settings, rng, tracker, emitters, sources, lenses, grow,
+                             geometry_done)
     # the gather's context (its sample shifts, the sides' frames) goes once its rays are cast:
     # the corners' closure keeps only what they use
     del ctx
