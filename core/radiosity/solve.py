@@ -310,14 +310,14 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
 FLOAT32_TOLERANCE = 1e-5
 KRYLOV_RESTART = 20  # vectors kept per cycle, float32 (sides, 3) each
 # ... and no more than fit in this many bytes, at least KRYLOV_FEWEST: at a million patches
-# a vector is 40 MiB, and the 1M-triangle level's solve at draft peaks at 1071 MiB with up to
-# 20 (it takes 8 products), 945 MiB with 4 (10 products, as long in time)
+# a vector is 40 MiB, and the 1M-triangle level's solve at draft takes 10 products with 4
+# against 8 with 20, in about the same time
 KRYLOV_BYTES, KRYLOV_FEWEST = 160 << 20, 4
 
 
 def _weighted_dot(inner, u, v):
-    """(channels,): sum over sides of inner u v per channel, summed in float64 (a float32 sum
-    of millions of terms is off by 1e-5), a channel at a time (no (sides, 3) temporaries)."""
+    """(channels,): sum over sides of inner u v per channel, summed in float64 whatever the
+    vectors' type, a channel at a time (no (sides, 3) temporaries)."""
     return np.array([np.dot(np.multiply(inner[:, k], u[:, k], dtype=np.float64), v[:, k].astype(np.float64))
                      for k in range(u.shape[1])])
 
