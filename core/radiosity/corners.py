@@ -536,10 +536,10 @@ def corner_geometry(tr, scene, patches, settings, caster):
     size = ends - starts
     # int32 (below 2^31 corners): the pairs are a few per triangle corner
     rows = np.repeat(np.arange(len(tr.cvertex), dtype=np.int32), size)
-    offs = np.arange(size.sum(), dtype=np.int32) - np.repeat((np.cumsum(size) - size).astype(np.int32), size)
-    offs += np.repeat(starts.astype(np.int32), size)
-    other = order.astype(np.int32)[offs]
-    del offs
+    # each pair's place in order: its vertex's first place there, plus its rank in its run
+    at = np.arange(size.sum(), dtype=np.int32) + np.repeat((starts - np.cumsum(size) + size).astype(np.int32), size)
+    other = order.astype(np.int32)[at]
+    del at
     cosang = np.einsum("ij,ij->i", tr.cnormal[rows], cn[other])
     lim = np.cos(np.radians(settings.hard_edge_degrees))
     keep = np.abs(cosang) >= lim

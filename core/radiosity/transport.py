@@ -61,8 +61,9 @@ def _sides_geometry(patches):
     c = patches.corners
     t = c[:, 1] - c[:, 0]
     t /= np.linalg.norm(t, axis=1, keepdims=True)
-    b = np.cross(patches.normal, t)
-    n = np.repeat(patches.normal.astype(np.float32), 2, axis=0)
+    normal = patches.normal  # made when asked (Patches.normal): once here
+    b = np.cross(normal, t)
+    n = np.repeat(normal.astype(np.float32), 2, axis=0)
     n[1::2] *= -1
     return n, np.repeat(t.astype(np.float32), 2, axis=0), np.repeat(b.astype(np.float32), 2, axis=0)
 
