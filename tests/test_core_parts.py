@@ -23,7 +23,7 @@ from core.common.topology import border_vertices
 from core.common.warps import cosine_directions
 from core.radiosity.patches import Patches
 from core.radiosity.reconstruct import LONE_RATIO, LONE_SHARE, crease_blocks, lone_rays_capped, side_albedo
-from core.radiosity.solve import CSR, PiecesCSR, _krylov
+from core.radiosity.solve import CSR, PiecesCSR, SideWeights, _krylov
 from core.radiosity.transport import _gather_tables
 from tests.support.shapes import box
 
@@ -49,8 +49,8 @@ def test_krylov_solves_the_radiosity_system(radius):
     n = len(dense)
     c = rng.random((n, 3))
     c[:, 2] = 0.0  # a black channel stays black
-    weight = np.ones((n, 3))
-    x, products, residual = _krylov(lambda v: F @ v, c, weight, weight, 1e-7, 1000)
+    weights = SideWeights(np.ones(n), np.ones((3, n)))
+    x, products, residual = _krylov(lambda v: F @ v, c, weights, 1e-7, 1000)
     exact = np.linalg.solve(np.eye(n) - dense.astype(np.float32).astype(np.float64), c)
     assert residual <= 1e-7
     np.testing.assert_allclose(x, exact, rtol=1e-5, atol=1e-12)
@@ -62,8 +62,8 @@ def test_krylov_solves_the_radiosity_system(radius):
 def test_krylov_respects_the_iteration_cap():
     F, dense, rng = random_transport(radius=0.99)
     c = rng.random((len(dense), 3))
-    w = np.ones_like(c)
-    x, products, residual = _krylov(lambda v: F @ v, c, w, w, 1e-12, 5)
+    weights = SideWeights(np.ones(len(c)), np.ones((3, len(c))))
+    x, products, residual = _krylov(lambda v: F @ v, c, weights, 1e-12, 5)
     assert products <= 6 and residual > 1e-12
 
 
@@ -76,14 +76,14 @@ def test_krylov_in_float32_reaches_the_tolerance(monkeypatch, basis_bytes):
     F, dense, rng = random_transport(radius=0.9)
     n = len(dense)
     c = rng.random((n, 3)).astype(np.float32)
-    weight = np.ones((n, 3), np.float32)
-    x, products, residual = _krylov(lambda v: F.product(v, np.float32), c, weight, weight, 1e-5, 1000)
+    weights = SideWeights(np.ones(n, np.float32), np.ones((3, n), np.float32))
+    x, products, residual = _krylov(lambda v: F.product(v, np.float32), c, weights, 1e-5, 1000)
     exact = np.linalg.solve(np.eye(n) - dense.astype(np.float32).astype(np.float64), c.astype(np.float64))
     assert x.dtype == np.float32
     assert residual <= 1e-5
     np.testing.assert_allclose(x, exact, rtol=1e-4)
     # the float32 iterate is as close as the float64 one at the same tolerance
-    x64, _, _ = _krylov(lambda v: F @ v, c.astype(np.float64), weight, weight, 1e-5, 1000)
+    x64, _, _ = _krylov(lambda v: F @ v, c.astype(np.float64), weights, 1e-5, 1000)
     assert np.max(np.abs(x - exact)) <= 4 * np.max(np.abs(x64 - exact)) + 1e-5 * np.max(np.abs(exact))
 
 

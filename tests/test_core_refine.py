@@ -35,6 +35,32 @@ def test_a_point_in_a_sub_patch_is_located_in_it():
         assert np.all(np.min(np.abs(p.uv[cp] - corner_uv).sum(-1), axis=1) < 1e-12)
 
 
+def test_patch_corners_let_go_come_back_the_same():
+    # a bake lets the patches' corners go once its rays are placed; asked again (a result's
+    # patch_corners), they are made afresh from the same split, with and without sub-splits
+    sv, st = uv_sphere(0.3, 6, 8, inward=False)
+    v, t = merge(quad((0, 0, 0), (1, 0, 0), (0, 1, 0)), (sv + [0.5, 0.5, 0.4], st))
+    scene = core.Scene(v, t, sky=1.0)
+    base = Patches(scene, 0.2)
+    sub = np.random.default_rng(2).integers(1, 4, base.cells)
+    for p in (base, Patches(scene, 0.2, sub=sub)):
+        held = p.corners.copy()
+        # the corners lie inside their triangles, at the barycentric uv kept beside them
+        tri = scene.vertices[scene.triangles[p.tri]]
+        uv = p.uv.astype(np.float64)
+        w = np.stack([1 - uv[..., 0] - uv[..., 1], uv[..., 0], uv[..., 1]], -1)
+        np.testing.assert_allclose(held, np.einsum("pck,pkx->pcx", w, tri), atol=1e-6)
+        p.forget_corners()
+        assert np.array_equal(p.corners, held)
+        o, e1, _ = p.edges()
+        assert np.array_equal(o, held[:, 0]) and np.array_equal(e1, held[:, 1] - held[:, 0])
+    r = core.bake(scene, "draft", target_patches=200)
+    assert r.patch_corners.shape == (r.stats["patches"], 3, 3)
+    np.testing.assert_allclose(np.sum(0.5 * np.linalg.norm(np.cross(r.patch_corners[:, 1] - r.patch_corners[:, 0],
+                                                                     r.patch_corners[:, 2] - r.patch_corners[:, 0]),
+                                                            axis=1)), scene.total_area, rtol=1e-9)
+
+
 def test_only_the_patches_by_a_gap_are_refined():
     """A floor with a plate 2 mm above part of it (facing down) and a ball resting on it:
     the floor's patches under the plate and the plate's are split; the ones far from both

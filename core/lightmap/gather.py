@@ -253,7 +253,7 @@ def side_light(result, solution):
     emission = result.emission
     R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(solution.patches.tri, 2)]
     R_side *= solution.transport.scale[:, None]
-    H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None]
+    H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None].astype(np.float64)
     return R_side, R_side / np.maximum(H_side, 1e-300)
 
 

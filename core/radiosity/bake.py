@@ -104,8 +104,8 @@ class BakeResult:
         self.fingerprint = fingerprint if fingerprint is not None else relight_checks.fingerprint(scene)
         # the gather records' own texture colours apply unless a relight replaced the albedo
         self._textured = (patch_albedo is not None) if textured is None else textured
-        if patch_albedo is None:
-            patch_albedo = albedo[patches.tri]
+        if patch_albedo is None:  # float32, as patch_and_corner_albedo makes it
+            patch_albedo = albedo[patches.tri].astype(np.float32)
             corner_albedo = corner_albedo_of(albedo)
         self._patch_albedo, self._corner_albedo = patch_albedo, corner_albedo
         t0 = time.perf_counter()
@@ -130,7 +130,6 @@ class BakeResult:
         del area_side
         L.reshape(-1, 2, 3)[...] += emission[patches.tri][:, None, :]
         T = len(scene.triangles)
-        self.patch_corners = patches.corners  # (P, 3, 3) where each patch lies
         self.patch_triangle = patches.tri     # (P,) the input triangle it belongs to
         # what is reported is float32 (Blender's colour attributes and images are): at a
         # million triangles the results in float64 would be 0.6 GB
@@ -161,6 +160,11 @@ class BakeResult:
                                   if not hasattr(l, "strength")), np.zeros(3))).tolist(),
         )
         self.stats = stats
+
+    @property
+    def patch_corners(self) -> np.ndarray:
+        """(P, 3, 3) where each patch lies, made when asked (Patches.corners)."""
+        return self._patches.corners
 
     def gather_inputs(self) -> GatherInputs:
         """What a final gather from this solution needs (GatherInputs); the arrays are this
@@ -328,6 +332,8 @@ def bake(scene: Scene, quality: str = "medium", seed: int = 0, progress: Progres
         patches.forget_edges()  # the contact and gap tests' float64 edges; the rays take float32 ones
         rng = np.random.default_rng(seed)
         tr, merge, corners = transport.build(scene, patches, caster, contact, free, cfg, rng, tracker, area)
+        # the corners and the rays' edges: only the patches' and the gather's rays are placed with them
+        patches.forget_corners()
         # each stage's temporaries, freed on the worker threads, stay with those threads' heaps
         # unless handed back: the scaling level of 258k triangles peaks at 1.37 GiB so, 1.43
         # GiB without

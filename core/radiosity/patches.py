@@ -130,17 +130,13 @@ class Patches:
                 c = cp[ok, k]
                 mc = m[c]
                 cp[ok, k] = self.sub_offset[c] + local_index(i * (mc - 1), j * (mc - 1), np.zeros(len(c), bool), mc)
-            cell, local_uv = _cells(m, self.sub_offset, int(np.sum(m * m)))
-            c = uv[cell]  # the cells' corners, in the triangle's (u, v)
-            uv = c[:, :1] + local_uv[..., :1] * (c[:, 1:2] - c[:, :1]) + local_uv[..., 1:] * (c[:, 2:3] - c[:, :1])
+            cell, uv = _sub_cells(uv, m, self.sub_offset)
             tri = tri[cell]
         self.tri = tri
         self.uv = uv.astype(np.float32)  # for texture lookups; the corners below come from the float64
         self.cell = np.arange(len(tri)) if self.sub is None else cell  # (P,) the cell each patch is in
         self.count = len(tri)
-        p = scene.vertices[scene.triangles[tri]]  # (P, 3 tri corners, 3)
-        w = np.stack([1 - uv[..., 0] - uv[..., 1], uv[..., 0], uv[..., 1]], -1)  # (P, 3, 3)
-        self.corners = np.einsum("pck,pkx->pcx", w, p)
+        self._corners = self._world(uv)
         split = n[tri] ** 2 if self.sub is None else (n[tri] * self.sub[cell]) ** 2
         self.area = scene.area[tri] / split
         self.corner_patch = cp
@@ -149,6 +145,29 @@ class Patches:
         self.width = np.minimum(self.patch_size, WIDTH_EDGES * longest).astype(np.float32)
         self.patch_width = self.width[tri]
         self._edges = {}
+
+    def _world(self, uv):
+        """(P, 3, 3) the patches' corners in the world, from their barycentric uv (float64)."""
+        p = self.scene.vertices[self.scene.triangles[self.tri]]  # (P, 3 tri corners, 3)
+        w = np.stack([1 - uv[..., 0] - uv[..., 1], uv[..., 0], uv[..., 1]], -1)  # (P, 3, 3)
+        return np.einsum("pck,pkx->pcx", w, p)
+
+    @property
+    def corners(self):
+        """(P, 3, 3) float64 world positions: held while the stages that place rays on the
+        patches run, then made afresh when asked (forget_corners; 120 MiB at a million
+        patches), the same numbers from the same float64 split."""
+        if self._corners is not None:
+            return self._corners
+        _, uv = _cells(self.n, self.offset, self.cells)
+        if self.sub is not None:
+            _, uv = _sub_cells(uv, self.sub, self.sub_offset)
+        return self._world(uv)
+
+    def forget_corners(self):
+        """Drop the held corners (and the edges made from them): no later stage asks for them."""
+        self._corners = None
+        self._edges.clear()
 
     @property
     def normal(self):
@@ -186,6 +205,14 @@ class Patches:
             c = self.corners.astype(dtype)
             self._edges[key] = (c[:, 0].copy(), c[:, 1] - c[:, 0], c[:, 2] - c[:, 0])
         return self._edges[key]
+
+
+def _sub_cells(uv, m, sub_offset):
+    """(cell (P,), uv (P, 3, 2)): every cell of the triangles' splits, corners uv (cells, 3,
+    2) in its triangle's (u, v), split again m x m (m, sub_offset per cell)."""
+    cell, local_uv = _cells(m, sub_offset, int(np.sum(m * m)))
+    c = uv[cell]  # the cells' corners, in the triangle's (u, v)
+    return cell, c[:, :1] + local_uv[..., :1] * (c[:, 1:2] - c[:, :1]) + local_uv[..., 1:] * (c[:, 2:3] - c[:, :1])
 
 
 def _cells(n, offset, total):

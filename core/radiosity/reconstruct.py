@@ -83,23 +83,30 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
         if len(cX_w):
             gathered += first_bounce(tr.cX_rows, tr.cX_src, cX_w, tr.cX_patch, patch_albedo, scene,
                                      emission, light_scale, C, x_albedo)
+        del rho_side
         indirect[tr.cedge] = gathered[tr.cedge]
+        del gathered
     Hc += indirect
     # pressed against another surface: no light reaches the corner (see common/contact.py)
     Hc[tr.cpressed] = 0
     indirect[tr.cpressed] = 0
-    T = len(scene.triangles)
-    idx = tr.corner_of
-    ok = idx >= 0
-    # float32, as BakeResult reports them
-    H = np.zeros((T, 3, 3), np.float32)
-    H[ok] = Hc[idx[ok]]
-    ind = np.zeros((T, 3, 3), np.float32)
-    ind[ok] = indirect[idx[ok]]
+    H, ind = _on_triangles(Hc, tr.corner_of), _on_triangles(indirect, tr.corner_of)
     L = np.multiply(corner_albedo, H, dtype=np.float32)
     L += emission[:, None, :]
     L[~scene.valid] = 0
     return H, L, ind
+
+
+def _on_triangles(values, corner_of):
+    """(T, 3, 3) float32: each triangle corner's value (values (C, 3), by corner_of (T, 3),
+    -1 for none: 0). float32, as BakeResult reports them, before the spread over the
+    triangles: a (T, 3, 3) float64 temporary is 67 MiB at a million triangles."""
+    missing = corner_of < 0
+    if not len(values):
+        return np.zeros(corner_of.shape + (3,), np.float32)
+    out = values.astype(np.float32)[np.where(missing, 0, corner_of)]
+    out[missing] = 0
+    return out
 
 
 def side_albedo(R_side, H_side):

@@ -17,10 +17,11 @@ import numpy as np
 SPMV_BLOCK = 1 << 21  # triples per step: the crease corners' are tens of millions at 1M triangles
 
 
-def spmv(rows, cols, w, x, n):
+def spmv(rows, cols, w, x, n, out=None):
     """y (n, 3) = A x for sparse triples A (duplicates add up) and x (m, 3), a block of
-    triples at a time (no (triples,) float64 temporaries); all zeros at once when x is."""
-    y = np.zeros((n, x.shape[1]))
+    triples at a time (no (triples,) float64 temporaries); all zeros at once when x is.
+    With out, added into it (in its type) and returned."""
+    y = np.zeros((n, x.shape[1])) if out is None else out
     if len(rows) == 0 or not np.any(x):
         return y
     for a in range(0, len(rows), SPMV_BLOCK):
@@ -195,9 +196,10 @@ def record_light(src, w, patch, patch_albedo, scene, emission, light_scale, reco
     return out
 
 
-def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None):
-    """Sum over first-bounce records (record_amounts) into n rows: (n, 3)."""
-    out = np.zeros((n, 3))
+def first_bounce(rows, src, w, patch, patch_albedo, scene, emission, light_scale, n, record_albedo=None, out=None):
+    """Sum over first-bounce records (record_amounts) into n rows: (n, 3); with out, added
+    into it and returned."""
+    out = np.zeros((n, 3)) if out is None else out
     for a, b, k, amount in record_amounts(src, w, patch, patch_albedo, scene, emission, light_scale, record_albedo):
         out[:, k] += np.bincount(rows[a:b], weights=amount, minlength=n)
     return out
@@ -237,13 +239,16 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     # direct light at the sides; every row of the transport scaled by tr.scale (a side
     # pressed in part against another surface takes its free part's mean)
     scale = tr.scale
-    D = tr.light_side.T @ light_scales(scene, light_scale)
-    D += spmv(tr.emit_rows, tr.emit_tri, tr.emit_w, emission, S)
-    D *= scale[:, None]
-    # the iteration's vectors in float32 where the tolerance is far above its rounding (every
-    # preset's): at the 1M-triangle level's 3.5 M sides each is 40 MiB instead of 80
+    # the iteration's vectors, and the sums that make D and c, in float32 where the tolerance
+    # is far above its rounding (every preset's): at the 1M-triangle level's 3.5 M sides each
+    # is 40 MiB instead of 80
     work = np.float32 if tolerance >= FLOAT32_TOLERANCE else np.float64
-    D = D.astype(work, copy=False)
+    D = np.empty((S, 3), work)
+    scales = light_scales(scene, light_scale)
+    for k in range(3):
+        D[:, k] = tr.light_side.T @ scales[:, k]
+    spmv(tr.emit_rows, tr.emit_tri, tr.emit_w, emission, S, out=D)
+    D *= scale[:, None]
     in_nee = np.zeros(len(scene.triangles), bool)
     in_nee[tr.emitter_tris] = True
     if np.any(emission[~in_nee] > 0):
@@ -255,36 +260,30 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
     # c: indirect light every side receives before any further bounce: the sky, emitters
     # outside the sampled set, and the first bounce off the gather rays' hit points, each hit
     # with its own direct light (a patch half over a lamp would otherwise leak its mean)
-    c = tr.sky[:, None] * scene.sky[None, :]
+    c = np.empty((S, 3), work)
+    np.multiply(tr.sky[:, None], scene.sky[None, :], out=c, casting="same_kind")
     if len(getattr(tr, "caustic_w", ())):
         # emitters seen off mirrors and through glass
-        c += spmv(tr.caustic_rows, tr.caustic_tri, tr.caustic_w, emission, S)
+        spmv(tr.caustic_rows, tr.caustic_tri, tr.caustic_w, emission, S, out=c)
     if np.any(Le_g > 0):
-        c += F @ Le_g
+        c += F.product(Le_g, work)
     if len(tr.X_w):
-        c += first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission, light_scale, S)
+        first_bounce(tr.X_rows, tr.X_src, tr.X_w, tr.X_patch, patch_albedo, scene, emission, light_scale, S, out=c)
     # evenly lit hit patches pass on their mean direct light
-    even = np.repeat(patch_albedo, 2, axis=0)
+    even = np.repeat(patch_albedo.astype(work), 2, axis=0)
     even *= D
     even *= (~tr.uneven)[:, None]
-    c += F @ even
+    c += F.product(even, work)
     del even
     c *= (active * scale)[:, None]
     # I = c + F (rho I) by GMRES, then one Jacobi step whose change is the residual reported.
     # What the iteration keeps beside its vectors is float32 (the products with F run in
     # float32 already)
-    area_side = np.repeat(patches.area, 2) * active
-    rho = np.repeat(patch_albedo, 2, axis=0) * active[:, None]
-    weight = area_side[:, None] * rho
-    inner = np.maximum(weight, 1e-3 * area_side[:, None]).astype(np.float32)
-    weight = weight.astype(np.float32)
-    del area_side
+    area_side = (np.repeat(patches.area, 2) * active).astype(np.float32)
     # rho channels first, and one buffer for rho v, in the layout the products take
-    rho_t = np.ascontiguousarray(rho.T, dtype=np.float32)
-    del rho
+    rho_t = np.ascontiguousarray((np.repeat(patch_albedo, 2, axis=0) * active[:, None]).T, dtype=np.float32)
     scaled = np.empty_like(rho_t)
-
-    c = c.astype(work, copy=False)
+    weights = SideWeights(area_side, rho_t)
 
     def apply_A(v):
         if tracker is not None:  # a product at 100k patches takes 0.3 s: cancel between products
@@ -294,8 +293,8 @@ def solve(tr, patches, scene, patch_albedo, emission, light_scale, tolerance, ma
         out *= scale[:, None]
         return out
 
-    I, it, residual = _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker)
-    del c, weight, inner
+    I, it, residual = _krylov(apply_A, c, weights, tolerance, max_iterations, tracker)
+    del c, weights
     # R, H and D come back in the iteration's type: they stay held until the corners are made
     H = I
     H += D
@@ -315,10 +314,32 @@ KRYLOV_RESTART = 20  # vectors kept per cycle, float32 (sides, 3) each
 KRYLOV_BYTES, KRYLOV_FEWEST = 160 << 20, 4
 
 
-def _weighted_dot(inner, u, v):
+class SideWeights:
+    """The iteration's weights of each side and channel, made a channel at a time when asked
+    rather than held ((sides, 3) each, 40 MiB at the 1M-triangle level): weight(k), area x
+    albedo, weighs the residual; inner(k), the same but at least 1e-3 x area (a black side's
+    light still counts), is the inner product's."""
+
+    def __init__(self, area, albedo):
+        """area (sides,), albedo (channels, sides)."""
+        self.area, self.albedo = area, albedo
+        self.channels = len(albedo)
+
+    def weight(self, k):
+        return self.area * self.albedo[k]
+
+    def inner(self, k):
+        return np.maximum(self.weight(k), 1e-3 * self.area)
+
+    def weighted_sum(self, v):
+        """sum over sides and channels of weight |v| (v (sides, channels)), in float64."""
+        return float(sum(np.dot(self.weight(k), np.abs(v[:, k]).astype(np.float64)) for k in range(self.channels)))
+
+
+def _weighted_dot(weights, u, v):
     """(channels,): sum over sides of inner u v per channel, summed in float64 whatever the
     vectors' type, a channel at a time (no (sides, 3) temporaries)."""
-    return np.array([np.dot(np.multiply(inner[:, k], u[:, k], dtype=np.float64), v[:, k].astype(np.float64))
+    return np.array([np.dot(np.multiply(weights.inner(k), u[:, k], dtype=np.float64), v[:, k].astype(np.float64))
                      for k in range(u.shape[1])])
 
 
@@ -330,7 +351,7 @@ def _add_scaled(z, a, v):
         z[:, k] += np.multiply(v[:, k], a[k], dtype=np.float64)
 
 
-def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
+def _krylov(apply_A, c, weights, tolerance, max_iterations, tracker=None):
     """x = c + A x for a linear A with spectral radius < 1 (A v = F (rho v)).
 
     GMRES on (1 - A) x = c, one Krylov space per colour channel, the three sharing each
@@ -340,27 +361,25 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
     final step (and lands 7x closer to the exact answer). Each cycle ends with one Jacobi
     step, whose area x albedo weighted relative change is the residual reported: the
     stopping rule is the Jacobi iteration's, so a tolerance means the same for both.
-    Returns x, the number of products with A, the residual."""
+    weights: SideWeights. Returns x, the number of products with A, the residual."""
     x = np.zeros_like(c)  # the iteration runs in c's type (float32 or float64)
     if not np.any(c):
         return x, 0, 0.0
     restart = min(KRYLOV_RESTART, max(KRYLOV_FEWEST, KRYLOV_BYTES // (4 * c.size)))
     r = c.copy()
     products = 0
-    norm_c = np.sqrt(_weighted_dot(inner, c, c))
+    norm_c = np.sqrt(_weighted_dot(weights, c, c))
     while True:
         budget = max(1, min(restart, max_iterations - products - 1))
-        e, k = _gmres_cycle(apply_A, r, inner, tolerance * norm_c, budget)
+        # the cycle takes r over (its first basis vector) and adds its correction into x
+        products += _gmres_cycle(apply_A, r, weights, tolerance * norm_c, budget, x)
         del r
-        x += e
-        del e
-        products += k
         new = apply_A(x)
         new += c
         products += 1
-        denom = float(np.sum(weight * np.abs(new)))
+        denom = weights.weighted_sum(new)
         x -= new
-        residual = float(np.sum(weight * np.abs(x))) / denom if denom > 0 else 0.0
+        residual = weights.weighted_sum(x) / denom if denom > 0 else 0.0
         x = new
         del new
         if tracker is not None:
@@ -375,24 +394,30 @@ def _krylov(apply_A, c, weight, inner, tolerance, max_iterations, tracker=None):
         products += 1
 
 
-def _gmres_cycle(apply_A, r, inner, tol_abs, m):
-    """e with (1 - A) e ~ r from at most m products: Arnoldi (modified Gram-Schmidt) and
-    Givens rotations, vectorised over the channels; stops once every channel's residual
-    norm is below tol_abs. The basis is kept in float32: the products round to it anyway,
-    and the cycle only has to reach the tolerance (1e-4 or so), far above its rounding."""
+def _gmres_cycle(apply_A, r, weights, tol_abs, m, x):
+    """x += e with (1 - A) e ~ r from at most m products: Arnoldi (modified Gram-Schmidt)
+    and Givens rotations, vectorised over the channels; stops once every channel's residual
+    norm is below tol_abs. Returns the number of products. The basis is kept in float32:
+    the products round to it anyway, and the cycle only has to reach the tolerance (1e-4 or
+    so), far above its rounding. A float32 r becomes the first basis vector (its caller
+    lets it go): each vector is 40 MiB at the 1M-triangle level."""
     C = r.shape[1]
 
     def dot(u, v):
-        return _weighted_dot(inner, u, v)
+        return _weighted_dot(weights, u, v)
 
     beta = np.sqrt(dot(r, r))
     if np.all(beta <= tol_abs):
-        return np.zeros_like(r), 0
+        return 0
 
     def safe(v):
         return np.where(v > 0, v, 1.0)
 
-    V = [(r / safe(beta)).astype(np.float32)]
+    if r.dtype == np.float32:
+        V = [np.divide(r, safe(beta), out=r, casting="same_kind")]
+    else:
+        V = [(r / safe(beta)).astype(np.float32)]
+    del r
     H = np.zeros((C, m + 1, m))
     cs, sn = np.zeros((C, m)), np.zeros((C, m))
     g = np.zeros((C, m + 1))
@@ -429,7 +454,6 @@ def _gmres_cycle(apply_A, r, inner, tol_abs, m):
         d = H[:, i, i]
         rest = g[:, i] - np.sum(H[:, i, i + 1:k] * y[:, i + 1:k], 1)
         y[:, i] = np.where(d != 0, rest / np.where(d != 0, d, 1.0), 0.0)
-    e = np.zeros_like(r)
     for i in range(k):
-        _add_scaled(e, y[:, i], V[i])
-    return e, k
+        _add_scaled(x, y[:, i], V[i])
+    return k

@@ -90,7 +90,7 @@ def build(scene, patches, caster, contact, free, settings, rng, tracker, patch_a
     tr.contact = contact
     active[0::2] &= ~pressed_patches(contact, patches)
     tr.active = active
-    tr.scale = side_scale(free, active)
+    tr.scale = side_scale(free, active).astype(np.float32)  # (sides,) arrays in float32: 13 MiB at 1M triangles
     emitters = Emitters(scene)
     tr.emitter_tris = emitters.tris
 
@@ -243,8 +243,8 @@ def form_factors(ctx, sides, rays, ahead, threads, tracker):
         close[chunk] += r.close
         r.close = None
     cast_rays = len(sides) * probe + int(np.sum(rays[rest] - probe)) + sum(r.rays for r in results)
-    sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0)
-    return results, sky, close / np.maximum(rays_used, 1), cast_rays
+    sky = np.where(rays_used > 0, sky_count / np.maximum(rays_used, 1), 0.0).astype(np.float32)
+    return results, sky, (close / np.maximum(rays_used, 1)).astype(np.float32), cast_rays
 
 
 def merge_gather(tr, results, direct_records, threads, flag):
@@ -265,7 +265,9 @@ def merge_gather(tr, results, direct_records, threads, flag):
     tr.F_csr = pieces_matrix(pieces, S, threads)  # on a cluster, the pieces stay with the workers
     tr.nnz = tr.F_csr.nnz
     # a side's scale is capped by what its rays reach (pressed.capped_scale)
-    tr.scale = capped_scale(tr.scale, (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky)
+    reach = (tr.F_csr @ tr.active[:, None].astype(np.float64))[:, 0] + tr.sky
+    tr.scale = capped_scale(tr.scale, reach).astype(np.float32)
+    del reach
     # first-bounce records: (side, hit patch, source, weight); source < L is a light,
     # else L + triangle
     tr.X_rows = _take(results, "x_rows", np.zeros(0, np.int32))

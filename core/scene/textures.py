@@ -58,9 +58,9 @@ _PATCH_POINTS = [((i + 1 / 3) / 4, (j + 1 / 3) / 4) for i in range(4) for j in r
 
 
 def patch_and_corner_albedo(scene, patches):
-    """(P, 3) albedo per patch and (T, 3, 3) per triangle corner, textures applied (the
-    corners' a read-only view of the triangles' albedo when the scene has no textures)."""
-    pa = scene.albedo[patches.tri].copy()
+    """(P, 3) float32 albedo per patch and (T, 3, 3) per triangle corner, textures applied
+    (the corners' a read-only view of the triangles' albedo when the scene has no textures)."""
+    pa = scene.albedo[patches.tri].astype(np.float32)
     ca = corner_albedo(scene.albedo)
     if scene.textures:
         ca = ca.copy()
