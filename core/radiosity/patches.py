@@ -87,7 +87,7 @@ class Patches:
     """All patches of a scene. Arrays (P, ...):
     tri      - the input triangle each patch belongs to
     uv       - (P, 3, 2) float32 barycentric (u, v) corners within that triangle
-    corners  - (P, 3, 3) world positions
+    corners  - (P, 3, 3) world positions (held until forget_corners, then made when asked)
     area, normal (front-side normal, the triangle's)
     cell     - (P,) the cell of the triangle's n x n split each patch lies in
     and per triangle: n (split), offset (first cell), corner_patch (T, 3) the patch at each

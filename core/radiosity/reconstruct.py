@@ -98,9 +98,9 @@ def corners(tr, scene, H_side, D_side, R_side, Le_gather, emission, corner_albed
 
 
 def _on_triangles(values, corner_of):
-    """(T, 3, 3) float32: each triangle corner's value (values (C, 3), by corner_of (T, 3),
-    -1 for none: 0). float32, as BakeResult reports them, before the spread over the
-    triangles: a (T, 3, 3) float64 temporary is 67 MiB at a million triangles."""
+    """(T, 3, 3) each triangle corner's value (values (C, 3) by corner_of (T, 3); 0 where it
+    is -1), float32 as BakeResult reports it: cast before the spread, since a (T, 3, 3)
+    float64 temporary is 67 MiB at a million triangles."""
     missing = corner_of < 0
     if not len(values):
         return np.zeros(corner_of.shape + (3,), np.float32)
