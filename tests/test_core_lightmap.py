@@ -276,6 +276,69 @@ def test_texels_under_a_solid_are_marked_and_filled():
     assert np.all(lm.irradiance.reshape(-1, 3)[tex.pixel[under]] > 0)
 
 
+def open_box_on_a_floor():
+    """A 2 m floor (two triangles, as the Cornell box's) and an open-bottomed box (0.5 to 1.0
+    in x and y, 0.5 m tall) standing on it."""
+    floor = quad((0, 0, 0), (2, 0, 0), (0, 2, 0))
+    bv, bt = solid_box((0.5, 0.5, 0.0), (1.0, 1.0, 0.5))
+    v, t = merge(floor, (bv, bt[[i for i in range(12) if i not in (0, 6)]]))  # no bottom: open underneath
+    return v, t, len(floor[1])
+
+
+def test_a_texel_half_under_an_open_box_is_half_lit():
+    """As Cycles bakes a texel: the light over its footprint, so a floor texel whose footprint
+    lies partly under an open-bottomed box (dark inside) takes its free part's share of the
+    light beside it, not its neighbours' whole light (the Cornell box's blocks are open)."""
+    v, t, nf = open_box_on_a_floor()
+    scene = core.Scene(v, t, np.full((len(t), 3), 0.5), sky=1.0)
+    r = core.bake(scene, "draft", patch_size=0.05, texel_rays=256)
+    # texels across the floor's chart (2 m): the wall at x = 0.5 lies 0.125 texel past a
+    # texel's centre
+    size = 60.5
+    uv = (1.5 + scene.vertices[scene.triangles[:nf]][..., :2] / 2.0 * size) / 64
+    lm = bake_lightmap(r, np.arange(nf), uv, np.zeros(nf, np.int64), 64, 64)
+    tex = lm.texels
+    valid = lm.valid.reshape(-1)[tex.pixel]
+    h = lm.irradiance.reshape(-1, 3)[tex.pixel].mean(1)
+    x, y = lm.points[:, 0], lm.points[:, 1]
+    w = 2.0 / size
+    # texels along the wall at x = 0.5 (outside x < 0.5), away from the box's corners: d is
+    # how far outside the wall each texel's centre lies, in texels
+    along = valid & (y > 0.5 + 3 * w) & (y < 1.0 - 3 * w)
+    d = (0.5 - x) / w
+    straddle = along & (d > 0.02) & (d < 0.23)
+    assert straddle.sum() >= 8
+    # the footprint is 0.5 texel wide: the part outside the box, 0.5 + 2 d of it, takes the
+    # light there, found from the two rows of texels beside it (1 and 2 texels out)
+    rows = [h[along & (d > k) & (d < k + 1)].mean() for k in (1, 2)]
+    dd = d[straddle]
+    centre = (dd + 0.25) / 2  # of the free part, in texels from the wall
+    outside = rows[0] + (rows[0] - rows[1]) * (np.mean(d[along & (d > 1) & (d < 2)]) - centre)
+    ratio = h[straddle] / ((0.5 + 2 * dd) * outside)
+    # sharing the whole light with the neighbours took it 11 % over
+    assert abs(float(np.mean(ratio)) - 1) < 0.05, ratio
+
+
+def test_a_room_whose_walls_face_out_is_lit_as_one_whose_walls_face_in():
+    # a closed room lit by a lamp, its walls and ceiling once facing in and once out (the
+    # floor in): from the floor every ray then meets a face's back, and the light per free
+    # part (share_indirect) must not turn that into less light
+    v, t = box((0, 0, 0), (3, 3, 2.5), n=4)
+    floor = np.flatnonzero(v[t][..., 2].max(1) < 1e-9)
+    rest = np.setdiff1d(np.arange(len(t)), floor)
+    flipped = t.copy()
+    flipped[rest] = t[rest][:, ::-1]
+    maps = []
+    for tt in (t, flipped):
+        scene = core.Scene(v, tt, np.full((len(tt), 3), 0.6), lights=[core.PointLight((1.5, 1.5, 2.0), 300.0)])
+        r = core.bake(scene, "draft")
+        u = core.unwrap([(v, tt[floor])], texels_per_metre=16, padding=2)
+        lm = bake_lightmap(r, floor, u.uv[0], u.chart[0], u.width, u.height)
+        valid = lm.valid.reshape(-1)[lm.texels.pixel]
+        maps.append(lm.indirect.reshape(-1, 3)[lm.texels.pixel][valid].mean())
+    assert maps[0] > 0.5 and maps[1] == pytest.approx(maps[0], rel=0.03)
+
+
 def test_same_seed_same_lightmap(cornell):
     scene, r = cornell
     u = core.unwrap([(scene.vertices, scene.triangles)], resolution=64)

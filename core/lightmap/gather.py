@@ -43,6 +43,9 @@ SHARE = 0.15
 # ... but always with the next texel or two: beside a crease that distance is tiny, yet the
 # light changes slowly along it (steps, as across a thin wall, are kept by smooth())
 MIN_SHARE = 1.0
+# share_indirect takes a texel's free share as at least this: a texel all but under a box, a
+# ray or two outside, weighs that little in its neighbours' share
+FREE_FLOOR = 0.05
 # a texel's indirect light is capped at this multiple of its neighbours' median, or of
 # FIREFLY_PATCH x its patch's indirect light if that is more: on a gap's rim the light falls
 # 25-fold from one texel to the next (frame_gap's frame; its lightmap at medium 5.3 % RMS
@@ -343,6 +346,7 @@ class GatherChunk(NamedTuple):
     kept          KeptGather of the chunk, when the gather keeps its records for a relight
     l1, sky_l1    (G, 3, 3) and (G, 3): for a directional lightmap, the L1 gathered from the
                   patches and, per unit of sky radiance, from the sky (directional.py)
+    free          (G,) fraction of the rays that start outside every closed solid (share_indirect)
     """
     indirect: np.ndarray
     sky: np.ndarray
@@ -353,6 +357,7 @@ class GatherChunk(NamedTuple):
     kept: KeptGather | None = None
     l1: np.ndarray | None = None
     sky_l1: np.ndarray | None = None
+    free: np.ndarray | None = None
 
 
 class KeptGather(NamedTuple):
@@ -446,7 +451,15 @@ class TexelGather:
             l1, sky_l1 = self.gathered_l1(rays, bounce, slope, G, K, close)
             l1 += near_l1
         return GatherChunk(self.indirect(rays, bounce, G, K, close) + near_I, sky / K,
-                           len(rays.texel) + extra + near.rays + G * ni, inside, inv_d, hits, kept, l1, sky_l1)
+                           len(rays.texel) + extra + near.rays + G * ni, inside, inv_d, hits, kept, l1, sky_l1,
+                           self.free(rays, G, K))
+
+    def free(self, rays, G, K):
+        """(G,) the share of each texel's rays that first meet a face's front (or the sky, or
+        a face past a mirror or through glass): a ray from a footprint point under a box on
+        the floor meets the box's inner side, its back, which no ray from outside reaches."""
+        inner = (rays.facing > 0) & ~rays.bent
+        return 1.0 - np.bincount(rays.local[inner], minlength=G) / K
 
     def near_paths(self, groups, rays, close, K, slope=None):
         """nearfield.NearRecords of the chunk's close hits (rows the chunk's, weights over K)."""
@@ -613,10 +626,10 @@ class Gathered:
     emitter_hits (list of EmitterHits)."""
 
     def __init__(self, m, K, chunks, results):
-        self.indirect, self.sky = np.zeros((m, 3)), np.zeros(m)
+        self.indirect, self.sky, self.free = np.zeros((m, 3)), np.zeros(m), np.ones(m)
         self.inside, self.inv_dist = np.zeros(m, bool), np.zeros(m)
         for groups, r in zip(chunks, results):
-            self.indirect[groups], self.sky[groups] = r.indirect, r.sky
+            self.indirect[groups], self.sky[groups], self.free[groups] = r.indirect, r.sky, r.free
             self.inside[groups], self.inv_dist[groups] = r.inside, r.inv_dist
         self.rays = sum(r.rays for r in results)
         self.rays_of = np.full(m, float(K))
@@ -697,10 +710,11 @@ def refine_gather(gathered, gather, ok, size, K, rng, indirect_share):
         K2 = int(f * K)
         chunks, res = gather.run(fine, K2, PaddedLattice(len(ok), GATHER_BLOCKS, K2, rng), False)
         gathered.rays += sum(r.rays for r in res)
-        I, sky, inv_d = gathered.indirect, gathered.sky, gathered.inv_dist
+        I, sky, free, inv_d = gathered.indirect, gathered.sky, gathered.free, gathered.inv_dist
         for groups, r in zip(chunks, res):
             I[groups] = (K * I[groups] + K2 * r.indirect) / (K + K2)
             sky[groups] = (K * sky[groups] + K2 * r.sky) / (K + K2)
+            free[groups] = (K * free[groups] + K2 * r.free) / (K + K2)
             inv_d[groups] += r.inv_dist
             if gathered.l1 is not None:
                 gathered.l1[groups] = (K * gathered.l1[groups] + K2 * r.l1) / (K + K2)
@@ -792,17 +806,31 @@ def cap_fireflies(I, tex, ok, floor):
     return hot
 
 
-def share_indirect(I, reach, tex, ok, extra=None):
+def share_indirect(I, reach, tex, ok, extra=None, free=None):
     """(H, W, 3) image of I (m, 3) shared with the neighbours: the gathered indirect light is
     noisy texel to texel but smooth over the distance to what the texel sees (reach (m,), in
     texels), so it is shared over SHARE x that distance (at least MIN_SHARE), within the chart.
-    With extra (m, c), its (H, W, c) image shared with the same weights too."""
+    With extra (m, c), its (H, W, c) image shared with the same weights too.
+    free (m,): the share of each texel's footprint outside closed solids (Gathered.free). What
+    is shared is the light per free part, each texel weighing by its own, and each texel takes
+    its own share of it back: a texel half under a box on the floor is half dark, as Cycles
+    bakes it, not lit by its neighbours' whole light. The Cornell lightmap at medium: 2.15 %
+    RMS sharing the whole light, 2.07 % so; the 244 texels beside the open blocks' footprints
+    12.4 % and 10.1 %; with 8 x the texels' rays 1.58 % and 1.47 % in all."""
     sigma = tex.image(np.maximum(SHARE * reach, MIN_SHARE))
-    if extra is None:
-        return smooth(tex.image(I), tex.image(ok), tex.touched_chart, sigma)
-    both = smooth(tex.image(np.concatenate([I, extra], 1)), tex.image(ok), tex.touched_chart, sigma,
-                  guide=tex.image(I.mean(1)))
-    return both[..., :3], both[..., 3:]
+    values = I if extra is None else np.concatenate([I, extra], 1)
+    confidence = None
+    if free is not None and np.any(free < 1):
+        # at least FREE_FLOOR, so that where every ray meets a back (a room whose normals
+        # face out) the shared light is the plain one
+        f = np.maximum(free, FREE_FLOOR)
+        values = values / f[:, None]
+        confidence = tex.image(f)
+    shared = smooth(tex.image(values), tex.image(ok), tex.touched_chart, sigma,
+                    guide=None if extra is None else tex.image(values[:, :3].mean(1)), confidence=confidence)
+    if confidence is not None:
+        shared *= confidence[..., None]
+    return shared if extra is None else (shared[..., :3], shared[..., 3:])
 
 
 def assemble(tex, points, idx, D, I, I_img, scene, emission, padding, dark=(), l1=None):
@@ -901,6 +929,7 @@ class KeptLightmap(NamedTuple):
     uv: np.ndarray
     chart: np.ndarray
     sky_l1: np.ndarray | None = None  # a directional lightmap's sky L1 per unit sky radiance
+    free: np.ndarray | None = None  # Gathered.free (None: every texel's footprint free)
 
 
 def kept_bytes(n_texels, gather_rays, directional=False):
@@ -925,21 +954,22 @@ def joined_gather(pieces):
                       cat([k.slope for k in pieces]), near)
 
 
-def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding, l1=None):
+def finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, emission, padding, l1=None, free=None):
     """The Lightmap from the texels' direct light D and gathered indirect light I (m, 3),
     the sky included: fireflies capped, the indirect light shared over reach (m,) texels,
     albedo applied; stats left to the caller. pI (m,) the patches' indirect light, the
     cap's floor. l1: (direct, indirect) L1 (m, 3, 3) each of a directional lightmap, the
-    indirect one capped and shared as I is. Returns the Lightmap and the texels capped."""
+    indirect one capped and shared as I is. free (m,): share_indirect's. Returns the
+    Lightmap and the texels capped."""
     before = I.mean(1)
     hot = cap_fireflies(I, tex, ok, FIREFLY_PATCH * pI)
     if l1 is None:
-        I_img = share_indirect(I, reach, tex, ok)
+        I_img = share_indirect(I, reach, tex, ok, free=free)
         return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed)), hot
     l1_direct, l1_indirect = l1
     l1_indirect = l1_indirect.copy()
     l1_indirect[hot] *= (I[hot].mean(1) / np.maximum(before[hot], 1e-300))[:, None, None]
-    I_img, l1_img = share_indirect(I, reach, tex, ok, l1_indirect.reshape(-1, 9))
+    I_img, l1_img = share_indirect(I, reach, tex, ok, l1_indirect.reshape(-1, 9), free)
     total = l1_direct + l1_img.reshape(-1, 9)[tex.pixel].reshape(-1, 3, 3)
     return assemble(tex, points, idx, D, I, I_img, scene, emission, padding, np.flatnonzero(pressed), total), hot
 
@@ -999,13 +1029,14 @@ def bake_lightmap(result: BakeResult, triangles: ArrayLike, uv: ArrayLike, chart
     if directional:
         l1 = (direct_l1(found, idx, m, scene, points, result.light_scale, result.emission, hits),
               gathered.l1 + gathered.sky_l1[:, None, :] * scene.sky[None, :, None])
-    out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding, l1)
+    out, hot = finish(tex, points, ok, idx, pressed, D, I, reach, pI, scene, result.emission, padding, l1,
+                      gathered.free)
     out.kept = None
     if keep:
         out.kept = KeptLightmap(tex, points, ok, idx, pressed, tuple(gathered.kept), gathered.rays_of, gathered.sky,
                                 reach, found, hits, int(padding), result.fingerprint, solution.patches.count,
                                 triangles, np.asarray(uv, np.float64), np.asarray(chart, np.int64),
-                                gathered.sky_l1)
+                                gathered.sky_l1, gathered.free)
     out.stats = dict(texels=len(tex), valid_texels=len(idx), inside_geometry=int(gathered.inside.sum()),
                      rays=int(gathered.rays + found.rays), fireflies=int(hot.sum()),
                      light_samples=M, gather_rays=K, seconds=time.perf_counter() - t0, kept=bool(keep))

@@ -68,7 +68,7 @@ def relight_lightmap(lightmap: Lightmap, result: BakeResult) -> Lightmap:
               indirect)
     _, pI = patch_light(result, solution, k.points, k.tex)
     out, hot = finish(k.tex, k.points, k.ok, k.idx, k.pressed, D, I, k.reach, pI, scene, result.emission, k.padding,
-                      l1)
+                      l1, k.free)
     out.kept = k
     out.stats = dict(lightmap.stats, rays=0, relit=True, fireflies=int(hot.sum()), seconds=time.perf_counter() - t0)
     return out

@@ -196,19 +196,23 @@ def grow(mask, valid, chart):
     return out
 
 
-def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5, guide=None):
+def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5, guide=None, confidence=None):
     """Gaussian mean of each valid texel's neighbours in its own chart, with a width per
     texel (sigma, in texels; a pair uses the smaller of its two), out to max_radius.
     Neighbours whose value differs by more than about `tolerance` (relative) weigh little,
     so a step, like the two sides of a thin wall, is not smeared across; the value compared
     is the channels' mean, or guide (H, W) when given (so that other channels are averaged
-    with the same weights)."""
+    with the same weights). confidence (H, W) in [0, 1]: each texel's value weighs by it
+    (None: 1 each)."""
     H, W = valid.shape
     sig = np.where(valid, np.clip(sigma, 0.0, max_radius / 2.0), 0.0).astype(np.float32)
     image = image.astype(np.float32)
     lum = image.mean(-1) if guide is None else np.asarray(guide, np.float32)
-    acc = image * valid[..., None]
-    tot = valid.astype(np.float32)
+    conf = valid.astype(np.float32)
+    if confidence is not None:
+        conf *= np.asarray(confidence, np.float32)
+    acc = image * conf[..., None]
+    tot = conf.copy()
     for dy in range(-max_radius, max_radius + 1):
         for dx in range(-max_radius, max_radius + 1):
             d2 = dx * dx + dy * dy
@@ -223,6 +227,8 @@ def smooth(image, valid, chart, sigma, max_radius=6, tolerance=0.5, guide=None):
             a, b = lum[dst], lum[src]
             rel = np.abs(a - b) / (np.float32(tolerance * 0.5) * (a + b) + np.float32(1e-30))
             w = np.where(ok, np.exp(-d2 / (2 * np.maximum(s, 1e-6) ** 2) - rel * rel), np.float32(0))
+            if confidence is not None:
+                w *= conf[src]
             acc[dst] += w[..., None] * image[src]
             tot[dst] += w
     return (acc / np.maximum(tot, 1e-30)[..., None]).astype(np.float64)

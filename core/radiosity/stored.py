@@ -165,8 +165,9 @@ def _lightmap_arrays(arrays, i, lm):
     g = joined_gather(k.gather)
     for name in LIGHTMAP_ARRAYS:
         arrays[p + name] = getattr(k, name)
-    optional = {p + "gather/slope": g.slope, p + "bounce/slope": g.bounce.slope, p + "sky_l1": k.sky_l1}
-    arrays.update({key: a for key, a in optional.items() if a is not None})  # a directional lightmap's
+    optional = {p + "gather/slope": g.slope, p + "bounce/slope": g.bounce.slope, p + "sky_l1": k.sky_l1,
+                p + "free": k.free}
+    arrays.update({key: a for key, a in optional.items() if a is not None})  # a directional lightmap's, ...
     for name in ("texel", "side", "count"):
         arrays[p + "gather/" + name] = getattr(g, name)
     for name in g.bounce._fields[:4]:
@@ -214,7 +215,7 @@ def load_lightmaps(path: str, result: BakeResult) -> list:
             lm = Lightmap()
             lm.kept = KeptLightmap(tex, points, a["ok"], a["idx"], a["pressed"], (gather,), a["rays_of"], a["sky"],
                                    a["reach"], direct, hits, info["padding"], header["fingerprint"], info["patches"],
-                                   a["triangles"], a["uv"], a["chart"], optional(p + "sky_l1"))
+                                   a["triangles"], a["uv"], a["chart"], optional(p + "sky_l1"), optional(p + "free"))
             lm.stats = info["stats"]
             out.append(lm)
     return out
