@@ -346,7 +346,7 @@ class GatherChunk(NamedTuple):
     kept          KeptGather of the chunk, when the gather keeps its records for a relight
     l1, sky_l1    (G, 3, 3) and (G, 3): for a directional lightmap, the L1 gathered from the
                   patches and, per unit of sky radiance, from the sky (directional.py)
-    free          (G,) fraction of the rays that start outside every closed solid (share_indirect)
+    free          (G,) fraction of the rays that first meet a face's front or the sky (TexelGather.free)
     """
     indirect: np.ndarray
     sky: np.ndarray
@@ -621,7 +621,8 @@ class TexelGather:
 
 class Gathered:
     """The final gather's results over all m texels: indirect (m, 3) E/pi from the patches
-    (the sky left out), sky (m,) fraction of rays to the sky, inside (m,) bool, inv_dist (m,)
+    (the sky left out), sky (m,) fraction of rays to the sky, free (m,) fraction that first
+    meet a face's front or the sky, inside (m,) bool, inv_dist (m,)
     sum of 1 / hit distance, rays_of (m,) gather rays each texel took, rays (all rays cast),
     emitter_hits (list of EmitterHits)."""
 
@@ -811,10 +812,11 @@ def share_indirect(I, reach, tex, ok, extra=None, free=None):
     noisy texel to texel but smooth over the distance to what the texel sees (reach (m,), in
     texels), so it is shared over SHARE x that distance (at least MIN_SHARE), within the chart.
     With extra (m, c), its (H, W, c) image shared with the same weights too.
-    free (m,): the share of each texel's footprint outside closed solids (Gathered.free). What
-    is shared is the light per free part, each texel weighing by its own, and each texel takes
-    its own share of it back: a texel half under a box on the floor is half dark, as Cycles
-    bakes it, not lit by its neighbours' whole light. The Cornell lightmap at medium: 2.15 %
+    free (m,): the share of each texel's rays that first meet a face's front or the sky
+    (Gathered.free), the free part of its footprint. What is shared is the light per free
+    part, each texel weighing by its own, and each texel takes its own share of it back: a
+    texel half under a box on the floor is half dark, as Cycles bakes it, not lit by its
+    neighbours' whole light. The Cornell lightmap at medium: 2.15 %
     RMS sharing the whole light, 2.07 % so; the 244 texels beside the open blocks' footprints
     12.4 % and 10.1 %; with 8 x the texels' rays 1.58 % and 1.47 % in all."""
     sigma = tex.image(np.maximum(SHARE * reach, MIN_SHARE))

@@ -167,7 +167,8 @@ def _lightmap_arrays(arrays, i, lm):
         arrays[p + name] = getattr(k, name)
     optional = {p + "gather/slope": g.slope, p + "bounce/slope": g.bounce.slope, p + "sky_l1": k.sky_l1,
                 p + "free": k.free}
-    arrays.update({key: a for key, a in optional.items() if a is not None})  # a directional lightmap's, ...
+    # a directional lightmap's, and the texels' free shares (older files have none: all free)
+    arrays.update({key: a for key, a in optional.items() if a is not None})
     for name in ("texel", "side", "count"):
         arrays[p + "gather/" + name] = getattr(g, name)
     for name in g.bounce._fields[:4]:
