@@ -137,9 +137,11 @@ def test_no_light_is_refused_with_a_message():
     bpy.ops.wm.read_homefile(use_empty=True)
     bpy.ops.mesh.primitive_cube_add()
     bpy.context.scene.world = None
-    with pytest.raises(ValueError, match="no light"):
+    # the core's warning as the scene is read, then the refusal
+    with pytest.warns(Warning, match="no light"), pytest.raises(ValueError, match="no light"):
         job_mod.BakeJob(bpy.context, bpy.context.scene.radiosity)
-    with pytest.raises(RuntimeError, match="no light"):  # an operator's ERROR report raises here
+    # an operator's ERROR report raises here
+    with pytest.warns(Warning, match="no light"), pytest.raises(RuntimeError, match="no light"):
         bpy.ops.radiosity.bake()
     assert bpy.context.object.data.color_attributes.get("Radiosity") is None
 
