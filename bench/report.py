@@ -201,9 +201,9 @@ GOAL_NOTES = {
                 "beside the open-bottomed blocks' footprints (8.5 % RMS there, ours 3 % bright on the mean; why "
                 "is not found: the part under a block is black in both); the rest is the ceiling's band along "
                 "the walls, 2 % bright over five texels (not the patches' means: four times the lightmap's "
-                "patches leave it), and the walls' gradients. Sharing "
-                "the texels' light as light per free part took it from 2.15 %; a sharing width of 1.3 texels "
-                "everywhere instead of 0.15 x the distance to what the texel sees gives 1.90 / 2.03 / 1.93 % at "
+                "patches leave it), and the walls' gradients. Sharing the texels' whole light instead of "
+                "their light per free part gives 2.15 %; a sharing width of 1.3 texels everywhere instead of "
+                "0.15 x the distance to what the texel sees gives 1.90 / 2.03 / 1.93 % at "
                 "seeds 0 / 1 / 2, within the seeds' spread. 1.5 % at medium takes the noise to about 0.3 %: "
                 "eight times the texels' rays reach 1.47 % for about five times the bake's time, or a denoiser "
                 "that keeps the creases' steps could.",
