@@ -315,7 +315,7 @@ def test_a_texel_half_under_an_open_box_is_half_lit():
     centre = (dd + 0.25) / 2  # of the free part, in texels from the wall
     outside = rows[0] + (rows[0] - rows[1]) * (np.mean(d[along & (d > 1) & (d < 2)]) - centre)
     ratio = h[straddle] / ((0.5 + 2 * dd) * outside)
-    # sharing the whole light with the neighbours took it 11 % over
+    # (sharing the whole light with the neighbours instead gives about 1.2)
     assert abs(float(np.mean(ratio)) - 1) < 0.05, ratio
 
 
