@@ -28,6 +28,7 @@ from ..common.topology import interior_backs
 from ..common.warps import cosine_local, tangents
 from ..radiosity import nearfield
 from ..radiosity.direct import CHUNK_RAYS, DirectLight, chunks_of
+from ..radiosity.reconstruct import side_albedo
 from ..radiosity.solve import first_bounce, light_scales, record_light, spmv
 from ..scene.textures import point_albedo
 from .directional import add_weighted, direct_l1, slopes
@@ -256,8 +257,8 @@ def side_light(result, solution):
     emission = result.emission
     R_side = result.patch_radiance.reshape(-1, 3) - emission[np.repeat(solution.patches.tri, 2)]
     R_side *= solution.transport.scale[:, None]
-    H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None].astype(np.float64)
-    return R_side, R_side / np.maximum(H_side, 1e-300)
+    H_side = result.patch_irradiance.reshape(-1, 3) * solution.transport.scale[:, None]
+    return R_side, side_albedo(R_side, H_side)
 
 
 def patch_sends(result, solution):
